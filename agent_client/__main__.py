@@ -1,0 +1,216 @@
+"""``python -m agent_client`` / ``gaitforge-agent``: one Nao agent, or ``--count N`` of them.
+
+Exit codes: 0 done (``--cycles`` reached, Ctrl-C, SIGTERM); 2 bad arguments;
+3 the server could not be reached; 4 the server disconnected; 5 the server
+refused init; 1 anything else.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import signal
+import sys
+from collections.abc import Sequence
+
+from agent_client.agent import AgentConfig, HandshakeError, NaoAgent
+from agent_client.connection import AgentConnectionError, ServerDisconnected
+from agent_client.effectors import validate_team_name
+
+EXIT_OK = 0
+EXIT_ERROR = 1
+EXIT_USAGE = 2
+EXIT_CONNECT = 3
+EXIT_DISCONNECT = 4
+EXIT_HANDSHAKE = 5
+
+log = logging.getLogger("agent_client")
+
+
+def _floats(text: str, count: int, what: str) -> tuple[float, ...]:
+    parts = [p for p in text.replace(" ", "").split(",")]
+    if len(parts) != count:
+        raise argparse.ArgumentTypeError(f"{what} needs {count} comma-separated numbers, got {text!r}")
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{what} needs numbers, got {text!r}") from None
+    if not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"{what} values must be finite, got {text!r}")
+    return values
+
+
+def _command(text: str) -> tuple[float, float, float]:
+    values = _floats(text, 3, "--command VX,VY,TURN")
+    if any(abs(v) > 1.0 for v in values):
+        raise argparse.ArgumentTypeError(f"--command values are fractions of the maximum step, in [-1, 1]: {text!r}")
+    return values  # type: ignore[return-value]
+
+
+def _beam(text: str) -> tuple[float, float, float]:
+    return _floats(text, 3, "--beam X,Y,ROT")  # type: ignore[return-value]
+
+
+def _team(text: str) -> str:
+    try:
+        return validate_team_name(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"port must be an integer, got {text!r}") from None
+    if not 0 < port < 65536:
+        raise argparse.ArgumentTypeError(f"port must be in 1..65535, got {port}")
+    return port
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="gaitforge-agent",
+        description="A Nao agent for a SimSpark-compatible server (gaitforge's or rcssserver3d).",
+    )
+    ap.add_argument("--host", default="127.0.0.1", help="server host (default %(default)s)")
+    ap.add_argument("--port", type=_port, default=3100, help="server agent port (default %(default)s)")
+    ap.add_argument("--team", type=_team, default="gaitforge", help="team name (default %(default)s)")
+    ap.add_argument("--unum", type=_nonneg_int, default=None,
+                    help="uniform number; 0 lets the server choose (default 0; with --count: 1..N)")
+    ap.add_argument("--type", dest="robot_type", type=int, choices=range(5), default=0, metavar="{0..4}",
+                    help="Nao robot type (default %(default)s)")
+    ap.add_argument("--nao-rsg", action="store_true",
+                    help="type 0 only: request rsg/agent/nao/nao.rsg instead of nao_hetero.rsg 0")
+    ap.add_argument("--params", metavar="FILE", default=None,
+                    help="walk parameter file (TOML or UT key/value .txt); default: the engine's set")
+    ap.add_argument("--command", type=_command, default=(0.0, 0.0, 0.0), metavar="VX,VY,TURN",
+                    help="walk command as fractions of the maximum step sizes (default 0,0,0: stand)")
+    ap.add_argument("--beam", type=_beam, default=None, metavar="X,Y,ROT",
+                    help="beam pose in the team frame, m, m, deg (default: own half, one spot per unum)")
+    ap.add_argument("--cycles", type=_nonneg_int, default=None, metavar="N",
+                    help="stop after N cycles following the handshake (default: run until stopped)")
+    ap.add_argument("--count", type=int, default=1, metavar="N",
+                    help="run N agents as separate processes, unums --unum..--unum+N-1 (default 1)")
+    ap.add_argument("--recv-timeout", type=float, default=30.0, metavar="S",
+                    help="give up when the server sends nothing for S seconds (default %(default)s)")
+    ap.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    return ap
+
+
+def _child_args(args: argparse.Namespace, unum: int, index: int) -> list[str]:
+    out = ["--host", args.host, "--port", str(args.port), "--team", args.team, "--unum", str(unum),
+           "--type", str(args.robot_type), "--command", ",".join(repr(v) for v in args.command),
+           "--recv-timeout", repr(args.recv_timeout)]
+    if args.nao_rsg:
+        out.append("--nao-rsg")
+    if args.params:
+        out += ["--params", args.params]
+    if args.beam is not None:
+        x, y, rot = args.beam
+        out += ["--beam", f"{x!r},{y - 1.5 * index!r},{rot!r}"]  # keep the robots apart
+    if args.cycles is not None:
+        out += ["--cycles", str(args.cycles)]
+    if args.verbose:
+        out.append("-v")
+    return out
+
+
+class _Terminated(Exception):
+    pass
+
+
+def run_single(args: argparse.Namespace) -> int:
+    """Run one agent until done; map failures to exit codes with one clear message."""
+    config = AgentConfig(
+        host=args.host, port=args.port, team=args.team, unum=args.unum or 0, robot_type=args.robot_type,
+        use_nao_rsg=args.nao_rsg, params_path=args.params, command=args.command, beam=args.beam,
+        recv_timeout_s=args.recv_timeout,
+    )
+
+    def on_term(_signum: int, _frame: object) -> None:
+        raise _Terminated()
+
+    signal.signal(signal.SIGTERM, on_term)
+    agent: NaoAgent | None = None
+    try:
+        agent = NaoAgent(config)
+        agent.connect()
+        agent.handshake()
+        agent.run(max_cycles=args.cycles)
+        log.info("done after %d cycles (agent compute %.3f ms/cycle mean, %.3f ms max)",
+                 agent.stats.cycles, agent.stats.compute_ms_mean, 1000 * agent.stats.compute_s_max)
+        return EXIT_OK
+    except (KeyboardInterrupt, _Terminated):
+        log.info("stopped after %d cycles", agent.stats.cycles if agent else 0)
+        return EXIT_OK
+    except AgentConnectionError as exc:
+        log.error("%s", exc)
+        return EXIT_CONNECT
+    except ServerDisconnected as exc:
+        log.error("%s; agent stops", exc)
+        return EXIT_DISCONNECT
+    except HandshakeError as exc:
+        log.error("%s", exc)
+        return EXIT_HANDSHAKE
+    except (OSError, ValueError) as exc:  # e.g. an unreadable --params file
+        log.error("%s: %s", type(exc).__name__, exc)
+        return EXIT_ERROR
+    finally:
+        if agent is not None:
+            agent.close()
+
+
+#: Options whose value may start with a minus sign ("--beam -3,0,0"), which argparse would take for an option.
+_SIGNED_VALUE_OPTIONS = ("--beam", "--command")
+
+
+def join_signed_values(argv: Sequence[str], options: Sequence[str] = _SIGNED_VALUE_OPTIONS) -> list[str]:
+    """Rewrite ``--beam -3,0,0`` as ``--beam=-3,0,0`` so negative coordinates need no ``=``."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        arg = argv[i]
+        nxt = argv[i + 1] if i + 1 < len(argv) else ""
+        if arg in options and len(nxt) > 1 and nxt[0] == "-" and (nxt[1].isdigit() or nxt[1] == "."):
+            out.append(f"{arg}={nxt}")
+            i += 2
+        else:
+            out.append(arg)
+            i += 1
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(join_signed_values(sys.argv[1:] if argv is None else argv))
+    if args.count < 1:
+        build_parser().error(f"--count must be >= 1, got {args.count}")
+    if args.nao_rsg and args.robot_type != 0:
+        build_parser().error("--nao-rsg is robot type 0; use --type without --nao-rsg for other types")
+    unum_label = args.unum if args.unum is not None else 0
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.INFO,
+        format=f"%(asctime)s agent[{args.team}:{unum_label}] %(levelname)s %(message)s",
+        stream=sys.stderr,
+    )
+    if args.count > 1:
+        from agent_client.launcher import launch
+
+        first = args.unum if args.unum else 1
+        return launch([_child_args(args, first + i, i) for i in range(args.count)])
+    return run_single(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

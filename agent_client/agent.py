@@ -1,0 +1,269 @@
+"""One Nao agent: handshake with the server, then parse -> tilt -> walk engine -> servo -> send, every cycle.
+
+The handshake follows SimSpark clients (UT Austin Villa, FC Portugal):
+
+1. ``(scene rsg/agent/nao/nao_hetero.rsg T)`` (the server sends nothing before it);
+2. on the first perception, ``(init (unum N)(teamname NAME))``;
+3. wait for the ``GS`` that carries ``unum`` and ``team`` (sent once, about two cycles later);
+4. ``(beam x y rot)`` in the team frame;
+5. from then on, one reply per perception: every joint velocity plus ``(syn)``.
+
+Every message ends with ``(syn)``, so the agent works in agent-sync mode and is
+harmless in real-time mode. The walk command is a :class:`walk_engine.WalkCommand`
+(fractions of the maximum step sizes); (0, 0, 0) stands.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from agent_client.connection import ServerConnection
+from agent_client.effectors import SYN, beam_message, init_message, joint_velocity_message, scene_message
+from agent_client.perception import Perception, parse_perception
+from walk_engine.nao_model import nao_model
+from walk_engine.tilt import TiltEstimator
+
+log = logging.getLogger("agent_client")
+
+#: One server cycle, s; used when ``time`` is missing or does not advance.
+CYCLE_S = 0.02
+
+
+class HandshakeError(RuntimeError):
+    """The server never confirmed our init (unum taken, team full, wrong protocol)."""
+
+
+def default_beam(unum: int) -> tuple[float, float, float]:
+    """A spot in the own half, 3 m behind the halfway line, one per unum 1.5 m apart (x m, y m, rot deg)."""
+    k = (max(unum, 1) - 1) % 11
+    return (-3.0, 7.5 - 1.5 * k, 0.0)
+
+
+@dataclass
+class AgentConfig:
+    """Everything one agent process needs to know; the CLI fills it."""
+
+    host: str = "127.0.0.1"
+    port: int = 3100
+    team: str = "gaitforge"
+    unum: int = 0  # 0: the server picks the next free number
+    robot_type: int = 0
+    #: Type 0 only: send ``(scene rsg/agent/nao/nao.rsg)`` instead of ``nao_hetero.rsg 0``.
+    use_nao_rsg: bool = False
+    params_path: str | None = None
+    command: tuple[float, float, float] = (0.0, 0.0, 0.0)  # vx, vy, turn in [-1, 1]
+    #: (x m, y m, rot deg) in the team frame; None: :func:`default_beam` of the confirmed unum.
+    beam: tuple[float, float, float] | None = None
+    connect_timeout_s: float = 5.0
+    recv_timeout_s: float = 30.0
+    #: Perceptions to wait for the GS that confirms init before giving up.
+    init_timeout_cycles: int = 250
+
+
+@dataclass
+class AgentStats:
+    """Counters for logging and benchmarks; compute time excludes socket waits."""
+
+    cycles: int = 0
+    bad_perceptions: int = 0
+    compute_s_total: float = 0.0
+    compute_s_max: float = 0.0
+    last_errors: list[str] = field(default_factory=list)
+
+    @property
+    def compute_ms_mean(self) -> float:
+        return 1000.0 * self.compute_s_total / self.cycles if self.cycles else math.nan
+
+
+def _load_walk_engine(robot_type: int, params_path: str | None) -> tuple[Any, Callable[..., dict[str, float]], Any]:
+    """Import the walk engine lazily so the parser and CLI work (and fail clearly) without it."""
+    from walk_engine import WalkCommand, WalkEngine, load_params, servo_velocities
+
+    params = load_params(params_path) if params_path else load_params()
+    return WalkEngine(robot_type=robot_type, params=params), servo_velocities, WalkCommand
+
+
+class NaoAgent:
+    """A connected Nao: call :meth:`handshake`, then :meth:`run` (or :meth:`receive` + :meth:`act`).
+
+    ``engine`` (with ``reset()``, ``step(command, sensors) -> {perceptor: deg}``),
+    ``servo`` (``servo_velocities``-compatible) and ``make_command`` /
+    ``make_sensors`` default to :mod:`walk_engine`; tests may pass stand-ins.
+    """
+
+    def __init__(
+        self,
+        config: AgentConfig,
+        *,
+        engine: Any = None,
+        servo: Callable[..., dict[str, float]] | None = None,
+        make_command: Callable[[float, float, float], Any] | None = None,
+        make_sensors: Callable[..., Any] | None = None,
+    ) -> None:
+        self.config = config
+        self.model = nao_model(config.robot_type)
+        if engine is None:
+            engine, default_servo, default_command = _load_walk_engine(config.robot_type, config.params_path)
+            servo = servo or default_servo
+            make_command = make_command or default_command
+        if servo is None or make_command is None:
+            raise ValueError("a custom engine needs servo and make_command too")
+        if make_sensors is None:
+            from walk_engine import SensorInput
+
+            make_sensors = SensorInput
+        self.engine = engine
+        self._servo = servo
+        self._make_command = make_command
+        self._make_sensors = make_sensors
+        self._tilt = TiltEstimator(dt_s=CYCLE_S)
+        self.command = make_command(*config.command)
+        self.connection: ServerConnection | None = None
+        self.unum: int | None = None
+        self.side: str | None = None  # "left" or "right"
+        self.last_perception: Perception | None = None
+        self.stats = AgentStats()
+        self._joint_deg: dict[str, float] = {name: 0.0 for name in self.model.joint_names}
+        self._effector_order = self.model.effector_names
+        #: The joint velocities (effector -> rad/s) of the last action computed.
+        self.last_velocities_rps: dict[str, float] = {}
+
+    # --- connection and handshake -------------------------------------------------------------
+
+    def connect(self) -> None:
+        """Open the TCP connection (raises :class:`~agent_client.connection.AgentConnectionError`)."""
+        self.connection = ServerConnection(
+            self.config.host,
+            self.config.port,
+            connect_timeout_s=self.config.connect_timeout_s,
+            recv_timeout_s=self.config.recv_timeout_s,
+        )
+        log.info("connected to %s:%d", self.config.host, self.config.port)
+
+    def _send(self, message: str) -> None:
+        assert self.connection is not None, "connect() first"
+        self.connection.send(message)
+
+    def receive(self) -> Perception:
+        """Wait for and parse the next perception; weird content is logged, never raised."""
+        assert self.connection is not None, "connect() first"
+        perception = parse_perception(self.connection.receive())
+        self.observe(perception)
+        return perception
+
+    def observe(self, perception: Perception) -> None:
+        """Take in a parsed perception: log oddities, note unum/side, keep the last good joint angles."""
+        if perception.errors:
+            self.stats.bad_perceptions += 1
+            self.stats.last_errors = perception.errors[:5]
+            n = self.stats.bad_perceptions
+            if n <= 5 or n % 500 == 0:
+                log.warning("odd perception #%d (kept going): %s", n, "; ".join(perception.errors[:3]))
+        gs = perception.game_state
+        if gs is not None and gs.unum is not None and gs.team is not None:
+            self.unum, self.side = gs.unum, gs.team
+        for name, angle in perception.joint_deg.items():
+            if math.isfinite(angle):
+                self._joint_deg[name] = angle
+        self.last_perception = perception
+
+    def handshake(self) -> Perception:
+        """scene -> init -> wait for GS unum/team -> beam. Returns the perception answered with the beam.
+
+        Raises :class:`HandshakeError` when init is not confirmed within
+        ``config.init_timeout_cycles`` perceptions.
+        """
+        cfg = self.config
+        self._send(scene_message(cfg.robot_type, cfg.use_nao_rsg) + SYN)
+        self.receive()
+        self._send(init_message(cfg.unum, cfg.team) + SYN)
+        for _ in range(cfg.init_timeout_cycles):
+            perception = self.receive()
+            if self.unum is not None:
+                break
+            self._send(SYN)
+        else:
+            raise HandshakeError(
+                f"the server did not confirm (init (unum {cfg.unum})(teamname {cfg.team})) within "
+                f"{cfg.init_timeout_cycles} cycles: unum taken, team full, or a third team name?"
+            )
+        log.info("robot type %d is unum %d of the %s team", cfg.robot_type, self.unum, self.side)
+        self.beam(*(cfg.beam if cfg.beam is not None else default_beam(self.unum or 1)), perception=perception)
+        return perception
+
+    def beam(self, x_m: float, y_m: float, rot_deg: float, *, perception: Perception | None = None) -> None:
+        """Send a beam (team frame) with this cycle's action, and restart the walk from standing.
+
+        SimSpark honours beam only in BeforeKickOff and after goals.
+        """
+        self.engine.reset()
+        self._tilt.reset()
+        action = self.compute_action(perception or self.last_perception or Perception())
+        self._send(beam_message(x_m, y_m, rot_deg) + action + SYN)
+        log.info("beamed to (%.2f, %.2f, %.1f deg)", x_m, y_m, rot_deg)
+
+    # --- the per-cycle step -------------------------------------------------------------------
+
+    def set_command(self, vx: float, vy: float, turn: float) -> None:
+        """Walk command as fractions of the maximum step sizes, each in [-1, 1]; (0, 0, 0) stands."""
+        self.command = self._make_command(vx, vy, turn)
+
+    def compute_action(self, perception: Perception) -> str:
+        """Joint velocity effectors for this perception (no ``syn``): tilt, walk engine, servo, text."""
+        return joint_velocity_message(self.compute_velocities(perception), self._effector_order)
+
+    def compute_velocities(self, perception: Perception) -> dict[str, float]:
+        """Tilt estimate, walk engine step and servo: effector name -> rad/s for this perception."""
+        roll_rad, pitch_rad = self._tilt.update(perception.gyro_dps, perception.acc_mps2)
+        left_n = perception.foot_force_n("lf") + perception.foot_force_n("lf1")
+        right_n = perception.foot_force_n("rf") + perception.foot_force_n("rf1")
+        sensors = self._make_sensors(
+            joint_deg=self._joint_deg,
+            gyro_dps=np.nan_to_num(perception.gyro_dps),
+            acc_mps2=np.nan_to_num(perception.acc_mps2, nan=0.0),
+            torso_roll_rad=roll_rad,
+            torso_pitch_rad=pitch_rad,
+            left_force_n=left_n,
+            right_force_n=right_n,
+        )
+        targets_deg = self.engine.step(self.command, sensors)
+        velocities_rps = self._servo(targets_deg, self._joint_deg, robot_type=self.config.robot_type)
+        self.last_velocities_rps = velocities_rps
+        return velocities_rps
+
+    def act(self, perception: Perception) -> None:
+        """Answer one perception: effectors plus ``(syn)``."""
+        start = time.perf_counter()
+        message = self.compute_action(perception) + SYN
+        elapsed = time.perf_counter() - start
+        self.stats.cycles += 1
+        self.stats.compute_s_total += elapsed
+        self.stats.compute_s_max = max(self.stats.compute_s_max, elapsed)
+        self._send(message)
+
+    def run(self, max_cycles: int | None = None, on_cycle: Callable[[NaoAgent, Perception], bool] | None = None) -> int:
+        """Receive and answer perceptions until ``max_cycles`` or ``on_cycle`` returns False.
+
+        Returns the number of cycles run. Raises
+        :class:`~agent_client.connection.ServerDisconnected` when the server goes away.
+        """
+        cycles = 0
+        while max_cycles is None or cycles < max_cycles:
+            perception = self.receive()
+            if on_cycle is not None and not on_cycle(self, perception):
+                break
+            self.act(perception)
+            cycles += 1
+        return cycles
+
+    def close(self) -> None:
+        if self.connection is not None:
+            self.connection.close()
+            self.connection = None

@@ -1,0 +1,348 @@
+"""``python -m agent_client.walk_test``: the straight-walk test of the paper's Table 2.
+
+Per trial: a fresh robot (a new agent connection, so the server builds a new
+one) is beamed facing +x, stands for ``--settle-s`` to settle, then walks at full
+forward command (1, 0, 0). The trial ends when the torso has covered
+``--distance`` metres along +x from where it stood, when it falls (torso below
+``--fall-height-m`` or its up axis tilted more than ``--fall-tilt-deg``), or at
+``--timeout-s`` simulated seconds.
+
+Reported per trial: time to cover the distance (simulated s, from the first
+perception answered with the walk command), average speed (distance / time),
+maximum lateral drift (largest |y - y_start|), and whether it fell. The summary
+averages time and speed over the trials that reached the distance, like Table 2.
+
+With no ``--host`` it starts its own server (``python -m server --sync
+--no-real-time --ground-truth --no-beam-noise`` on free ports) and stops it
+afterwards, also on Ctrl-C. The agent code is the real one, over TCP. The
+torso position comes from the server's ``GT`` ground-truth perceptor; against a
+server without it (``--host`` to another server) it falls back to See's
+``mypos`` training switch, and then to leg odometry, which is an estimate and
+is labelled as such in the output.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import signal
+import statistics
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from agent_client.__main__ import join_signed_values
+from agent_client.agent import AgentConfig, NaoAgent
+from agent_client.connection import AgentConnectionError, ServerDisconnected
+from agent_client.local_server import LocalServer, ServerStartError
+from agent_client.perception import Perception
+from agent_client.position import (
+    GroundTruthSource,
+    LegOdometrySource,
+    PositionSource,
+    TorsoPose,
+    VisionTruthSource,
+)
+from walk_engine.nao_model import CAMERA_REL_TORSO_M
+
+log = logging.getLogger("agent_client.walk_test")
+
+CYCLE_S = 0.02
+
+
+@dataclass
+class TrialResult:
+    """One trial. ``time_s``/``speed_mps`` are None when the distance was not reached."""
+
+    time_s: float | None
+    speed_mps: float | None
+    max_drift_m: float
+    fell: bool
+    reached: bool
+    distance_m: float  # covered along +x when the trial ended
+    elapsed_s: float  # simulated seconds walked
+    start_heading_deg: float
+    position_source: str
+    estimated: bool
+
+
+@dataclass
+class WalkTestConfig:
+    robot_type: int = 0
+    distance_m: float = 15.0
+    trials: int = 1
+    params_path: str | None = None
+    host: str | None = None
+    port: int = 3100
+    seed: int = 0
+    timeout_s: float = 120.0
+    settle_s: float = 1.0
+    start_xy_m: tuple[float, float] = (-14.0, -3.0)
+    fall_height_m: float = 0.22
+    fall_tilt_deg: float = 60.0
+    team: str = "WalkTest"
+    command: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    #: Turn command per radian of heading error from the agent's own gyro (0: pure forward command).
+    heading_hold_gain: float = 0.0
+    #: Write a per-cycle CSV (trial, time, x, y, z, heading, tilt, turn) here.
+    trace_path: str | None = None
+
+
+class _Stop(Exception):
+    pass
+
+
+def _choose_source(perception: Perception, robot_type: int, side: str) -> PositionSource:
+    """Ground truth when the stream carries it, else an estimate (labelled)."""
+    if perception.ground_truth is not None and perception.ground_truth.torso_pos_m is not None:
+        return GroundTruthSource(side)
+    if perception.vision is not None and perception.vision.mypos_m is not None:
+        return VisionTruthSource(CAMERA_REL_TORSO_M[2])
+    from walk_engine.kinematics import kinematics
+
+    kin = kinematics(robot_type)
+    return LegOdometrySource(kin.foot_pose, sole_below_ankle_m=_ankle_to_sole_m(robot_type))
+
+
+def _ankle_to_sole_m(robot_type: int) -> float:
+    from walk_engine.kinematics import leg_ik
+    from walk_engine.nao_model import nao_model
+
+    model = nao_model(robot_type)
+    ankle = leg_ik(robot_type, "right").ankle_point_build_m
+    return float(ankle[2] - model.sole_z_m)
+
+
+def run_trial(cfg: WalkTestConfig, host: str, port: int, trial: int, trace: TextIO | None = None) -> TrialResult:
+    """Connect a fresh agent, beam, settle, walk; return the measurements.
+
+    With ``cfg.heading_hold_gain`` > 0 the turn command steers back to the start
+    heading, using only the yaw the agent integrates from its own gyro (no ground
+    truth in the loop): ``turn = clip(-gain * yaw_rad, -1, 1)``.
+    """
+    agent = NaoAgent(AgentConfig(
+        host=host, port=port, team=cfg.team, unum=0, robot_type=cfg.robot_type, params_path=cfg.params_path,
+        command=(0.0, 0.0, 0.0), beam=(cfg.start_xy_m[0], cfg.start_xy_m[1], 0.0), recv_timeout_s=60.0,
+    ))
+    agent.connect()
+    try:
+        perception = agent.handshake()
+        source: PositionSource | None = None
+        pose: TorsoPose | None = None
+        # Settle: stand for settle_s; the first cycles after the beam still show the old pose.
+        for _ in range(max(3, round(cfg.settle_s / CYCLE_S))):
+            perception = agent.receive()
+            if source is None:
+                source = _choose_source(perception, cfg.robot_type, agent.side or "left")
+                if isinstance(source, LegOdometrySource):
+                    source.reset(start_xy_m=cfg.start_xy_m, start_heading_deg=0.0)
+            pose = source.update(perception) or pose
+            agent.act(perception)
+        assert source is not None
+        if pose is None:
+            raise RuntimeError(f"{source.name}: no torso pose during the settle phase")
+        start = pose
+        start_time_s = perception.time_s
+        agent.set_command(*cfg.command)
+        yaw_rad = 0.0  # the agent's own gyro-integrated heading change since the walk started
+        turn = cfg.command[2]
+        fell = reached = False
+        max_drift_m = 0.0
+        progress_m = 0.0
+        cycles = 0
+        elapsed_s = 0.0
+        while True:
+            perception = agent.receive()
+            cycles += 1
+            new_pose = source.update(perception)
+            if new_pose is not None:
+                pose = new_pose
+            t = perception.time_s
+            elapsed_s = (t - start_time_s) if (t is not None and start_time_s is not None) else cycles * CYCLE_S
+            progress_m = float(pose.pos_m[0] - start.pos_m[0])
+            max_drift_m = max(max_drift_m, abs(float(pose.pos_m[1] - start.pos_m[1])))
+            if pose.pos_m[2] < cfg.fall_height_m or pose.tilt_deg > cfg.fall_tilt_deg:
+                fell = True
+                break
+            if progress_m >= cfg.distance_m:
+                reached = True
+                break
+            if trace is not None:
+                trace.write(f"{trial},{elapsed_s:.2f},{pose.pos_m[0]:.4f},{pose.pos_m[1]:.4f},{pose.pos_m[2]:.4f},"
+                            f"{pose.heading_deg:.2f},{pose.tilt_deg:.2f},{turn:.3f}\n")
+            if elapsed_s >= cfg.timeout_s:
+                break
+            if cfg.heading_hold_gain > 0.0:
+                if math.isfinite(perception.gyro_dps[2]):
+                    yaw_rad += math.radians(float(perception.gyro_dps[2])) * CYCLE_S
+                turn = max(-1.0, min(1.0, -cfg.heading_hold_gain * yaw_rad))
+                agent.set_command(cfg.command[0], cfg.command[1], turn)
+            agent.act(perception)
+        log.info("trial %d: %s after %.2f s sim, %.2f m, drift %.2f m", trial,
+                 "reached" if reached else ("FELL" if fell else "timeout"), elapsed_s, progress_m, max_drift_m)
+        return TrialResult(
+            time_s=elapsed_s if reached else None,
+            speed_mps=progress_m / elapsed_s if reached and elapsed_s > 0 else None,
+            max_drift_m=max_drift_m, fell=fell, reached=reached, distance_m=progress_m, elapsed_s=elapsed_s,
+            start_heading_deg=start.heading_deg, position_source=source.name, estimated=source.estimated,
+        )
+    finally:
+        agent.close()
+
+
+def _stats(values: list[float]) -> dict[str, float | None]:
+    if not values:
+        return {"avg": None, "max": None, "min": None}
+    return {"avg": statistics.fmean(values), "max": max(values), "min": min(values)}
+
+
+def summarize(trials: list[TrialResult]) -> dict[str, Any]:
+    """Table 2's summary: avg/max/min time and speed over the trials that reached the distance."""
+    done = [t for t in trials if t.reached]
+    return {
+        "time_s": _stats([t.time_s for t in done if t.time_s is not None]),
+        "speed_mps": _stats([t.speed_mps for t in done if t.speed_mps is not None]),
+        "falls": sum(t.fell for t in trials),
+        "reached": len(done),
+        "trials": len(trials),
+        "max_drift_m": max((t.max_drift_m for t in trials), default=None),
+    }
+
+
+def _fmt(v: float | None, spec: str = ".2f") -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def format_table(trials: list[TrialResult], summary: dict[str, Any], cfg: WalkTestConfig) -> str:
+    lines = [f"{'trial':>5} {'time_s':>8} {'speed_mps':>9} {'drift_m':>8} {'covered_m':>9}  result"]
+    for i, t in enumerate(trials, 1):
+        result = "reached" if t.reached else ("fell" if t.fell else "timeout")
+        lines.append(f"{i:>5} {_fmt(t.time_s):>8} {_fmt(t.speed_mps, '.3f'):>9} {t.max_drift_m:>8.2f} "
+                     f"{t.distance_m:>9.2f}  {result}")
+    ts, sp = summary["time_s"], summary["speed_mps"]
+    lines += [
+        "",
+        f"Straight walk, {cfg.distance_m:g} m, robot type {cfg.robot_type}, {len(trials)} trials "
+        f"(position: {trials[0].position_source if trials else '-'})",
+        f"{'':>10} {'avg':>8} {'max':>8} {'min':>8}",
+        f"{'time_s':>10} {_fmt(ts['avg']):>8} {_fmt(ts['max']):>8} {_fmt(ts['min']):>8}",
+        f"{'speed_mps':>10} {_fmt(sp['avg'], '.3f'):>8} {_fmt(sp['max'], '.3f'):>8} {_fmt(sp['min'], '.3f'):>8}",
+        f"falls: {summary['falls']}/{len(trials)}   reached: {summary['reached']}/{len(trials)}",
+    ]
+    if any(t.estimated for t in trials):
+        lines.append("NOTE: positions are ESTIMATED by leg odometry (the server sent no ground truth)")
+    return "\n".join(lines)
+
+
+def run_walk_test(cfg: WalkTestConfig) -> tuple[list[TrialResult], dict[str, Any]]:
+    """All trials, starting (and always stopping) a local server when ``cfg.host`` is None."""
+    server: LocalServer | None = None
+    try:
+        if cfg.host is None:
+            server = LocalServer(sync=True, real_time=False, seed=cfg.seed,
+                                 extra_args=["--ground-truth", "--no-beam-noise"]).start()
+            log.info("started server: %s", server.ready_line)
+            host, port = server.host, server.agent_port
+        else:
+            host, port = cfg.host, cfg.port
+        trials = []
+        trace = open(cfg.trace_path, "w") if cfg.trace_path else None  # noqa: SIM115 - closed below
+        if trace is not None:
+            trace.write("trial,time_s,x_m,y_m,z_m,heading_deg,tilt_deg,turn\n")
+        try:
+            for k in range(cfg.trials):
+                trials.append(run_trial(cfg, host, port, k + 1, trace))
+                if server is not None and not server.running:
+                    raise ServerDisconnected(f"the server process died:\n{server.log_tail()}")
+                time.sleep(0.05)  # lets the server remove the previous robot before the next init
+        finally:
+            if trace is not None:
+                trace.close()
+        return trials, summarize(trials)
+    finally:
+        if server is not None:
+            server.stop()
+
+
+def _pair(text: str) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X,Y in metres, got {text!r}") from None
+    return x, y
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m agent_client.walk_test", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--type", dest="robot_type", type=int, choices=range(5), default=0, metavar="{0..4}")
+    ap.add_argument("--distance", type=float, default=15.0, help="metres along +x (default %(default)s)")
+    ap.add_argument("--trials", type=int, default=1, help="number of trials (default %(default)s)")
+    ap.add_argument("--params", metavar="FILE", default=None, help="walk parameter file (default: engine default)")
+    ap.add_argument("--json", metavar="PATH", default=None, help="write trials and summary as JSON")
+    ap.add_argument("--host", default=None, help="use a running server instead of starting one")
+    ap.add_argument("--port", type=int, default=3100, help="agent port of --host (default %(default)s)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the server started here (default %(default)s)")
+    ap.add_argument("--timeout-s", type=float, default=120.0, help="simulated seconds per trial (default %(default)s)")
+    ap.add_argument("--settle-s", type=float, default=1.0, help="standing time before walking (default %(default)s)")
+    ap.add_argument("--start", type=_pair, default=(-14.0, -3.0), metavar="X,Y",
+                    help="beam spot in the team frame (default -14,-3: 15 m fit before x = +1, off the ball line)")
+    ap.add_argument("--fall-height-m", type=float, default=0.22, help="torso below this is a fall")
+    ap.add_argument("--fall-tilt-deg", type=float, default=60.0, help="torso up-axis tilt above this is a fall")
+    ap.add_argument("--heading-hold", type=float, default=0.0, metavar="GAIN",
+                    help="steer to the start heading with the agent's own gyro: turn = -GAIN * yaw_rad "
+                         "(default 0: pure forward command)")
+    ap.add_argument("--trace", metavar="CSV", default=None, help="write the per-cycle torso trajectory here")
+    ap.add_argument("-v", "--verbose", action="store_true")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(join_signed_values(sys.argv[1:] if argv is None else argv, ("--start",)))
+    if args.trials < 1:
+        ap.error("--trials must be >= 1")
+    if not (math.isfinite(args.distance) and args.distance > 0):
+        ap.error("--distance must be a positive number of metres")
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="%(asctime)s walk_test %(levelname)s %(message)s", stream=sys.stderr)
+    cfg = WalkTestConfig(
+        robot_type=args.robot_type, distance_m=args.distance, trials=args.trials, params_path=args.params,
+        host=args.host, port=args.port, seed=args.seed, timeout_s=args.timeout_s, settle_s=args.settle_s,
+        start_xy_m=args.start, fall_height_m=args.fall_height_m, fall_tilt_deg=args.fall_tilt_deg,
+        heading_hold_gain=args.heading_hold, trace_path=args.trace,
+    )
+    if args.heading_hold < 0:
+        ap.error("--heading-hold must be >= 0")
+
+    def on_term(_signum: int, _frame: object) -> None:
+        raise _Stop()
+
+    signal.signal(signal.SIGTERM, on_term)
+    try:
+        trials, summary = run_walk_test(cfg)
+    except (KeyboardInterrupt, _Stop):
+        print("walk test interrupted; server stopped", file=sys.stderr)
+        return 130
+    except (AgentConnectionError, ServerDisconnected, ServerStartError, RuntimeError, OSError, ValueError) as exc:
+        print(f"walk test failed: {exc}", file=sys.stderr)
+        return 1
+    print(format_table(trials, summary, cfg))
+    if args.json:
+        doc = {
+            "trials": [asdict(t) for t in trials],
+            "summary": summary,
+            "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()},
+        }
+        Path(args.json).write_text(json.dumps(doc, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,248 @@
+"""Measure (and optionally CMA-tune) the walk engine against the server's World, in-process.
+
+No sockets: the walk engine drives ``server.world.World`` directly, emulating
+what an agent sees over the wire:
+
+* the server's action delay: the command computed from the perception after
+  step k acts in step k + 2 (simspark-protocol.md 4.2);
+* an agent-side tilt estimate from ACC/GYR (walk_engine.tilt.TiltEstimator);
+* the UT velocity servo (walk_engine.servo.servo_velocities, gain 0.15).
+
+Beam like the server: torso at z 0.4, model yaw -90 (facing +x), all joints 0;
+then ``--settle`` s of the walk's stand pose; then walk with ``--command`` and a
+heading hold (turn = -gain x yaw error, ground truth as UT's optimisation uses).
+Each trial perturbs the start (beam yaw +-2 deg, settle time +0..0.3 s) from
+``--seed`` so trials differ; same seed + parameters -> same numbers.
+
+Examples::
+
+    .venv/bin/python bench/tune_walk.py --distance 15 --trials 10
+    .venv/bin/python bench/tune_walk.py --params walk_engine/params/default.toml --type 1 --distance 5
+    nice -n 10 .venv/bin/python bench/tune_walk.py --cma 60 --cma-names phase_length,step_height \\
+        --cma-out /tmp/tuned.toml
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections import deque
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from server.world import World
+from walk_engine import SensorInput, TiltEstimator, WalkCommand, WalkEngine, WalkParams, load_params, servo_velocities
+from walk_engine.nao_model import BEAM_TORSO_HEIGHT_M
+from walk_engine.params import param_bounds, save_params
+
+#: The torso counts as fallen below this height, m, or when its up axis tilts more than ~60 deg.
+FALL_HEIGHT_M = 0.25
+FALL_UP_Z = 0.5
+
+
+@dataclass
+class TrialResult:
+    """One straight-walk trial. ``time_s`` is NaN when the distance was not reached."""
+
+    time_s: float
+    speed_mps: float
+    max_drift_m: float
+    fell: bool
+    distance_m: float
+    walked_s: float
+
+
+def _yaw_and_up(quat_xyzw: np.ndarray) -> tuple[float, float]:
+    """(robot heading in the world, rad, 0 = facing +x; z of the torso's up axis)."""
+    x, y, z, w = quat_xyzw
+    # torso forward axis (model +y) and up axis (model +z) in the world
+    fwd = np.array([2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)])
+    up_z = 1 - 2 * (x * x + y * y)
+    return math.atan2(fwd[1], fwd[0]), float(up_z)
+
+
+def run_trial(params: WalkParams, robot_type: int = 0, distance_m: float = 15.0, max_time_s: float = 60.0,
+              command: tuple[float, float, float] = (1.0, 0.0, 0.0), settle_s: float = 1.0, seed: int = 0,
+              heading_gain: float = 1.0, servo_gain: float = 0.15, predict: bool = False,
+              world: World | None = None) -> TrialResult:
+    """Beam, stand ``settle_s``, walk until ``distance_m`` along +x, a fall, or ``max_time_s`` of walking."""
+    rng = np.random.default_rng(seed)
+    own_world = world is None
+    w = world if world is not None else World()
+    try:
+        if not w.robot_ids:
+            rid = w.add_robot(robot_type, (0.0, 0.0, BEAM_TORSO_HEIGHT_M), -90.0)
+        rid = w.robot_ids[0]
+        yaw0_deg = -90.0 + float(rng.uniform(-2.0, 2.0))
+        w.reset_robot(rid, (0.0, 0.0, BEAM_TORSO_HEIGHT_M), yaw0_deg)
+        engine = WalkEngine(robot_type, params)
+        tilt = TiltEstimator()
+        pending: deque[dict[str, float]] = deque()
+        settle_cycles = int(round((settle_s + float(rng.uniform(0.0, 0.3))) / 0.02))
+        max_cycles = settle_cycles + int(round(max_time_s / 0.02))
+        start_xy = None
+        last_sent: dict[str, float] = {}
+        max_drift = 0.0
+        fell = False
+        reach_s = math.nan
+        walked = 0
+        for k in range(max_cycles):
+            if len(pending) == 2:  # the command answered to perception k-2 acts in this step
+                for eff, v in pending.popleft().items():
+                    w.set_joint_velocity(rid, eff, v)
+            w.step()
+            sense = w.sense(rid)
+            pos, quat = w.torso_pose(rid)
+            yaw, up_z = _yaw_and_up(quat)
+            if pos[2] < FALL_HEIGHT_M or up_z < FALL_UP_Z:
+                fell = True
+                break
+            roll, pitch = tilt.update(sense.gyro_dps, sense.acc_mps2)
+            lf = sense.frp.get("lf")
+            rf = sense.frp.get("rf")
+            sensors = SensorInput(sense.joint_deg, sense.gyro_dps, sense.acc_mps2, roll, pitch,
+                                  float(lf[1][2]) if lf else 0.0, float(rf[1][2]) if rf else 0.0)
+            if k < settle_cycles:
+                cmd = WalkCommand(0.0, 0.0, 0.0)
+            else:
+                if start_xy is None:
+                    start_xy = pos[:2].copy()
+                walked += 1
+                turn = float(np.clip(command[2] - heading_gain * yaw, -1.0, 1.0)) if heading_gain else command[2]
+                cmd = WalkCommand(command[0], command[1], turn)
+                progress = pos[0] - start_xy[0]
+                max_drift = max(max_drift, abs(pos[1] - start_xy[1]))
+                if progress >= distance_m:
+                    reach_s = walked * 0.02
+                    break
+            targets = engine.step(cmd, sensors)
+            cmd_v = servo_velocities(targets, sense.joint_deg, robot_type, gain=servo_gain,
+                                     pending_rps=last_sent if predict else None)
+            pending.append(cmd_v)
+            last_sent = cmd_v
+        pos, _ = w.torso_pose(rid)
+        dist = float(pos[0] - start_xy[0]) if start_xy is not None else 0.0
+        walked_s = walked * 0.02
+        speed = distance_m / reach_s if math.isfinite(reach_s) else (dist / walked_s if walked_s else 0.0)
+        return TrialResult(reach_s, speed, max_drift, fell, dist, walked_s)
+    finally:
+        if own_world:
+            w.close()
+
+
+def run_trials(params: WalkParams, trials: int, seed: int = 0, **kw) -> list[TrialResult]:
+    """``trials`` trials in one World (the robot is rebuilt by reset_robot each time)."""
+    with World() as w:
+        return [run_trial(params, seed=seed + i, world=w, **kw) for i in range(trials)]
+
+
+def summarize(results: list[TrialResult]) -> dict:
+    """Table-2 style summary: time/speed avg/max/min over trials that reached the distance, falls."""
+    done = [r for r in results if math.isfinite(r.time_s)]
+
+    def stats(vals: list[float]) -> dict:
+        return {"avg": float(np.mean(vals)), "max": float(np.max(vals)), "min": float(np.min(vals))} if vals else {}
+
+    return {
+        "trials": len(results),
+        "reached": len(done),
+        "falls": sum(r.fell for r in results),
+        "time_s": stats([r.time_s for r in done]),
+        "speed_mps": stats([r.speed_mps for r in done]),
+        "max_drift_m": stats([r.max_drift_m for r in results]),
+    }
+
+
+# --------------------------------------------------------------------------- CMA-ES
+def fitness(params: WalkParams, robot_type: int, seconds: float, seeds: list[int], **kw) -> float:
+    """To minimise: minus mean forward distance in ``seconds`` of walking, with fall and drift penalties."""
+    total = 0.0
+    with World() as w:
+        for s in seeds:
+            r = run_trial(params, robot_type, distance_m=1e9, max_time_s=seconds, seed=s, world=w, **kw)
+            score = r.distance_m - 0.5 * max(0.0, r.max_drift_m - 0.3)
+            if r.fell:
+                score -= 2.0 + 0.5 * (seconds - r.walked_s)
+            total += score
+    return -total / len(seeds)
+
+
+def run_cma(base: WalkParams, names: list[str], evals: int, robot_type: int, seconds: float, sigma: float,
+            seed: int, out: Path | None, **kw) -> WalkParams:
+    """CMA-ES over ``names`` in a normalised [0, 1] space; returns the best set found."""
+    import cma
+
+    lo, hi = param_bounds(names)
+    x0 = np.clip((base.to_vector(names) - lo) / (hi - lo), 0.0, 1.0)
+    es = cma.CMAEvolutionStrategy(x0, sigma, {"bounds": [0.0, 1.0], "seed": seed + 1, "verbose": -9})
+    best = (fitness(base, robot_type, seconds, [seed, seed + 1], **kw), base)
+    print(f"start fitness {best[0]:.3f}", flush=True)
+    n = 0
+    t0 = time.time()
+    while n < evals and not es.stop():
+        xs = es.ask()
+        fs = []
+        for x in xs:
+            cand = base.from_vector(names, lo + np.asarray(x) * (hi - lo))
+            f = fitness(cand, robot_type, seconds, [seed, seed + 1], **kw)
+            fs.append(f)
+            n += 1
+            if f < best[0]:
+                best = (f, cand)
+                if out is not None:
+                    save_params(cand.replace(name=f"cma {n}"), out, f"CMA-ES fitness {f:.3f}")
+        es.tell(xs, fs)
+        print(f"evals {n} best {best[0]:.3f} gen-best {min(fs):.3f} ({time.time() - t0:.0f} s)", flush=True)
+    return best[1]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--params", type=Path, default=None, help="parameter file (.toml or UT .txt); default set if omitted")
+    ap.add_argument("--type", type=int, default=0, dest="robot_type")
+    ap.add_argument("--distance", type=float, default=15.0, help="m to walk along +x")
+    ap.add_argument("--max-time", type=float, default=60.0, help="s of walking before giving up")
+    ap.add_argument("--trials", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--command", default="1,0,0", help="VX,VY,TURN fractions")
+    ap.add_argument("--settle", type=float, default=1.0, help="s of standing before walking")
+    ap.add_argument("--heading-gain", type=float, default=1.0, help="turn fraction per rad of heading error (0: off)")
+    ap.add_argument("--servo-gain", type=float, default=0.15, help="rad/s per degree of error")
+    ap.add_argument("--predict", action="store_true", help="servo predicts the pending command's motion")
+    ap.add_argument("--json", type=Path, default=None, help="write trials and summary here")
+    ap.add_argument("--cma", type=int, default=0, help="run CMA-ES for this many evaluations first")
+    ap.add_argument("--cma-names", default="phase_length,step_height,max_step_size_x,fwd_offset,fwd_offset_factor,"
+                    "pid_tilt,walk_height,fraction_still,fraction_moving",
+                    help="comma-separated parameters to tune")
+    ap.add_argument("--cma-seconds", type=float, default=8.0, help="s of walking per CMA evaluation")
+    ap.add_argument("--cma-sigma", type=float, default=0.15)
+    ap.add_argument("--cma-out", type=Path, default=None, help="best set so far is written here (TOML)")
+    a = ap.parse_args(argv)
+    params = load_params(a.params)
+    vx, vy, turn = (float(v) for v in a.command.split(","))
+    kw = dict(settle_s=a.settle, heading_gain=a.heading_gain, servo_gain=a.servo_gain, predict=a.predict)
+    if a.cma:
+        names = [n.strip() for n in a.cma_names.split(",") if n.strip()]
+        params = run_cma(params, names, a.cma, a.robot_type, a.cma_seconds, a.cma_sigma, a.seed, a.cma_out,
+                         command=(vx, vy, turn), **kw)
+    t0 = time.time()
+    results = run_trials(params, a.trials, seed=a.seed, robot_type=a.robot_type, distance_m=a.distance,
+                         max_time_s=a.max_time, command=(vx, vy, turn), **kw)
+    for i, r in enumerate(results):
+        print(f"trial {i}: time {r.time_s:.2f} s, speed {r.speed_mps:.3f} m/s, drift {r.max_drift_m:.3f} m, "
+              f"fell {r.fell}, distance {r.distance_m:.2f} m in {r.walked_s:.1f} s")
+    summary = summarize(results)
+    print(json.dumps(summary, indent=1))
+    print(f"wall {time.time() - t0:.1f} s", file=sys.stderr)
+    if a.json:
+        a.json.write_text(json.dumps({"trials": [asdict(r) for r in results], "summary": summary}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,566 @@
+"""The SimServer: listeners, the cycle loop, agent sessions, sync and real-time pacing.
+
+One thread, one ``selectors`` loop, non-blocking sockets. One cycle follows SimSpark
+(simspark-protocol.md 4.2), so an action sent after perception k acts in step k+2:
+
+1. **start**: read every pending frame; hinge velocities are applied at once, scene /
+   init / beam are queued. Sync mode keeps reading until every agent that has synced at
+   least once answered its last perception with ``(syn)`` (see :meth:`SimServer._sync_ready`).
+2. **sense**: send each agent the perception built at the end of the previous cycle.
+3. **step**: run the queued scene / init / beam, step every world 20 ms, advance the game clock.
+4. **pace**: real-time mode waits (serving I/O) until 20 ms of wall time have passed.
+5. **end**: build every robot's perception for the next cycle; monitor updates.
+
+Hook points for the next server issue (#3) are the methods marked ``HOOK``: vision
+(``_vision_text``), hearing (``_on_say`` / ``_hear_text``), monitor / trainer commands
+(``_handle_monitor_command`` / ``_send_monitor_updates``) and the world lookup
+(``_world_for_new_robot``; ``--world per-agent`` gives every robot its own World).
+"""
+
+from __future__ import annotations
+
+import errno
+import logging
+import random
+import selectors
+import socket
+import time
+from collections.abc import Callable, Iterable
+from typing import Any
+
+from server.agent_session import AgentSession, ClientClosed, Connection, MonitorSession
+from server.config import ServerSettings, physics_settings
+from server.effectors import (
+    BeamRequest, InitRequest, JointVelocity, PassRequest, Problem, SayRequest, SceneRequest, SynRequest,
+    parse_agent_message,
+)
+from server.game_state import BeamRejected, GameState, InitRejected
+from server.perception import GroundTruth, PerceptionFormatter, format_ground_truth, format_gs, format_time
+from simwire import FrameTooLarge, encode_frame, format_sexp, parse_sexp_tolerant
+from walk_engine.nao_model import nao_model
+
+log = logging.getLogger("server")
+
+#: Vision fires when the agent's perceptor cycle is a multiple of this (naoneckhead.rsg setInterval 3).
+VISION_INTERVAL_CYCLES = 3
+#: Monitor updates go out every this many cycles (SimSpark's 0.04 s monitor step).
+MONITOR_INTERVAL_CYCLES = 2
+#: Longest single wait in the sync loop, s, so timeouts and stop requests are noticed.
+MAX_POLL_S = 0.5
+_LISTEN_BACKLOG = 64
+
+_AGENT_LISTENER = "agent-listener"
+_MONITOR_LISTENER = "monitor-listener"
+_WAKEUP = "wakeup"
+
+WorldFactory = Callable[[int], Any]
+
+
+class BindError(OSError):
+    """A listening address could not be bound (typically: the port is taken)."""
+
+
+def default_world_factory(settings: ServerSettings) -> WorldFactory:
+    """``seed -> World`` with the physics settings of ``settings`` (imports pybullet lazily)."""
+    from server.world import World
+
+    physics = physics_settings(settings)
+    return lambda seed: World(physics, seed=seed)
+
+
+class SimServer:
+    """The gaitforge server process state. Use :meth:`bind`, then :meth:`serve_forever`."""
+
+    def __init__(self, settings: ServerSettings, world_factory: WorldFactory | None = None) -> None:
+        self.settings = settings
+        self.cycle_s = physics_settings(settings).cycle_s
+        self._world_factory = world_factory
+        self.game = GameState(random.Random(settings.seed), beam_noise=settings.beam_noise,
+                              robot_type_limits=settings.robot_type_limits)
+        self._sel = selectors.DefaultSelector()
+        self.agents: dict[int, AgentSession] = {}
+        self.monitors: dict[int, MonitorSession] = {}
+        self._next_conn_id = 1
+        self._listeners: dict[str, socket.socket] = {}
+        self._wake_r, self._wake_w = socket.socketpair()
+        self._wake_r.setblocking(False)
+        self._wake_w.setblocking(False)
+        self._sel.register(self._wake_r, selectors.EVENT_READ, _WAKEUP)
+        self._stop = False
+        #: Cycles completed; simulation time is cycle * cycle_s.
+        self.cycle = 0
+        self._shared_world: Any = None
+        self._worlds_created = 0
+        self._formatters: dict[int, PerceptionFormatter] = {}
+        self._next_cycle_at: float | None = None
+        self._cpu_start_s = time.process_time()
+
+    # -- lifecycle -----------------------------------------------------------------------------
+
+    @property
+    def time_s(self) -> float:
+        """Simulation time since start, s (what ``(time (now ...))`` reports)."""
+        return self.cycle * self.cycle_s
+
+    def bind(self) -> None:
+        """Create the listening sockets and the shared world. Raises BindError with a clear message."""
+        s = self.settings
+        for tag, port, what in ((_AGENT_LISTENER, s.agent_port, "agent"), (_MONITOR_LISTENER, s.monitor_port, "monitor")):
+            self._listeners[tag] = self._listen(s.host, port, what)
+            self._sel.register(self._listeners[tag], selectors.EVENT_READ, tag)
+        if self._world_factory is None:
+            self._world_factory = default_world_factory(s)
+        if s.world_mode == "shared":
+            self._shared_world = self._new_world()
+
+    def _listen(self, host: str, port: int, what: str) -> socket.socket:
+        try:
+            infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+        except socket.gaierror as exc:
+            raise BindError(errno.EADDRNOTAVAIL, f"cannot resolve host {host!r}: {exc}") from None
+        family, _, _, _, sockaddr = infos[0]
+        sock = socket.socket(family, socket.SOCK_STREAM)
+        # SO_REUSEADDR allows restarting over TIME_WAIT, but (on Linux) still refuses a port
+        # that another socket listens on, so a taken port is reported.
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind(sockaddr)
+            sock.listen(_LISTEN_BACKLOG)
+        except OSError as exc:
+            sock.close()
+            self.close()
+            reason = "the port is already in use" if exc.errno == errno.EADDRINUSE else (exc.strerror or str(exc))
+            raise BindError(exc.errno or 0, f"cannot listen for {what}s on {host}:{port}: {reason}") from None
+        sock.setblocking(False)
+        return sock
+
+    def address(self, which: str = "agent") -> tuple[str, int]:
+        """The bound (host, port) of the ``agent`` or ``monitor`` listener."""
+        sock = self._listeners[_AGENT_LISTENER if which == "agent" else _MONITOR_LISTENER]
+        host, port = sock.getsockname()[:2]
+        return host, port
+
+    def listening_line(self) -> str:
+        """The one line printed at start: ``gaitforge server listening: agents H:P, monitor H:P``."""
+        ah, ap = self.address("agent")
+        mh, mp = self.address("monitor")
+        s = self.settings
+        mode = f"sync={'on' if s.sync else 'off'} real-time={'on' if s.real_time else 'off'} world={s.world_mode}"
+        return f"gaitforge server listening: agents {ah}:{ap}, monitor {mh}:{mp} ({mode})"
+
+    def request_stop(self) -> None:
+        """Ask the loop to stop after the current step; safe to call from a signal handler."""
+        self._stop = True
+        try:
+            self._wake_w.send(b"x")
+        except OSError:
+            pass
+
+    def serve_forever(self) -> None:
+        """Run cycles until :meth:`request_stop`; then close everything."""
+        try:
+            while not self._stop:
+                self.run_cycle()
+        finally:
+            cpu_s = time.process_time() - self._cpu_start_s
+            per_cycle = f", {1000 * cpu_s / self.cycle:.3f} ms CPU per cycle" if self.cycle else ""
+            log.info("stopping after %d cycles (sim time %.2f s)%s", self.cycle, self.time_s, per_cycle)
+            self.close()
+
+    def close(self) -> None:
+        """Close every connection, listener and world (idempotent)."""
+        for conn in list(self.agents.values()) + list(self.monitors.values()):
+            self._drop(conn, "server stopping", logging.DEBUG)
+        for sock in self._listeners.values():
+            try:
+                self._sel.unregister(sock)
+            except (KeyError, ValueError):
+                pass
+            sock.close()
+        self._listeners.clear()
+        if self._shared_world is not None:
+            self._shared_world.close()
+            self._shared_world = None
+
+    # -- one cycle -----------------------------------------------------------------------------
+
+    def run_cycle(self) -> None:
+        """One full server cycle (see the module docstring)."""
+        self._start_cycle()
+        if self._stop:
+            return
+        self._sense_agents()
+        self._step()
+        self._pace()
+        self._end_cycle()
+
+    def _start_cycle(self) -> None:
+        if not self.settings.sync:
+            idle = not self.settings.real_time and not any(
+                a.robot_id is not None or a.queued or a.inbox for a in self.agents.values())
+            # Free-running with no robot: block until something happens instead of spinning.
+            self._poll(None if idle else 0.0)
+            self._process_all_agent_frames()
+            return
+        while not self._stop:
+            self._process_all_agent_frames()
+            if self._sync_ready():
+                return
+            self._poll(self._sync_wait_s())
+            self._drop_silent_agents()
+
+    def _sync_ready(self) -> bool:
+        """Sync mode: may the next cycle run?
+
+        Not while an agent that has synced once still owes the ``(syn)`` for its last
+        perception. And only if there is something to do: a queued scene/init/beam, a synced
+        agent with a robot, or an agent before its first ``(syn)`` with an unanswered
+        message. So an idle server does not spin, and a new agent is answered message by
+        message without ever being waited for.
+        """
+        work = False
+        for a in self.agents.values():
+            if a.synced_once and a.awaiting_syn_since is not None:
+                return False
+            if a.queued or (a.robot_id is not None and (a.synced_once or a.unanswered > 0)):
+                work = True
+        return work
+
+    def _sync_wait_s(self) -> float:
+        timeout = self.settings.sync_timeout_s
+        if timeout <= 0:
+            return MAX_POLL_S
+        now = time.monotonic()
+        waits = [a.awaiting_syn_since + timeout - now for a in self.agents.values()
+                 if a.synced_once and a.awaiting_syn_since is not None]
+        return max(0.0, min([MAX_POLL_S, *waits]))
+
+    def _drop_silent_agents(self) -> None:
+        timeout = self.settings.sync_timeout_s
+        if timeout <= 0:
+            return
+        now = time.monotonic()
+        for a in list(self.agents.values()):
+            if a.synced_once and a.awaiting_syn_since is not None and now - a.awaiting_syn_since > timeout:
+                self._drop(a, f"no (syn) for {timeout:g} s in sync mode (--sync-timeout)", logging.WARNING)
+
+    def _sense_agents(self) -> None:
+        sync = self.settings.sync
+        now = time.monotonic()
+        for a in list(self.agents.values()):
+            frame = a.perception
+            if frame is None or a.closed:
+                continue
+            if sync:
+                if a.synced_once:
+                    a.awaiting_syn_since = now
+                elif a.unanswered > 0:
+                    a.unanswered -= 1
+                else:
+                    continue  # never flood an agent that has not synced yet
+            a.perception = None
+            if a.announce_uniform and a.perception_has_uniform:
+                a.announce_uniform = False
+            self._send(a, frame)
+
+    def _step(self) -> None:
+        for a in list(self.agents.values()):
+            if a.queued and not a.closed:
+                self._run_queued(a)
+        for world in self._worlds():
+            world.step()
+        self.game.advance(self.cycle_s)
+        self.cycle += 1
+
+    def _pace(self) -> None:
+        """Real-time mode: serve I/O until this cycle's 20 ms of wall time are over."""
+        if not self.settings.real_time:
+            return
+        now = time.monotonic()
+        if self._next_cycle_at is None:
+            self._next_cycle_at = now
+        self._next_cycle_at += self.cycle_s
+        if self._next_cycle_at < now - self.cycle_s:
+            self._next_cycle_at = now  # fell behind: drop the lost time, as SimSpark does
+        while not self._stop:
+            remaining = self._next_cycle_at - time.monotonic()
+            if remaining <= 0:
+                break
+            self._poll(remaining)
+
+    def _end_cycle(self) -> None:
+        for a in self.agents.values():
+            a.perceptor_cycle += 1
+            a.said = None
+            if a.robot_id is not None and not a.closed:
+                self._build_perception(a)
+        if self.cycle % MONITOR_INTERVAL_CYCLES == 0:
+            self._send_monitor_updates()
+
+    # -- I/O -----------------------------------------------------------------------------------
+
+    def _poll(self, timeout: float | None) -> None:
+        for key, mask in self._sel.select(timeout):
+            tag = key.data
+            if tag == _AGENT_LISTENER:
+                self._accept(AgentSession, self.agents, key.fileobj)
+            elif tag == _MONITOR_LISTENER:
+                self._accept(MonitorSession, self.monitors, key.fileobj)
+            elif tag == _WAKEUP:
+                try:
+                    self._wake_r.recv(4096)
+                except OSError:
+                    pass
+            else:
+                conn: Connection = tag
+                if mask & selectors.EVENT_READ and not conn.closed:
+                    try:
+                        conn.read_available()
+                    except ClientClosed as exc:
+                        self._drop(conn, str(exc))
+                    except FrameTooLarge as exc:
+                        self._drop(conn, f"{exc}; the stream cannot be trusted", logging.WARNING)
+                if mask & selectors.EVENT_WRITE and not conn.closed:
+                    try:
+                        if not conn.flush():
+                            self._sel.modify(conn.sock, selectors.EVENT_READ, conn)
+                    except ClientClosed as exc:
+                        self._drop(conn, str(exc), logging.WARNING)
+
+    def _accept(self, cls: type[Connection], table: dict[int, Any], listener: Any) -> None:
+        while True:
+            try:
+                sock, addr = listener.accept()
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError as exc:
+                log.warning("accept failed: %s", exc)
+                return
+            sock.setblocking(False)
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            conn = cls(self._next_conn_id, sock, addr, self.settings.max_frame_bytes,
+                       self.settings.max_send_buffer_bytes)
+            self._next_conn_id += 1
+            table[conn.id] = conn
+            self._sel.register(sock, selectors.EVENT_READ, conn)
+            log.info("%s connected", conn.label())
+
+    def _send(self, conn: Connection, frame: bytes) -> None:
+        try:
+            if conn.send_frame(frame):
+                self._sel.modify(conn.sock, selectors.EVENT_READ | selectors.EVENT_WRITE, conn)
+        except ClientClosed as exc:
+            self._drop(conn, str(exc), logging.WARNING)
+
+    def _drop(self, conn: Connection, reason: str, level: int = logging.INFO) -> None:
+        """Disconnect a client; an agent's robot and uniform go with it."""
+        if conn.closed:
+            return
+        log.log(level, "%s disconnected: %s", conn.label(), reason)
+        try:
+            self._sel.unregister(conn.sock)
+        except (KeyError, ValueError):
+            pass
+        conn.close()
+        if isinstance(conn, AgentSession):
+            self.agents.pop(conn.id, None)
+            if conn.robot_id is not None:
+                self._on_robot_removed(conn)
+                conn.world.remove_robot(conn.robot_id)
+                if conn.world is not self._shared_world:
+                    conn.world.close()
+            if conn.side is not None and conn.unum is not None:
+                self.game.release(conn.side, conn.unum)
+        else:
+            self.monitors.pop(conn.id, None)
+
+    # -- agent messages ------------------------------------------------------------------------
+
+    def _process_all_agent_frames(self) -> None:
+        for a in list(self.agents.values()):
+            while a.inbox and not a.closed:
+                self._handle_agent_frame(a, a.inbox.popleft())
+        for m in list(self.monitors.values()):
+            while m.inbox and not m.closed:
+                self._handle_monitor_frame(m, m.inbox.popleft())
+
+    def _handle_agent_frame(self, a: AgentSession, frame: bytes) -> None:
+        try:
+            text = frame.decode("ascii")
+        except UnicodeDecodeError:
+            a.report(Problem("non-ascii", "message has non-ASCII bytes; they were replaced"))
+            text = frame.decode("ascii", errors="replace")
+        msg = parse_agent_message(text, a.hinge_effectors)
+        for problem in msg.problems:
+            a.report(problem)
+        for action in msg.actions:
+            if isinstance(action, JointVelocity):
+                if a.robot_id is None:
+                    a.report(Problem("no-robot", f"({action.effector} ...) before the robot exists (send scene first)"))
+                else:
+                    a.world.set_joint_velocity(a.robot_id, action.effector, action.velocity_rps)
+            elif isinstance(action, SynRequest):
+                a.synced_once = True
+                a.awaiting_syn_since = None
+            elif isinstance(action, SceneRequest):
+                if a.scene_seen:
+                    a.report(Problem("second-scene", f"second (scene ...) ignored: this agent already has a robot"))
+                else:
+                    a.scene_seen = True
+                    a.queued["scene"] = action
+            elif isinstance(action, InitRequest):
+                if not a.scene_seen:
+                    a.report(Problem("init-early", "(init ...) before (scene ...) ignored"))
+                elif a.unum is not None:
+                    a.report(Problem("init-again", f"(init ...) ignored: already {a.team_name} #{a.unum}"))
+                else:
+                    a.queued["init"] = action
+            elif isinstance(action, BeamRequest):
+                if not a.scene_seen:
+                    a.report(Problem("beam-early", "(beam ...) before (scene ...) ignored"))
+                else:
+                    a.queued["beam"] = action
+            elif isinstance(action, SayRequest):
+                a.said = action.message
+                self._on_say(a, action.message)
+            elif isinstance(action, PassRequest):
+                self._on_pass(a)
+        if self.settings.sync and not a.synced_once and a.scene_seen:
+            a.unanswered += 1
+
+    def _run_queued(self, a: AgentSession) -> None:
+        """Carry out scene, init and beam (in that order) just before the physics step."""
+        queued, a.queued = a.queued, {}
+        scene = queued.get("scene")
+        if isinstance(scene, SceneRequest):
+            self._create_robot(a, scene.robot_type)
+        if a.robot_id is None:
+            return
+        init = queued.get("init")
+        if isinstance(init, InitRequest):
+            try:
+                uniform = self.game.request_uniform(init.team_name, init.unum, a.robot_type or 0)
+            except InitRejected as exc:
+                a.report(Problem("init-rejected", f"init rejected: {exc}; the agent stays without a team"))
+            else:
+                a.side, a.team_name, a.unum = uniform.side, uniform.team_name, uniform.unum
+                a.announce_uniform = True
+                a.world.teleport(a.robot_id, uniform.torso_pos_m, uniform.model_yaw_deg)
+                self._on_uniform(a)
+                log.info("%s initialised as %s #%d on the %s side", a.label(), a.team_name, a.unum, a.side)
+        beam = queued.get("beam")
+        if isinstance(beam, BeamRequest):
+            if a.side is None:
+                a.report(Problem("beam-no-team", "(beam ...) ignored: no successful (init ...) yet"))
+            else:
+                try:
+                    pos, yaw = self.game.beam_target(a.side, beam.x_m, beam.y_m, beam.rot_deg)
+                except BeamRejected as exc:
+                    a.report(Problem("beam-rejected", str(exc)))
+                else:
+                    a.world.teleport(a.robot_id, pos, yaw)
+
+    def _create_robot(self, a: AgentSession, robot_type: int) -> None:
+        model = nao_model(robot_type)
+        world = self._world_for_new_robot(a)
+        pos = self._staging_position(a, model.sole_z_m)
+        a.robot_id = world.add_robot(robot_type, torso_pos_m=pos, model_yaw_deg=0.0)
+        a.world, a.robot_type, a.model = world, robot_type, model
+        a.hinge_effectors = frozenset(model.effector_names)
+        fmt = self._formatters.get(robot_type)
+        if fmt is None:
+            fmt = self._formatters[robot_type] = PerceptionFormatter(model)
+        a.formatter = fmt
+        log.info("%s: robot type %d created", a.label(), robot_type)
+
+    @staticmethod
+    def _staging_position(a: AgentSession, sole_z_m: float) -> tuple[float, float, float]:
+        """Where a robot stands before init: a spot of its own beyond the -y touch line."""
+        slot = a.id - 1
+        return (-14.0 + float(slot % 29), -12.0 - float((slot // 29) % 10), -sole_z_m + 0.002)
+
+    # -- perceptions ---------------------------------------------------------------------------
+
+    def _build_perception(self, a: AgentSession) -> None:
+        sense = a.world.sense(a.robot_id)
+        tail = self.game.gs_tail()
+        a.perception_has_uniform = a.announce_uniform
+        parts = [format_time(self.time_s),
+                 format_gs(tail, a.unum, a.side) if a.announce_uniform else format_gs(tail)]
+        if self.settings.ground_truth:
+            parts.append(self._ground_truth_text(a))
+        hear = self._hear_text(a)
+        if hear:
+            parts.append(hear)
+        vision = self._vision_text(a) if a.perceptor_cycle % VISION_INTERVAL_CYCLES == 0 else ""
+        parts.append(a.formatter.body(sense.gyro_dps, sense.acc_mps2, sense.joint_deg, sense.frp, vision))
+        a.perception = encode_frame("".join(parts).encode("ascii"))
+
+    def _ground_truth_text(self, a: AgentSession) -> str:
+        """The gaitforge ``(GT ...)`` perceptor, field frame (protocol.md)."""
+        w, rid = a.world, a.robot_id
+        pos, quat = w.torso_pose(rid)
+        vel = w.torso_velocity(rid)
+        lin = vel[0] if len(vel) == 2 else vel  # (linear, angular) or just linear
+        return format_ground_truth(GroundTruth(
+            pos, quat, lin, w.center_of_mass(rid), w.body_pose(rid, "lfoot")[0], w.body_pose(rid, "rfoot")[0]))
+
+    # -- worlds --------------------------------------------------------------------------------
+
+    def _new_world(self) -> Any:
+        seed = self.settings.seed + self._worlds_created
+        self._worlds_created += 1
+        assert self._world_factory is not None
+        return self._world_factory(seed)
+
+    def _world_for_new_robot(self, a: AgentSession) -> Any:
+        """HOOK: the World a new robot lives in (one shared world, or a fresh one per agent)."""
+        if self.settings.world_mode == "shared":
+            return self._shared_world
+        return self._new_world()
+
+    def _worlds(self) -> Iterable[Any]:
+        """Every world that steps this cycle (each once)."""
+        if self.settings.world_mode == "shared":
+            return (self._shared_world,) if self._shared_world is not None else ()
+        return [a.world for a in self.agents.values() if a.robot_id is not None]
+
+    # -- HOOKS for issue #3 (vision, hearing, monitor); today they do the minimum --------------
+
+    def _vision_text(self, a: AgentSession) -> str:
+        """HOOK: the ``(See ...)`` predicate on vision cycles; empty until vision exists."""
+        return ""
+
+    def _on_say(self, a: AgentSession, message: str) -> None:
+        """HOOK: a valid ``(say MSG)`` was parsed (SimSpark broadcasts it at parse time)."""
+
+    def _hear_text(self, a: AgentSession) -> str:
+        """HOOK: the ``(hear ...)`` predicates for this agent's next perception."""
+        return ""
+
+    def _on_uniform(self, a: AgentSession) -> None:
+        """HOOK: the agent got its team and unum (e.g. to register it as a listener)."""
+
+    def _on_robot_removed(self, a: AgentSession) -> None:
+        """HOOK: the agent's robot is about to be removed."""
+
+    def _on_pass(self, a: AgentSession) -> None:
+        """HOOK: ``(pass)``; pass mode is not implemented."""
+        a.report(Problem("pass", "(pass) ignored: pass mode is not implemented"))
+
+    def _handle_monitor_frame(self, m: MonitorSession, frame: bytes) -> None:
+        exprs, error = parse_sexp_tolerant(frame.decode("ascii", errors="replace"))
+        if error is not None:
+            m.report(Problem("malformed", f"malformed S-expression ({error})"))
+        for expr in exprs:
+            self._handle_monitor_command(m, expr)
+
+    def _handle_monitor_command(self, m: MonitorSession, expr: Any) -> None:
+        """HOOK: one trainer command; today they are logged and ignored."""
+        m.commands_seen += 1
+        name = expr[0] if isinstance(expr, list) and expr and isinstance(expr[0], str) else "?"
+        m.report(Problem(f"cmd:{name}", f"trainer command {format_sexp(expr)[:80]} ignored (not implemented yet)"))
+
+    def _send_monitor_updates(self) -> None:
+        """HOOK: monitor state every MONITOR_INTERVAL_CYCLES cycles; nothing is sent yet."""
+

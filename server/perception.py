@@ -1,0 +1,119 @@
+"""One robot's perception as SimSpark's exact text (simspark-protocol.md section 3).
+
+Order: ``time``, ``GS``, [gaitforge ``GT``], ``hear``..., ``GYR``, ``ACC``, then the joint and
+foot-pressure perceptors in ``NaoModel.sense_order`` with ``See`` at its ("See", "") slot.
+Numbers are ``%.2f`` (the same format as ``simwire.fmt2``; ``nan`` stays ``nan``), integers
+are integers, single spaces inside a predicate, none between predicates.
+
+Speed: this runs for every agent every cycle, so each robot type's text is one ``%``
+template per combination of feet in contact, built once and cached.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+from walk_engine.nao_model import NaoModel
+
+Vec3 = Sequence[float]
+
+_HJ = "(HJ (n {name}) (ax %.2f))"
+_FRP = "(FRP (n {name}) (c %.2f %.2f %.2f) (f %.2f %.2f %.2f))"
+_IMU = "(GYR (n torso) (rt %.2f %.2f %.2f))(ACC (n torso) (a %.2f %.2f %.2f))"
+
+
+def format_time(time_s: float) -> str:
+    """``(time (now 104.36))``: simulation time since server start, s."""
+    return "(time (now %.2f))" % time_s
+
+
+def format_gs(game_tail: str, unum: int | None = None, side: str | None = None) -> str:
+    """``(GS (unum 1) (team left) (sl 0) (sr 0) (t 0.00) (pm BeforeKickOff))``.
+
+    ``game_tail`` is :meth:`server.game_state.GameState.gs_tail`; pass ``unum``/``side``
+    only for the one GS right after a successful init.
+    """
+    if unum is not None and side is not None:
+        return f"(GS (unum {unum:d}) (team {side}) {game_tail}"
+    return "(GS " + game_tail
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """Field-frame truth for the gaitforge ``GT`` perceptor: metres, m/s, quaternion x y z w."""
+
+    torso_pos_m: Vec3
+    torso_quat_xyzw: Sequence[float]
+    torso_vel_mps: Vec3
+    com_m: Vec3
+    lfoot_pos_m: Vec3
+    rfoot_pos_m: Vec3
+
+
+def format_ground_truth(gt: GroundTruth) -> str:
+    """``(GT (pos x y z) (rot qx qy qz qw) (vel vx vy vz) (com x y z) (lf x y z) (rf x y z))``, 3 decimals."""
+    p, q, v, c, lf, rf = gt.torso_pos_m, gt.torso_quat_xyzw, gt.torso_vel_mps, gt.com_m, gt.lfoot_pos_m, gt.rfoot_pos_m
+    return ("(GT (pos %.3f %.3f %.3f) (rot %.3f %.3f %.3f %.3f) (vel %.3f %.3f %.3f) (com %.3f %.3f %.3f) "
+            "(lf %.3f %.3f %.3f) (rf %.3f %.3f %.3f))") % (
+        p[0], p[1], p[2], q[0], q[1], q[2], q[3], v[0], v[1], v[2], c[0], c[1], c[2],
+        lf[0], lf[1], lf[2], rf[0], rf[1], rf[2])
+
+
+class PerceptionFormatter:
+    """Formats the body perceptors of one robot type (everything from ``GYR`` on)."""
+
+    def __init__(self, model: NaoModel) -> None:
+        self.model = model
+        order = list(model.sense_order)
+        see_at = order.index(("See", "")) if ("See", "") in order else len(order)
+        #: Perceptors before and after the vision slot, as (kind, name).
+        self._before_see = order[:see_at]
+        self._after_see = order[see_at + 1:]
+        self._frp_names = tuple(name for kind, name in order if kind == "FRP")
+        self._templates: dict[tuple[bool, ...], tuple[str, str]] = {}
+
+    def _template(self, in_contact: tuple[bool, ...]) -> tuple[str, str]:
+        tpl = self._templates.get(in_contact)
+        if tpl is None:
+            touching = {n for n, on in zip(self._frp_names, in_contact) if on}
+
+            def part(items: list[tuple[str, str]]) -> str:
+                pieces = []
+                for kind, name in items:
+                    if kind == "HJ":
+                        pieces.append(_HJ.format(name=name))
+                    elif kind == "FRP" and name in touching:
+                        pieces.append(_FRP.format(name=name))
+                return "".join(pieces)
+
+            tpl = (_IMU + part(self._before_see), part(self._after_see))
+            self._templates[in_contact] = tpl
+        return tpl
+
+    def _values(self, items: list[tuple[str, str]], joint_deg: Mapping[str, float],
+                frp: Mapping[str, tuple[Vec3, Vec3]], out: list[float]) -> None:
+        for kind, name in items:
+            if kind == "HJ":
+                out.append(joint_deg[name])
+            elif kind == "FRP":
+                contact = frp.get(name)
+                if contact is not None:
+                    c, f = contact
+                    out += (c[0], c[1], c[2], f[0], f[1], f[2])
+
+    def body(self, gyro_dps: Vec3, acc_mps2: Vec3, joint_deg: Mapping[str, float],
+             frp: Mapping[str, tuple[Vec3, Vec3]], vision: str = "") -> str:
+        """``(GYR ...)(ACC ...)(HJ ...)...[vision](HJ ...)...(FRP ...)...`` in sense order.
+
+        ``gyro_dps``: torso angular velocity (3,), deg/s; ``acc_mps2``: proper acceleration (3,),
+        m/s^2; ``joint_deg``: perceptor name -> angle, deg; ``frp``: name -> (centre of pressure
+        (3,) m, force (3,) N) for the feet in contact only; ``vision``: a ready ``(See ...)``.
+        """
+        key = tuple(name in frp for name in self._frp_names)
+        before, after = self._template(key)
+        v1: list[float] = [gyro_dps[0], gyro_dps[1], gyro_dps[2], acc_mps2[0], acc_mps2[1], acc_mps2[2]]
+        self._values(self._before_see, joint_deg, frp, v1)
+        v2: list[float] = []
+        self._values(self._after_see, joint_deg, frp, v2)
+        return (before % tuple(v1)) + vision + (after % tuple(v2))

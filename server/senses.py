@@ -1,0 +1,129 @@
+"""Vision and hearing for the server's agents: one vision perceptor per robot, one hearing hub per world.
+
+The glue between the server loop (server/app.py) and the pure modules
+server/vision.py and server/hearing.py. Robots only see and hear robots of
+their own world, so with ``--world per-agent`` a robot sees nobody but itself
+and hears only itself.
+
+Each vision perceptor gets its own numpy Generator seeded from the server
+seed and the agent's connection id, so the same seed, config and connection
+order give the same noise.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any, Protocol
+
+import numpy as np
+
+from server.hearing import HearingHub
+from server.vision import ROBOT_MARKERS, RobotMarkers, VisionConfig, VisionPerceptor
+
+#: SimSpark's view cone, degrees (full opening, horizontal and vertical).
+DEFAULT_VIEW_CONE_DEG = 120.0
+
+
+class AgentLike(Protocol):
+    """What this module reads from a server-side agent session."""
+
+    id: int
+    robot_id: int | None
+    world: Any
+    side: str | None
+    team_name: str | None
+    unum: int | None
+
+
+def vision_config(noise: bool = True, view_cone_deg: float = DEFAULT_VIEW_CONE_DEG,
+                  training_fields: bool = False) -> VisionConfig:
+    """The server's vision settings: ``training_fields`` turns on mypos/myorien/ballpos (``--ground-truth``)."""
+    return VisionConfig(view_cone_h_deg=view_cone_deg, view_cone_v_deg=view_cone_deg, add_noise=noise,
+                        sense_my_pos=training_fields, sense_my_orien=training_fields,
+                        sense_ball_pos=training_fields)
+
+
+class AgentSenses:
+    """Vision perceptors and hearing hubs of one server."""
+
+    def __init__(self, config: VisionConfig, seed: int) -> None:
+        self.config = config
+        self.seed = int(seed)
+        self._perceptors: dict[int, VisionPerceptor] = {}
+        self._hubs: dict[Any, HearingHub] = {}  # world -> hub (keyed by the object: ids get reused)
+        # Marker positions of every robot of a world, computed once per server cycle.
+        self._marker_cache: dict[Any, tuple[int, list[RobotMarkers]]] = {}
+
+    # -- robots come and go ------------------------------------------------------------------------
+
+    def robot_created(self, a: AgentLike) -> None:
+        rng = np.random.default_rng([self.seed, a.id])
+        self._perceptors[a.id] = VisionPerceptor(self.config, rng)
+        self._hub(a.world).add_listener(a.id, a.side or "none")
+
+    def uniform_granted(self, a: AgentLike) -> None:
+        hub = self._hubs.get(a.world)
+        if hub is not None:
+            hub.set_team(a.id, a.side or "none")
+
+    def robot_removed(self, a: AgentLike) -> None:
+        self._perceptors.pop(a.id, None)
+        hub = self._hubs.get(a.world)
+        if hub is not None:
+            hub.remove_listener(a.id)
+        self._marker_cache.pop(a.world, None)
+
+    def world_closed(self, world: Any) -> None:
+        self._hubs.pop(world, None)
+        self._marker_cache.pop(world, None)
+
+    def _hub(self, world: Any) -> HearingHub:
+        hub = self._hubs.get(world)
+        if hub is None:
+            hub = self._hubs[world] = HearingHub()
+        return hub
+
+    # -- vision ------------------------------------------------------------------------------------
+
+    def see_text(self, a: AgentLike, world_agents: Iterable[AgentLike], cycle: int) -> str:
+        """The ``(See ...)`` of agent ``a``; ``world_agents`` are all agents with a robot in its world."""
+        perceptor = self._perceptors.get(a.id)
+        if perceptor is None or a.robot_id is None:
+            return ""
+        world = a.world
+        head_pos, head_quat = world.body_pose(a.robot_id, "head")
+        ball_pos, _ = world.ball_state()
+        robots = self._markers(world, world_agents, cycle)
+        return perceptor.percept(head_pos, head_quat, a.side or "none", ball_pos, robots).sexp()
+
+    def _markers(self, world: Any, world_agents: Iterable[AgentLike], cycle: int) -> list[RobotMarkers]:
+        cached = self._marker_cache.get(world)
+        if cached is not None and cached[0] == cycle:
+            return cached[1]
+        robots: list[RobotMarkers] = []
+        for other in world_agents:
+            if other.robot_id is None or other.team_name is None or other.unum is None:
+                continue  # team-less robots are never seen
+            parts = tuple((name, tuple(float(c) for c in world.body_pose(other.robot_id, name)[0]))
+                          for name in ROBOT_MARKERS)
+            robots.append(RobotMarkers(other.id, other.team_name, other.unum, parts))  # type: ignore[arg-type]
+        self._marker_cache[world] = (cycle, robots)
+        return robots
+
+    # -- hearing -----------------------------------------------------------------------------------
+
+    def say(self, a: AgentLike, message: str, game_time_s: float, world_agents: Iterable[AgentLike]) -> str | None:
+        """Broadcast ``(say message)`` of ``a`` in its world; returns why it was dropped, if it was."""
+        if a.robot_id is None:
+            return "say before the robot exists (send scene first)"
+        world = a.world
+        positions = {o.id: world.torso_pose(o.robot_id)[0] for o in world_agents if o.robot_id is not None}
+        return self._hub(world).say(a.id, a.side or "none", a.team_name, positions[a.id], message, game_time_s,
+                                    positions)
+
+    def hear_text(self, a: AgentLike) -> str:
+        """The ``(hear ...)`` predicates of ``a``'s next perception (also refills its capacity)."""
+        hub = self._hubs.get(a.world)
+        if hub is None:
+            return ""
+        return "".join(m.sexp() for m in hub.collect(a.id))

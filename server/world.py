@@ -1,0 +1,478 @@
+"""The server's physics world: ground, ball and Nao robots in one pybullet DIRECT client.
+
+One :class:`World` owns its own pybullet client, so several worlds coexist in one
+process without sharing anything (the "per-agent worlds" mode). Each ``step()``
+advances ``settings.cycle_s`` (one SimSpark cycle) in ``settings.substeps``
+pybullet steps.
+
+Motor model (SimSpark hinge effector, see docs/physics.md): a joint's command is
+a sticky angular velocity in rad/s, clamped to the joint's speed limit, applied
+only while the joint is strictly inside its limits, driven with at most
+``MAX_MOTOR_TORQUE_NM``. ODE solves this exactly; pybullet's iterative solver
+leaves a small velocity error every step that would make joints creep under
+load, so the motor also tracks a reference angle integrated from the
+commanded velocity since the command last changed (bounded to
+``settings.motor_max_lag_deg`` from the actual angle). Without load the joint
+moves ``velocity * cycle_s`` per cycle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Iterable, Sequence
+
+import numpy as np
+import pybullet as pb
+
+from server.physics_settings import PhysicsSettings
+from server.robot_builder import TORSO_LINK, BuiltRobot, build_robot
+from walk_engine.nao_model import BODY_DRAG, MAX_MOTOR_TORQUE_NM, NaoModel, nao_model
+
+__all__ = ["BALL_MASS_KG", "BALL_RADIUS_M", "PhysicsSettings", "RobotSense", "World"]
+
+#: SimSpark ball (ball.rsg): radius m, mass kg.
+BALL_RADIUS_M = 0.042
+BALL_MASS_KG = 0.026
+
+
+@dataclass
+class RobotSense:
+    """What one robot's perceptors read after the last step."""
+
+    #: (3,) torso angular velocity in the torso frame, deg/s.
+    gyro_dps: np.ndarray
+    #: (3,) proper acceleration in the torso frame, m/s^2 (about +9.81 on z at rest).
+    acc_mps2: np.ndarray
+    #: Perceptor name -> hinge angle, degrees, in ``model.joints`` order.
+    joint_deg: dict[str, float]
+    #: FRP name -> (c_m (3,), f_n (3,)) in that foot body's frame, c relative to the box centre, m and N.
+    #: Only names whose body currently touches something.
+    frp: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+
+
+def _yaw_quat(yaw_deg: float) -> tuple[float, float, float, float]:
+    """Quaternion xyzw of a pure rotation about world z by ``yaw_deg`` degrees."""
+    half = math.radians(yaw_deg) / 2
+    return (0.0, 0.0, math.sin(half), math.cos(half))
+
+
+def _vec3(value: Iterable[float], what: str) -> tuple[float, float, float]:
+    """Validate a finite 3-vector (bad input gets a clear error)."""
+    try:
+        x, y, z = (float(v) for v in value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{what} must be three numbers, got {value!r}") from exc
+    if not all(math.isfinite(v) for v in (x, y, z)):
+        raise ValueError(f"{what} must be finite, got {(x, y, z)!r}")
+    return (x, y, z)
+
+
+def _finite(value: float, what: str) -> float:
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{what} must be finite, got {value!r}")
+    return v
+
+
+def _rot(orn_xyzw: Sequence[float], client: int) -> np.ndarray:
+    """(3, 3) rotation matrix body -> world of a quaternion xyzw."""
+    return np.asarray(pb.getMatrixFromQuaternion(orn_xyzw, physicsClientId=client)).reshape(3, 3)
+
+
+class _Robot:
+    """Mutable per-robot state kept by the World next to pybullet's."""
+
+    def __init__(self, built: BuiltRobot) -> None:
+        self.built = built
+        n = len(built.joint_indices)
+        self.effector_index = {j.effector: k for k, j in enumerate(built.model.joints)}
+        #: Commanded joint velocities, rad/s, (n,); sticky until changed.
+        self.cmd_rps = np.zeros(n)
+        #: Reference angles the motors track, rad, (n,) (see module docstring).
+        self.ref_rad = np.zeros(n)
+        #: Joint angles after the last step, rad, (n,); None = must be read from pybullet.
+        self.q_cache: np.ndarray | None = None
+        #: Torso linear velocity seen at the previous ACC update, world m/s, (3,).
+        self.acc_prev_vel_mps = np.zeros(3)
+        #: Last ACC value, torso frame m/s^2, (3,). SimSpark's very first reading is (0, 0, 0).
+        self.acc_mps2 = np.zeros(3)
+        masses = [b.mass_kg for b in built.model.bodies]
+        self.masses_kg = np.asarray(masses)
+        self.frp_links = {name: built.link_of_body[body] for name, body in built.model.frp_bodies.items()}
+        self.links = list(built.all_links[1:])
+        self.joint_list = list(built.joint_indices)
+
+
+class World:
+    """Ground plane z = 0, the ball and any number of Nao robots, in one pybullet DIRECT client."""
+
+    def __init__(self, settings: PhysicsSettings | None = None, seed: int = 0) -> None:
+        self.settings = settings if settings is not None else PhysicsSettings()
+        #: Seed of the world's random generator (the physics itself is deterministic; noise users draw here).
+        self.seed = int(seed)
+        self.rng = np.random.default_rng(self.seed)
+        #: Simulated seconds since start.
+        self.time_s = 0.0
+        self._robots: dict[int, _Robot] = {}
+        self._next_id = 0
+        self._closed = False
+        s = self.settings
+        self._cid = pb.connect(pb.DIRECT)
+        c = self._cid
+        pb.setGravity(0.0, 0.0, -s.gravity_mps2, physicsClientId=c)
+        pb.setPhysicsEngineParameter(
+            fixedTimeStep=s.time_step_s,
+            numSubSteps=0,
+            numSolverIterations=s.solver_iterations,
+            contactERP=s.contact_erp,
+            frictionERP=s.friction_erp,
+            contactSlop=s.contact_slop_m,
+            contactBreakingThreshold=s.contact_breaking_threshold_m,
+            restitutionVelocityThreshold=s.restitution_velocity_threshold_mps,
+            deterministicOverlappingPairs=1,
+            physicsClientId=c,
+        )
+        if s.ground_box:
+            half = s.ground_half_size_m
+            ground = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=(half, half, 0.5), physicsClientId=c)
+            self._ground = pb.createMultiBody(0.0, ground, basePosition=(0.0, 0.0, -0.5), physicsClientId=c)
+        else:
+            plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
+            self._ground = pb.createMultiBody(0.0, plane, physicsClientId=c)
+        pb.changeDynamics(self._ground, -1, lateralFriction=s.ground_lateral_friction,
+                          restitution=s.ground_restitution, physicsClientId=c)
+        self._add_field()
+        sphere = pb.createCollisionShape(pb.GEOM_SPHERE, radius=BALL_RADIUS_M, physicsClientId=c)
+        self._ball = pb.createMultiBody(BALL_MASS_KG, sphere, basePosition=(0.0, 0.0, BALL_RADIUS_M),
+                                        physicsClientId=c)
+        i_ball = 0.4 * BALL_MASS_KG * BALL_RADIUS_M**2
+        pb.changeDynamics(self._ball, -1, restitution=s.ball_restitution, rollingFriction=s.ball_rolling_friction,
+                          linearDamping=0.0, angularDamping=0.0, localInertiaDiagonal=(i_ball, i_ball, i_ball),
+                          activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=c)
+
+    # ------------------------------------------------------------------ scene
+    def _add_field(self) -> None:
+        """Static field solids beyond the ground (goals, walls). None yet: this is the place to add them."""
+
+    # ----------------------------------------------------------------- robots
+    @property
+    def robot_ids(self) -> tuple[int, ...]:
+        """Ids of the robots in the world, in creation order."""
+        return tuple(self._robots)
+
+    def _robot(self, robot_id: int) -> _Robot:
+        try:
+            return self._robots[robot_id]
+        except KeyError:
+            raise KeyError(f"no robot with id {robot_id!r} in this world (have {list(self._robots)})") from None
+
+    def add_robot(self, robot_type: int, torso_pos_m: Sequence[float] = (0.0, -1.0, 1.5),
+                  model_yaw_deg: float = 0.0) -> int:
+        """Create a Nao of ``robot_type`` (0-4) in its build pose; return its id.
+
+        ``torso_pos_m`` is the torso centre in world metres; ``model_yaw_deg`` the pure yaw
+        (0 = facing world +y, -90 = facing +x). All joints 0, all velocities and commands 0.
+        """
+        model = nao_model(robot_type)
+        pos = _vec3(torso_pos_m, "torso_pos_m")
+        yaw = _finite(model_yaw_deg, "model_yaw_deg")
+        self._check_open()
+        built = build_robot(self._cid, model, pos, _yaw_quat(yaw), self.settings)
+        robot_id = self._next_id
+        self._next_id += 1
+        self._robots[robot_id] = _Robot(built)
+        return robot_id
+
+    def remove_robot(self, robot_id: int) -> None:
+        """Delete a robot from the world."""
+        robot = self._robot(robot_id)
+        pb.removeBody(robot.built.body_id, physicsClientId=self._cid)
+        del self._robots[robot_id]
+
+    def robot_model(self, robot_id: int) -> NaoModel:
+        """The Nao description the robot was built from."""
+        return self._robot(robot_id).built.model
+
+    # ----------------------------------------------------------------- motors
+    def set_joint_velocity(self, robot_id: int, effector: str, velocity_rps: float) -> None:
+        """SimSpark hinge effector: command a sticky joint velocity, rad/s.
+
+        The value is clamped to +-the joint's max speed. A non-finite value is ignored
+        (the previous command stays; SimSpark itself would apply -max for NaN). The
+        command is applied only when the current angle is strictly inside the joint's
+        (min, max); otherwise the previous velocity stays. Unknown effector -> KeyError.
+        """
+        robot = self._robot(robot_id)
+        try:
+            k = robot.effector_index[effector]
+        except KeyError:
+            raise KeyError(f"unknown effector {effector!r} for robot type {robot.built.model.robot_type}") from None
+        v = float(velocity_rps)
+        if not math.isfinite(v):
+            return
+        q = self._joint_rad(robot)[k]
+        if not (robot.built.joint_min_rad[k] < q < robot.built.joint_max_rad[k]):
+            return
+        vmax = robot.built.joint_max_speed_rps[k]
+        v = min(max(v, -vmax), vmax)
+        if v != robot.cmd_rps[k]:
+            # A new command starts from where the joint is: no catching up on earlier solver error.
+            robot.cmd_rps[k] = v
+            robot.ref_rad[k] = q
+
+    def joint_velocity_command(self, robot_id: int) -> dict[str, float]:
+        """Effector name -> the sticky velocity command currently applied, rad/s."""
+        robot = self._robot(robot_id)
+        return {e: float(robot.cmd_rps[k]) for e, k in robot.effector_index.items()}
+
+    # --------------------------------------------------------------- teleport
+    def teleport(self, robot_id: int, torso_pos_m: Sequence[float], model_yaw_deg: float) -> None:
+        """Beam / trainer move: torso to ``torso_pos_m`` with pure yaw, joint angles kept, all velocities 0.
+
+        Motor commands stay (they are sticky in SimSpark too); the next ACC shows the
+        velocity jump, as in SimSpark.
+        """
+        robot = self._robot(robot_id)
+        pos = _vec3(torso_pos_m, "torso_pos_m")
+        yaw = _finite(model_yaw_deg, "model_yaw_deg")
+        self._place(robot, pos, _yaw_quat(yaw), self._joint_rad(robot))
+
+    def translate(self, robot_id: int, torso_pos_m: Sequence[float]) -> None:
+        """Trainer ``(agent (pos ..))``: torso to ``torso_pos_m``, orientation and joints kept, velocities 0."""
+        robot = self._robot(robot_id)
+        pos = _vec3(torso_pos_m, "torso_pos_m")
+        _, orn = pb.getBasePositionAndOrientation(robot.built.body_id, physicsClientId=self._cid)
+        self._place(robot, pos, orn, self._joint_rad(robot))
+
+    def reset_robot(self, robot_id: int, torso_pos_m: Sequence[float], model_yaw_deg: float,
+                    joint_deg: dict[str, float] | None = None) -> None:
+        """Clean start state in one call.
+
+        Torso at ``torso_pos_m`` with pure yaw ``model_yaw_deg``; joint angles from
+        ``joint_deg`` (perceptor name -> degrees; missing joints 0; unknown name ->
+        KeyError); every velocity and motor command 0; the ACC reads as at rest next.
+        The multibody is rebuilt, so no contact or solver state survives from before.
+        """
+        robot = self._robot(robot_id)
+        model = robot.built.model
+        pos = _vec3(torso_pos_m, "torso_pos_m")
+        yaw = _finite(model_yaw_deg, "model_yaw_deg")
+        q = np.zeros(len(model.joints))
+        if joint_deg:
+            names = {j.perceptor: k for k, j in enumerate(model.joints)}
+            for name, deg in joint_deg.items():
+                if name not in names:
+                    raise KeyError(f"unknown joint {name!r} for robot type {model.robot_type}")
+                q[names[name]] = math.radians(_finite(deg, f"joint_deg[{name!r}]"))
+        orn = _yaw_quat(yaw)
+        pb.removeBody(robot.built.body_id, physicsClientId=self._cid)
+        fresh = _Robot(build_robot(self._cid, model, pos, orn, self.settings))
+        self._robots[robot_id] = fresh
+        self._place(fresh, pos, orn, q)
+        # As at rest: the next ACC update sees no velocity change.
+        fresh.acc_mps2 = _rot(orn, self._cid).T @ np.array([0.0, 0.0, self.settings.gravity_mps2])
+
+    def _place(self, robot: _Robot, pos: tuple[float, float, float], orn: Sequence[float], q_rad: np.ndarray) -> None:
+        """Set torso pose and joint angles, zero every velocity (bodies and joints)."""
+        c = self._cid
+        b = robot.built.body_id
+        pb.resetBasePositionAndOrientation(b, pos, orn, physicsClientId=c)
+        pb.resetBaseVelocity(b, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), physicsClientId=c)
+        pb.resetJointStatesMultiDof(b, robot.joint_list, [[float(x)] for x in q_rad],
+                                    targetVelocities=[[0.0]] * len(robot.joint_list), physicsClientId=c)
+        robot.q_cache = np.array(q_rad, dtype=float)
+        robot.ref_rad = robot.q_cache.copy()
+
+    # ------------------------------------------------------------------- step
+    def step(self) -> None:
+        """Advance one cycle (``settings.cycle_s``) in ``settings.substeps`` pybullet steps, with drag."""
+        self._check_open()
+        s = self.settings
+        c = self._cid
+        dt = s.time_step_s
+        lag = math.radians(s.motor_max_lag_deg)
+        for robot in self._robots.values():
+            self._update_acc(robot)
+            q = self._joint_rad(robot)
+            # Bound the tracked reference to the actual angle: a blocked joint must not wind up.
+            np.clip(robot.ref_rad, q - lag, q + lag, out=robot.ref_rad)
+            robot.q_cache = None
+        if s.body_drag:
+            self._apply_drag()
+        n_sub = s.substeps
+        for _ in range(n_sub):
+            for robot in self._robots.values():
+                b = robot.built
+                n = len(robot.joint_list)
+                pb.setJointMotorControlArray(
+                    b.body_id, robot.joint_list, pb.POSITION_CONTROL,
+                    targetPositions=robot.ref_rad, targetVelocities=robot.cmd_rps,
+                    positionGains=[s.motor_position_gain] * n, velocityGains=[1.0] * n,
+                    forces=[MAX_MOTOR_TORQUE_NM] * n, physicsClientId=c)
+                # pybullet's target velocity is v + gain * (target - q) / dt: the target is where the
+                # joint should be now, so it advances after the step.
+                robot.ref_rad += robot.cmd_rps * dt
+            pb.stepSimulation(physicsClientId=c)
+        self.time_s += s.cycle_s
+
+    def _update_acc(self, robot: _Robot) -> None:
+        """SimSpark accelerometer: (v_now - v_prev) / cycle - g, in the torso frame, before the physics step."""
+        c = self._cid
+        b = robot.built.body_id
+        v_now = np.asarray(pb.getBaseVelocity(b, physicsClientId=c)[0])
+        _, orn = pb.getBasePositionAndOrientation(b, physicsClientId=c)
+        acc_world = (v_now - robot.acc_prev_vel_mps) / self.settings.cycle_s
+        acc_world[2] += self.settings.gravity_mps2
+        robot.acc_mps2 = _rot(orn, c).T @ acc_world
+        robot.acc_prev_vel_mps = v_now
+
+    def _apply_drag(self) -> None:
+        """Drag force -k v and torque -k w on every body, as one constant force over the whole cycle.
+
+        SimSpark adds it once per cycle before its single 20 ms step. pybullet clears
+        external forces after each of its steps, so the force is applied in the first
+        substep scaled by ``substeps``: the same impulse over the cycle.
+        """
+        c = self._cid
+        k = BODY_DRAG * self.settings.substeps
+        for robot in self._robots.values():
+            b = robot.built.body_id
+            lin, ang = pb.getBaseVelocity(b, physicsClientId=c)
+            pos, _ = pb.getBasePositionAndOrientation(b, physicsClientId=c)
+            pb.applyExternalForce(b, TORSO_LINK, (-k * lin[0], -k * lin[1], -k * lin[2]), pos, pb.WORLD_FRAME,
+                                  physicsClientId=c)
+            pb.applyExternalTorque(b, TORSO_LINK, (-k * ang[0], -k * ang[1], -k * ang[2]), pb.WORLD_FRAME,
+                                   physicsClientId=c)
+            states = pb.getLinkStates(b, robot.links, computeLinkVelocity=1, physicsClientId=c)
+            for link, st in zip(robot.links, states):
+                lin = st[6]
+                ang = st[7]
+                pb.applyExternalForce(b, link, (-k * lin[0], -k * lin[1], -k * lin[2]), st[0], pb.WORLD_FRAME,
+                                      physicsClientId=c)
+                pb.applyExternalTorque(b, link, (-k * ang[0], -k * ang[1], -k * ang[2]), pb.WORLD_FRAME,
+                                       physicsClientId=c)
+        s = self.settings
+        lin, ang = pb.getBaseVelocity(self._ball, physicsClientId=c)
+        pos, _ = pb.getBasePositionAndOrientation(self._ball, physicsClientId=c)
+        kl = s.ball_linear_drag * s.substeps
+        ka = s.ball_angular_drag * s.substeps
+        pb.applyExternalForce(self._ball, -1, (-kl * lin[0], -kl * lin[1], -kl * lin[2]), pos, pb.WORLD_FRAME,
+                              physicsClientId=c)
+        pb.applyExternalTorque(self._ball, -1, (-ka * ang[0], -ka * ang[1], -ka * ang[2]), pb.WORLD_FRAME,
+                               physicsClientId=c)
+
+    # ------------------------------------------------------------------ sense
+    def _joint_rad(self, robot: _Robot) -> np.ndarray:
+        """(n,) joint angles in model.joints order, rad (cached until the next step)."""
+        if robot.q_cache is None:
+            states = pb.getJointStates(robot.built.body_id, robot.joint_list, physicsClientId=self._cid)
+            robot.q_cache = np.fromiter((st[0] for st in states), float, len(states))
+        return robot.q_cache
+
+    def sense(self, robot_id: int) -> RobotSense:
+        """Perceptor readings of one robot after the last step (GYR, ACC, HJ, FRP)."""
+        robot = self._robot(robot_id)
+        c = self._cid
+        b = robot.built.body_id
+        _, orn = pb.getBasePositionAndOrientation(b, physicsClientId=c)
+        _, ang = pb.getBaseVelocity(b, physicsClientId=c)
+        gyro_dps = np.degrees(_rot(orn, c).T @ np.asarray(ang))
+        q_deg = np.degrees(self._joint_rad(robot))
+        joint_deg = {j.perceptor: float(a) for j, a in zip(robot.built.model.joints, q_deg)}
+        frp: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        for name, link in robot.frp_links.items():
+            reading = self._foot_force(b, link)
+            if reading is not None:
+                frp[name] = reading
+        return RobotSense(gyro_dps=gyro_dps, acc_mps2=robot.acc_mps2.copy(), joint_deg=joint_deg, frp=frp)
+
+    def _foot_force(self, body_id: int, link: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """(c_m, f_n) of one FRP body in its own frame, or None when it touches nothing."""
+        c = self._cid
+        points = [cp for cp in pb.getContactPoints(bodyA=body_id, linkIndexA=link, physicsClientId=c)
+                  if cp[8] <= 0.0 or cp[9] > 0.0]
+        if not points:
+            return None
+        forces = np.array([np.multiply(cp[9], cp[7]) + np.multiply(cp[10], cp[11]) + np.multiply(cp[12], cp[13])
+                           for cp in points])
+        where = np.array([cp[5] for cp in points])
+        weights = np.linalg.norm(forces, axis=1)
+        total = weights.sum()
+        centre_world = where.mean(axis=0) if total <= 0.0 else weights @ where / total
+        st = pb.getLinkState(body_id, link, computeForwardKinematics=1, physicsClientId=c)
+        rot = _rot(st[1], c)
+        c_m = rot.T @ (centre_world - np.asarray(st[0]))
+        f_n = rot.T @ forces.sum(axis=0)
+        return c_m, f_n
+
+    # ------------------------------------------------------------------ poses
+    def torso_pose(self, robot_id: int) -> tuple[np.ndarray, np.ndarray]:
+        """Torso centre, world m (3,), and orientation quaternion xyzw (4,)."""
+        pos, orn = pb.getBasePositionAndOrientation(self._robot(robot_id).built.body_id, physicsClientId=self._cid)
+        return np.asarray(pos), np.asarray(orn)
+
+    def torso_velocity(self, robot_id: int) -> tuple[np.ndarray, np.ndarray]:
+        """Torso linear velocity m/s (3,) and angular velocity rad/s (3,), world frame."""
+        lin, ang = pb.getBaseVelocity(self._robot(robot_id).built.body_id, physicsClientId=self._cid)
+        return np.asarray(lin), np.asarray(ang)
+
+    def body_pose(self, robot_id: int, body_name: str) -> tuple[np.ndarray, np.ndarray]:
+        """Centre, world m (3,), and orientation xyzw (4,) of any Nao body by name ("rfoot", "head", ...)."""
+        robot = self._robot(robot_id)
+        try:
+            link = robot.built.link_of_body[body_name]
+        except KeyError:
+            raise KeyError(f"unknown body {body_name!r} for robot type {robot.built.model.robot_type}") from None
+        if link == TORSO_LINK:
+            return self.torso_pose(robot_id)
+        st = pb.getLinkState(robot.built.body_id, link, computeForwardKinematics=1, physicsClientId=self._cid)
+        return np.asarray(st[0]), np.asarray(st[1])
+
+    def center_of_mass(self, robot_id: int) -> np.ndarray:
+        """Whole-robot centre of mass, world m (3,)."""
+        robot = self._robot(robot_id)
+        b = robot.built.body_id
+        c = self._cid
+        base, _ = pb.getBasePositionAndOrientation(b, physicsClientId=c)
+        states = pb.getLinkStates(b, robot.links, computeForwardKinematics=1, physicsClientId=c)
+        centres = np.array([base] + [st[0] for st in states])
+        return robot.masses_kg @ centres / robot.masses_kg.sum()
+
+    # ------------------------------------------------------------------- ball
+    def ball_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Ball centre, world m (3,), and linear velocity m/s (3,)."""
+        pos, _ = pb.getBasePositionAndOrientation(self._ball, physicsClientId=self._cid)
+        lin, _ = pb.getBaseVelocity(self._ball, physicsClientId=self._cid)
+        return np.asarray(pos), np.asarray(lin)
+
+    def set_ball(self, pos_m: Sequence[float] | None = None, vel_mps: Sequence[float] | None = None) -> None:
+        """Move the ball (world m) and/or set its linear velocity (m/s).
+
+        A move without ``vel_mps`` stops the ball; any call zeroes its spin.
+        """
+        c = self._cid
+        if pos_m is None and vel_mps is None:
+            return
+        pos = _vec3(pos_m, "pos_m") if pos_m is not None else None
+        vel = _vec3(vel_mps, "vel_mps") if vel_mps is not None else (0.0, 0.0, 0.0)
+        if pos is not None:
+            pb.resetBasePositionAndOrientation(self._ball, pos, (0.0, 0.0, 0.0, 1.0), physicsClientId=c)
+        pb.resetBaseVelocity(self._ball, vel, (0.0, 0.0, 0.0), physicsClientId=c)
+
+    # -------------------------------------------------------------- lifetime
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError("this World is closed")
+
+    def close(self) -> None:
+        """Disconnect the pybullet client (idempotent)."""
+        if not self._closed:
+            self._closed = True
+            pb.disconnect(physicsClientId=self._cid)
+
+    def __enter__(self) -> World:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

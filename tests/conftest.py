@@ -1,0 +1,145 @@
+"""Shared fixtures: start ``python -m server`` on free ports and always stop it.
+
+``server_factory(*args, env=None)`` starts a server with ``--agent-port 0 --monitor-port 0``
+(the OS picks free ports; the ready line names them), waits for the ready line and returns a
+:class:`ServerProcess`. Every server it started is killed at teardown, whatever happened.
+``sync_server`` is a module-wide server in sync mode without real time.
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import re
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+
+from helpers_agent import RawAgent
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+READY_RE = re.compile(r"listening: agents (\S+):(\d+), monitor (\S+):(\d+)")
+READY_TIMEOUT_S = 60.0
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A port that was free a moment ago (bind port 0). Prefer passing port 0 to the server."""
+    with socket.socket() as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+@dataclass
+class ServerProcess:
+    proc: subprocess.Popen
+    stderr_path: Path
+    ready_line: str = ""
+    host: str = "127.0.0.1"
+    agent_port: int = 0
+    monitor_port: int = 0
+    _stdout_lines: "queue.Queue[str | None]" = field(default_factory=queue.Queue)
+
+    def log_text(self) -> str:
+        """Everything the server logged to stderr so far."""
+        return self.stderr_path.read_text(errors="replace")
+
+    def wait_for_log(self, pattern: str, timeout_s: float = 10.0) -> re.Match | None:
+        """Wait until ``pattern`` (a regex) appears in the log; return the match or None."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            m = re.search(pattern, self.log_text())
+            if m or time.monotonic() > deadline:
+                return m
+            time.sleep(0.05)
+
+    def agent(self, **kwargs) -> RawAgent:
+        return RawAgent(self.agent_port, self.host, **kwargs)
+
+    def monitor_socket(self) -> socket.socket:
+        return socket.create_connection((self.host, self.monitor_port), timeout=10)
+
+    def stop(self, sig: int = signal.SIGTERM, timeout_s: float = 15.0) -> int:
+        """Send ``sig`` and wait for the exit; kill if it does not come. Returns the exit code."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        return self.proc.returncode
+
+
+def start_server(args: Sequence[str], stderr_path: Path, env: Mapping[str, str] | None = None,
+                 ready_timeout_s: float = READY_TIMEOUT_S, default_ports: bool = True,
+                 expect_ready: bool = True, program: Sequence[str] | None = None) -> ServerProcess:
+    """Start the server; with ``expect_ready`` wait for its ready line (else just start it)."""
+    argv = list(program or [sys.executable, "-m", "server"])
+    if default_ports:
+        argv += ["--agent-port", "0", "--monitor-port", "0"]
+    argv += list(args)
+    full_env = dict(os.environ)
+    full_env.pop("GAITFORGE_SERVER_PROFILE", None)
+    full_env.update(env or {})
+    stderr_file = open(stderr_path, "wb")
+    proc = subprocess.Popen(argv, cwd=REPO_ROOT, env=full_env, stdout=subprocess.PIPE, stderr=stderr_file,
+                            stdin=subprocess.DEVNULL, text=True)
+    stderr_file.close()
+    sp = ServerProcess(proc, stderr_path)
+
+    def pump() -> None:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            sp._stdout_lines.put(line)
+        sp._stdout_lines.put(None)
+
+    threading.Thread(target=pump, daemon=True).start()
+    if not expect_ready:
+        return sp
+    try:
+        line = sp._stdout_lines.get(timeout=ready_timeout_s)
+    except queue.Empty:
+        line = None
+    m = READY_RE.search(line or "")
+    if m is None:
+        sp.stop(signal.SIGKILL)
+        raise RuntimeError(f"server did not print its ready line (got {line!r}); log:\n{sp.log_text()[-3000:]}")
+    sp.ready_line = line.strip()
+    sp.host, sp.agent_port, sp.monitor_port = m.group(1), int(m.group(2)), int(m.group(4))
+    return sp
+
+
+@pytest.fixture
+def server_factory(tmp_path: Path) -> Iterator[Callable[..., ServerProcess]]:
+    """``server_factory(*args, env=None, **start_server_kwargs)``; all started servers die at teardown."""
+    started: list[ServerProcess] = []
+
+    def factory(*args: str, env: Mapping[str, str] | None = None, **kwargs) -> ServerProcess:
+        sp = start_server(args, tmp_path / f"server{len(started)}.log", env=env, **kwargs)
+        started.append(sp)
+        return sp
+
+    try:
+        yield factory
+    finally:
+        for sp in started:
+            sp.stop(signal.SIGKILL if sp.proc.poll() is None else signal.SIGTERM, timeout_s=5)
+
+
+@pytest.fixture(scope="module")
+def sync_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServerProcess]:
+    """One sync-mode, no-real-time server for a whole test module (no beam noise)."""
+    path = tmp_path_factory.mktemp("sync_server") / "server.log"
+    sp = start_server(["--sync", "--no-real-time", "--no-beam-noise"], path)
+    try:
+        yield sp
+    finally:
+        sp.stop(signal.SIGKILL, timeout_s=5)

@@ -1,0 +1,120 @@
+"""A minimal raw monitor client model for tests: parses SimSpark monitor messages.
+
+Independent of server/monitor.py on purpose: it reads the wire text the way a
+monitor such as RoboViz does (full ``RSG`` state builds a node tree, ``RDS``
+partial updates are matched to it by position).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from simwire import parse_sexp
+
+
+@dataclass
+class Node:
+    kind: str  # "TRF", "StaticMesh", "SMN", "Light"
+    #: Local (4, 4) matrix of a TRF node.
+    matrix: np.ndarray | None = None
+    #: Option lists of a leaf, e.g. {"load": ["models/naobody0.obj"], "sSc": [...]}.
+    options: dict[str, list] = field(default_factory=dict)
+    children: list["Node"] = field(default_factory=list)
+    parent: "Node | None" = None
+
+    def world_matrix(self) -> np.ndarray:
+        m = np.eye(4)
+        node: Node | None = self
+        chain = []
+        while node is not None:
+            if node.matrix is not None:
+                chain.append(node.matrix)
+            node = node.parent
+        for local in reversed(chain):
+            m = m @ local
+        return m
+
+
+def _slt(values: list) -> np.ndarray:
+    assert len(values) == 16, values
+    return np.array([float(v) for v in values]).reshape(4, 4, order="F")
+
+
+def _build(expr: list, parent: Node | None) -> Node:
+    assert expr[0] == "nd", expr[:2]
+    kind = expr[1]
+    node = Node(kind, parent=parent)
+    for item in expr[2:]:
+        if isinstance(item, list) and item and item[0] == "nd":
+            node.children.append(_build(item, node))
+        elif isinstance(item, list) and item and item[0] == "SLT":
+            node.matrix = _slt(item[1:])
+        elif isinstance(item, list):
+            node.options[item[0]] = item[1:]
+    return node
+
+
+def _update(node: Node, expr: list) -> None:
+    assert expr[0] == "nd"
+    children = [e for e in expr[1:] if isinstance(e, list) and e and e[0] == "nd"]
+    for item in expr[1:]:
+        if isinstance(item, list) and item and item[0] == "SLT":
+            assert node.kind == "TRF"
+            node.matrix = _slt(item[1:])
+        elif isinstance(item, list) and item and item[0] == "setVisible":
+            node.options["setVisible"] = item[1:]
+    assert len(children) == len(node.children), "partial update does not match the scene structure"
+    for child, sub in zip(node.children, children):
+        _update(child, sub)
+
+
+class MonitorModel:
+    """The scene and header values a monitor has been told so far."""
+
+    def __init__(self) -> None:
+        self.roots: list[Node] = []
+        self.header: dict[str, list] = {}
+        self.full_states = 0
+        self.partial_updates = 0
+
+    def feed(self, text: str) -> None:
+        exprs = parse_sexp(text)
+        assert len(exprs) == 3, f"expected (header)(RSG|RDS 0 1)(nodes), got {len(exprs)} expressions"
+        header, kind, nodes = exprs
+        for pred in header:
+            self.header[pred[0]] = pred[1:]
+        if kind == ["RSG", "0", "1"]:
+            self.roots = [_build(e, None) for e in nodes]
+            self.full_states += 1
+        elif kind == ["RDS", "0", "1"]:
+            assert self.roots, "partial update before any full state"
+            assert len(nodes) == len(self.roots), "partial update has a different number of top nodes"
+            for root, e in zip(self.roots, nodes):
+                _update(root, e)
+            self.partial_updates += 1
+        else:
+            raise AssertionError(f"unexpected scene kind {kind}")
+
+    def meshes(self, load_suffix: str) -> list[Node]:
+        """Every StaticMesh/SMN node whose ``load`` name ends with ``load_suffix``."""
+        out: list[Node] = []
+
+        def walk(n: Node) -> None:
+            load = n.options.get("load")
+            if load and str(load[0]).endswith(load_suffix):
+                out.append(n)
+            for c in n.children:
+                walk(c)
+
+        for r in self.roots:
+            walk(r)
+        return out
+
+    def body_position(self, mesh_suffix: str, index: int = 0) -> np.ndarray:
+        """World position of the body transform that carries the ``index``-th mesh ``mesh_suffix``."""
+        mesh = self.meshes(mesh_suffix)[index]
+        assert mesh.parent is not None
+        # A fixed mesh-rotation transform (no translation) may sit between body and mesh: same position.
+        return mesh.parent.world_matrix()[:3, 3]

@@ -1,0 +1,176 @@
+"""The walk: trajectory continuity, left/right symmetry, engine API, determinism."""
+
+import math
+
+import numpy as np
+import pytest
+
+from walk_engine import SensorInput, WalkCommand, WalkEngine, WalkParams
+from walk_engine.gait import StepSize, foot_targets, lipm_k, next_phase_start, shift_fraction
+from walk_engine.kinematics import leg_ik
+from walk_engine.nao_model import ROBOT_TYPES, nao_model
+
+UT_DEFAULT = WalkParams()  # UT's hand-tuned engine defaults: fg >= 0 and fg + fa <= 1
+SINE = WalkParams(swing_profile="sine", sine_h_mm=40.0, sine_dh_mm=-5.0, fraction_moving=0.4)
+STEPS = [StepSize(40.0, 0.0, 0.0), StepSize(30.0, 25.0, 0.3), StepSize(-20.0, -30.0, -0.5), StepSize()]
+
+
+def _pos(f):
+    return np.array([f.x_mm, f.y_mm, f.z_mm, f.pitch_rad])
+
+
+@pytest.mark.parametrize("params", [UT_DEFAULT, SINE], ids=["ut", "sine"])
+@pytest.mark.parametrize("step", STEPS)
+def test_trajectories_are_continuous_across_the_phase_switch(params, step):
+    half_sep = 55.0
+    k = lipm_k(params.walk_height)
+    for left_swing in (True, False):
+        end = 0.5
+        l_end, r_end, g_end = foot_targets(end, 1.0, left_swing, step, params, half_sep)
+        t_new = next_phase_start(end, k)
+        l_new, r_new, g_new = foot_targets(t_new, 0.0, not left_swing, step, params, half_sep)
+        np.testing.assert_allclose(_pos(l_end), _pos(l_new), atol=1e-9)
+        np.testing.assert_allclose(_pos(r_end), _pos(r_new), atol=1e-9)
+        assert g_end == pytest.approx(g_new, abs=1e-12)
+
+
+@pytest.mark.parametrize("params", [UT_DEFAULT, SINE], ids=["ut", "sine"])
+def test_trajectories_are_continuous_within_a_step(params):
+    step = StepSize(45.0, 20.0, 0.4)
+    ts = np.linspace(0.0, 1.0, 4001)
+    prev = None
+    for th in ts:
+        t = -0.5 + th
+        left, right, groin = foot_targets(t, th, True, step, params, 55.0)
+        cur = np.concatenate([_pos(left), _pos(right), [groin]])
+        if prev is not None:
+            assert np.max(np.abs(cur - prev)) < 0.5  # mm (or rad) per 1/4000 of a step
+        prev = cur
+
+
+def test_lipm_sway_matches_at_the_switch():
+    k = lipm_k(175.0)
+    assert shift_fraction(0.0, k) == -1.0
+    t_new = next_phase_start(0.5, k)
+    assert -0.5 < t_new < 0.0
+    assert shift_fraction(t_new, k) == pytest.approx(-shift_fraction(0.5, k))
+    assert next_phase_start(2.0, k) == -0.5  # overshoot: plain reset
+
+
+def _mirror_foot(f):
+    return np.array([f.x_mm, -f.y_mm, f.z_mm, f.pitch_rad])
+
+
+@pytest.mark.parametrize("params", [UT_DEFAULT, SINE], ids=["ut", "sine"])
+def test_left_and_right_steps_mirror_each_other(params):
+    step = StepSize(40.0, 0.0, 0.0)
+    for th in np.linspace(0.0, 1.0, 11):
+        t = -0.5 + th
+        l1, r1, _ = foot_targets(t, th, True, step, params, 55.0)
+        l2, r2, _ = foot_targets(t, th, False, step, params, 55.0)
+        np.testing.assert_allclose(_pos(l1), _mirror_foot(r2), atol=1e-9)
+        np.testing.assert_allclose(_pos(r1), _mirror_foot(l2), atol=1e-9)
+    # side steps and turns mirror with the sign of the command
+    l1, r1, g1 = foot_targets(-0.1, 0.4, True, StepSize(20.0, 30.0, 0.4), params, 55.0)
+    l2, r2, g2 = foot_targets(-0.1, 0.4, False, StepSize(20.0, -30.0, -0.4), params, 55.0)
+    np.testing.assert_allclose(_pos(l1), _mirror_foot(r2), atol=1e-9)
+    assert g1 == pytest.approx(g2)
+
+
+MIRROR_SIGN = {1: 1, 2: -1, 3: 1, 4: 1, 5: 1, 6: -1}  # joint k of the left leg vs the right leg
+
+
+@pytest.mark.parametrize("robot_type", ROBOT_TYPES)
+def test_leg_ik_is_mirror_symmetric(robot_type):
+    left, right = leg_ik(robot_type, "left"), leg_ik(robot_type, "right")
+    flip = np.diag([-1.0, 1.0, 1.0])
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        pos = right.hip_m + np.array([rng.uniform(-0.03, 0.03), rng.uniform(-0.05, 0.05), -rng.uniform(0.15, 0.2)])
+        a = rng.uniform(-0.2, 0.2, 2)
+        rot = np.array([[1, 0, 0], [0, math.cos(a[0]), -math.sin(a[0])], [0, math.sin(a[0]), math.cos(a[0])]])
+        groin = rng.uniform(-0.5, 0.0)
+        qr = right.solve(pos, rot, groin).angles_rad
+        ql = left.solve(flip @ pos, flip @ rot @ flip, groin).angles_rad
+        for k in range(1, 7):
+            assert ql[k - 1] == pytest.approx(MIRROR_SIGN[k] * qr[k - 1], abs=1e-9)
+
+
+def _run(engine, cmds, meas=None):
+    model = nao_model(engine.robot_type)
+    meas = dict(meas or {j.perceptor: 0.0 for j in model.joints})
+    outs = []
+    for c in cmds:
+        out = engine.step(c, SensorInput(meas))
+        outs.append(out)
+        meas = out  # perfect tracking
+    return outs
+
+
+@pytest.mark.parametrize("robot_type", ROBOT_TYPES)
+def test_engine_outputs_every_joint_within_limits(robot_type):
+    engine = WalkEngine(robot_type, UT_DEFAULT)
+    model = nao_model(robot_type)
+    cmds = [WalkCommand()] * 10 + [WalkCommand(1.0, 0.3, -0.5)] * 100
+    for out in _run(engine, cmds):
+        assert set(out) == set(model.joint_names)
+        for j in model.joints:
+            assert j.min_deg <= out[j.perceptor] <= j.max_deg
+        assert 0.0 <= engine.phase < 1.0
+        assert np.linalg.norm(engine.phase_vector) == pytest.approx(1.0)
+        assert engine.support_foot in ("left", "right", "both")
+    assert engine.walking and engine.step_size.x_mm > 0
+
+
+def test_engine_phase_support_and_stop():
+    engine = WalkEngine(0, UT_DEFAULT)
+    assert engine.support_foot == "both"
+    supports, phases = [], []
+    for _ in range(60):
+        _run(engine, [WalkCommand(0.5, 0.0, 0.0)])
+        supports.append(engine.support_foot)
+        phases.append(engine.phase)
+    assert {"left", "right", "both"} <= set(supports)
+    # the phase runs forward through the cycle (one wrap per two steps)
+    wraps = sum(1 for a, b in zip(phases, phases[1:]) if b < a)
+    assert 1 <= wraps <= 2
+    # a zero command stops after 0.5 s: 25 cycles walking in place, then standing
+    _run(engine, [WalkCommand()] * 24)
+    assert engine.walking
+    _run(engine, [WalkCommand()] * 2)
+    assert not engine.walking and engine.support_foot == "both"
+
+
+def test_standing_is_symmetric_and_feet_below_hips():
+    engine = WalkEngine(0, UT_DEFAULT)
+    out = _run(engine, [WalkCommand()] * 30)[-1]
+    for k in range(1, 7):
+        assert out[f"llj{k}"] == pytest.approx(MIRROR_SIGN[k] * out[f"rlj{k}"], abs=1e-6)
+    assert out["rlj4"] < -30.0  # knees bent at walk_height 175 mm on a 220 mm leg
+
+
+def test_engine_is_deterministic_and_reset_restores_the_start():
+    cmds = [WalkCommand()] * 5 + [WalkCommand(1.0, 0.0, 0.2)] * 50
+    a = _run(WalkEngine(0, UT_DEFAULT), cmds)
+    e = WalkEngine(0, UT_DEFAULT)
+    b = _run(e, cmds)
+    assert a == b
+    e.reset()
+    assert _run(e, cmds) == a
+
+
+def test_tilt_feedback_moves_the_feet_forward_when_leaning_forward():
+    engine = WalkEngine(0, UT_DEFAULT.replace(pid_tilt=0.5, pid_com_x=0.0, pid_com_y=0.0))
+    meas = {j.perceptor: 0.0 for j in nao_model(0).joints}
+    level = engine.step(WalkCommand(), SensorInput(meas))
+    engine.reset()
+    lean = engine.step(WalkCommand(), SensorInput(meas, torso_pitch_rad=0.2))
+    assert lean["rlj3"] > level["rlj3"] + 1.0  # hip flexes: the foot goes forward
+
+
+def test_bad_commands_are_rejected():
+    with pytest.raises(ValueError):
+        WalkCommand(1.5, 0.0, 0.0)
+    with pytest.raises(ValueError):
+        WalkCommand(math.nan, 0.0, 0.0)
+    assert WalkCommand(1.0 + 1e-12, 0.0, 0.0).vx == 1.0

@@ -1,0 +1,125 @@
+"""Walk parameter files: TOML round trip, UT key/value loader, errors."""
+
+import math
+from pathlib import Path
+
+import pytest
+
+from walk_engine.params import PARAM_SPECS, WalkParams, load_params, param_bounds, params_from_toml, save_params
+
+# CI checks shared/ out at ../shared relative to the repository root.
+REF_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "reference" / "ut-walk-params"
+
+
+def test_every_spec_is_a_field_with_sane_bounds():
+    fields = set(WalkParams.__dataclass_fields__)
+    for s in PARAM_SPECS:
+        assert s.name in fields
+        assert s.lo < s.hi and s.unit and s.doc
+
+
+def test_toml_round_trip_is_exact(tmp_path):
+    p = WalkParams(name="x").replace(phase_length=0.1234567890123, shift_amount=-7.25, swing_profile="sine")
+    path = tmp_path / "p.toml"
+    save_params(p, path, description='with "quotes"')
+    q = load_params(path)
+    assert q == p and q.name == "x"
+    text = path.read_text()
+    assert "# s, [0.03, 0.45]" in text  # unit and bounds are documented in the file
+
+
+def test_packaged_default_loads():
+    p = load_params()
+    assert isinstance(p, WalkParams)
+    assert p.phase_length > 0
+
+
+def test_toml_errors_are_clear(tmp_path):
+    with pytest.raises(ValueError, match="unknown walk parameters"):
+        params_from_toml("[walk]\nphase_lenght = 0.2\n")
+    with pytest.raises(ValueError, match="finite number"):
+        params_from_toml('[walk]\nphase_length = "fast"\n')
+    with pytest.raises(ValueError, match="not valid TOML"):
+        params_from_toml("[walk\n")
+    with pytest.raises(ValueError, match="swing_profile"):
+        params_from_toml('[walk]\nswing_profile = "hop"\n')
+    with pytest.raises(ValueError, match="cannot read"):
+        load_params(tmp_path / "missing.toml")
+    with pytest.raises(ValueError, match="unknown parameter file type"):
+        load_params(tmp_path / "p.json")
+
+
+UT_TEXT = """\
+### a comment
+// Maximum size of steps
+utwalk_max_step_size_x\t97.5
+utwalk_phase_length\t0.0625 // trailing comment
+/* block
+utwalk_step_height\t1.0
+*/
+pos_utwalk_phase_length\t0.07
+app_utwalk_phase_length\t0.05
+getup_parms_stateDown3A1\t30.0
+utwalk_shift_amount\t-6.5
+"""
+
+
+def test_ut_loader_on_own_file(tmp_path):
+    base = tmp_path / "base.txt"
+    base.write_text("utwalk_walk_height\t150\nutwalk_phase_length\t0.38\n")
+    path = tmp_path / "t0.txt"
+    path.write_text(UT_TEXT)
+    p = load_params(path, ut_base=[base])
+    assert p.max_step_size_x == 97.5
+    assert p.phase_length == 0.0625  # the later file overrides the base
+    assert p.walk_height == 150.0
+    assert p.step_height == WalkParams().step_height  # commented out
+    assert p.shift_amount == -6.5
+    assert load_params(path, ut_set="pos").phase_length == 0.07
+    assert load_params(path, ut_set="app").phase_length == 0.05
+
+
+def test_ut_loader_errors(tmp_path):
+    bad = tmp_path / "bad.txt"
+    bad.write_text("utwalk_phase_length\tquick\n")
+    with pytest.raises(ValueError, match="non-numeric"):
+        load_params(bad)
+    bad.write_text("utwalk_no_such_param\t1\n")
+    with pytest.raises(ValueError, match="unknown UT walk parameter"):
+        load_params(bad)
+    bad.write_text("utwalk_phase_length 0.1 0.2\n")
+    with pytest.raises(ValueError, match="expected 'key<TAB>value'"):
+        load_params(bad)
+    with pytest.raises(ValueError, match="unknown UT parameter set"):
+        load_params(bad, ut_set="sprint")
+
+
+@pytest.mark.skipif(not REF_DIR.is_dir(), reason="shared/reference/ut-walk-params not checked out")
+def test_ut_loader_on_released_files(tmp_path):
+    default = load_params(REF_DIR / "defaultParams.txt")
+    assert default.phase_length == pytest.approx(0.38)
+    assert default.max_step_size_x == pytest.approx(50.0)
+    t0 = load_params(REF_DIR / "defaultParams_t0.txt", ut_base=[REF_DIR / "defaultParams.txt"])
+    assert t0.phase_length == pytest.approx(0.06252433781071613)
+    assert t0.shift_amount == pytest.approx(-6.28025527312195)
+    app = load_params(REF_DIR / "defaultParams_t0.txt", ut_set="app")
+    assert app.fraction_still == pytest.approx(0.3462118423649482)
+    for t in range(5):
+        p = load_params(REF_DIR / f"defaultParams_t{t}.txt", ut_base=[REF_DIR / "defaultParams.txt"])
+        out = tmp_path / f"t{t}.toml"
+        save_params(p, out)
+        assert load_params(out) == p
+    t4 = load_params(REF_DIR / "defaultParams_t4.txt")
+    assert t4.toe_amplitude != 0.0
+
+
+def test_vectors_and_bounds():
+    names = ["phase_length", "step_height"]
+    lo, hi = param_bounds(names)
+    p = WalkParams().from_vector(names, [10.0, -5.0])  # clipped into the bounds
+    assert (p.phase_length, p.step_height) == (hi[0], lo[1])
+    assert list(WalkParams().to_vector(names)) == [0.38, 20.0]
+    with pytest.raises(KeyError):
+        param_bounds(["nope"])
+    with pytest.raises(ValueError):
+        WalkParams(phase_length=math.nan)

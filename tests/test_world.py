@@ -1,0 +1,403 @@
+"""The server's pybullet World: build, motors, perceptors, teleports, determinism."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pybullet as pb
+import pytest
+
+from server.world import PhysicsSettings, RobotSense, World
+from walk_engine.nao_model import BEAM_TORSO_HEIGHT_M, ROBOT_TYPES, nao_model
+
+CYCLES_PER_S = 50
+#: Somewhere away from the ball at the centre spot.
+SPOT = (0.0, -1.0, BEAM_TORSO_HEIGHT_M)
+AIR = (0.0, -1.0, 3.0)
+
+
+@pytest.fixture
+def world():
+    w = World()
+    try:
+        yield w
+    finally:
+        w.close()
+
+
+def run(w: World, cycles: int) -> None:
+    for _ in range(cycles):
+        w.step()
+
+
+def rot(orn) -> np.ndarray:
+    return np.asarray(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
+
+
+def full_state(w: World, rid: int) -> tuple:
+    """Everything observable about one robot, as exact floats."""
+    s = w.sense(rid)
+    pos, orn = w.torso_pose(rid)
+    lin, ang = w.torso_velocity(rid)
+    frp = tuple((k, tuple(c), tuple(f)) for k, (c, f) in sorted(s.frp.items()))
+    return (tuple(pos), tuple(orn), tuple(lin), tuple(ang), tuple(s.joint_deg.values()), tuple(s.gyro_dps),
+            tuple(s.acc_mps2), frp, tuple(w.center_of_mass(rid)))
+
+
+# ----------------------------------------------------------------------------- standing
+
+
+def test_standing_type0_feet_carry_half_the_weight_and_imu_reads_rest(world):
+    rid = world.add_robot(0, SPOT, 0.0)
+    run(world, 2 * CYCLES_PER_S)
+    s = world.sense(rid)
+    half_weight_n = nao_model(0).total_mass_kg * 9.81 / 2  # 22.6 N
+    assert set(s.frp) == {"rf", "lf"}
+    for name in ("rf", "lf"):
+        c_m, f_n = s.frp[name]
+        assert f_n[2] == pytest.approx(half_weight_n, rel=0.10), name
+        assert c_m[2] == pytest.approx(-0.01, abs=2e-3), name  # sole = half the foot thickness below the centre
+    total = s.frp["rf"][1] + s.frp["lf"][1]
+    assert total[2] == pytest.approx(2 * half_weight_n, rel=0.01)
+    assert s.acc_mps2 == pytest.approx([0.0, 0.0, 9.81], abs=0.15)
+    assert np.abs(s.gyro_dps).max() < 1.0
+    pos, _ = world.torso_pose(rid)
+    assert pos[2] == pytest.approx(-nao_model(0).sole_z_m, abs=0.005)
+
+
+@pytest.mark.parametrize("robot_type", ROBOT_TYPES)
+def test_every_type_builds_and_stands_two_seconds(world, robot_type):
+    rid = world.add_robot(robot_type, SPOT, 0.0)
+    model = world.robot_model(rid)
+    assert model.robot_type == robot_type
+    run(world, 2 * CYCLES_PER_S)
+    s = world.sense(rid)
+    pos, orn = world.torso_pose(rid)
+    values = np.concatenate([pos, orn, s.gyro_dps, s.acc_mps2, list(s.joint_deg.values())])
+    assert np.isfinite(values).all()
+    assert list(s.joint_deg) == list(model.joint_names)
+    assert rot(orn)[2, 2] > math.cos(math.radians(3))  # still upright
+    assert pos[2] == pytest.approx(-model.sole_z_m, abs=0.01)  # types 1/3 were pushed up out of the ground
+    weight_n = model.total_mass_kg * 9.81
+    assert sum(f[2] for _, f in s.frp.values()) == pytest.approx(weight_n, rel=0.02)
+    assert set(s.frp) == set(model.frp_bodies)
+
+
+def test_frp_only_while_touching_and_first_acc_is_zero(world):
+    rid = world.add_robot(0, AIR, 0.0)
+    s = world.sense(rid)
+    assert s.frp == {}
+    assert list(s.acc_mps2) == [0.0, 0.0, 0.0]  # SimSpark's very first reading
+    world.step()
+    s = world.sense(rid)
+    assert s.frp == {}
+    # In free fall the first update sees no velocity yet: at-rest reading, then ~0 (free fall).
+    assert s.acc_mps2 == pytest.approx([0.0, 0.0, 9.81], abs=1e-6)
+    run(world, 3)
+    assert np.abs(world.sense(rid).acc_mps2).max() < 0.05
+
+
+# ----------------------------------------------------------------------------- motors
+
+
+def test_he1_at_half_rad_per_s_turns_hj1_0573_deg_per_cycle(world):
+    rid = world.add_robot(0, SPOT, 0.0)
+    run(world, 10)
+    before = world.sense(rid).joint_deg["hj1"]
+    world.set_joint_velocity(rid, "he1", 0.5)
+    steps = []
+    for _ in range(10):
+        world.step()
+        now = world.sense(rid).joint_deg["hj1"]
+        steps.append(now - before)
+        before = now
+    assert np.mean(steps) == pytest.approx(math.degrees(0.5 * 0.02), abs=0.01)  # 0.573 deg
+    assert max(abs(d - 0.573) for d in steps) < 0.05
+
+
+def test_velocity_is_clamped_to_the_joint_max_speed(world):
+    rid = world.add_robot(0, AIR, 0.0)
+    world.set_joint_velocity(rid, "he1", 100.0)
+    world.set_joint_velocity(rid, "rle6", -100.0)
+    assert world.joint_velocity_command(rid)["he1"] == pytest.approx(nao_model(0).joint("he1").max_speed_rps)
+    assert world.joint_velocity_command(rid)["rle6"] == pytest.approx(-nao_model(0).joint("rle6").max_speed_rps)
+    t2 = World()
+    try:
+        rid2 = t2.add_robot(2, AIR, 0.0)
+        t2.set_joint_velocity(rid2, "lle6", 100.0)
+        assert t2.joint_velocity_command(rid2)["lle6"] == pytest.approx(3.47234)
+    finally:
+        t2.close()
+    start = world.sense(rid).joint_deg["hj1"]
+    run(world, 5)
+    moved = world.sense(rid).joint_deg["hj1"] - start
+    assert moved == pytest.approx(math.degrees(6.1395 * 0.1), rel=0.03)  # 35.2 deg in 5 cycles
+
+
+def test_velocities_are_sticky(world):
+    rid = world.add_robot(0, AIR, 0.0)
+    world.set_joint_velocity(rid, "lae1", -1.0)
+    angles = []
+    for _ in range(20):
+        world.step()
+        angles.append(world.sense(rid).joint_deg["laj1"])
+    per_cycle = np.diff(angles)
+    assert per_cycle == pytest.approx(np.full(19, -math.degrees(0.02)), abs=0.02)
+
+
+def test_commands_are_ignored_at_or_beyond_a_stop(world):
+    rid = world.add_robot(0, AIR, 0.0)
+    world.set_joint_velocity(rid, "he1", 2.0)
+    world.reset_robot(rid, AIR, 0.0, {"hj1": 120.0})  # exactly at the stop, commands cleared
+    world.set_joint_velocity(rid, "he1", -1.0)
+    assert world.joint_velocity_command(rid)["he1"] == 0.0
+    # Drive into a stop: once there, reversing is ignored and the old velocity keeps pushing.
+    world.reset_robot(rid, AIR, 0.0, {"hj1": 110.0})
+    world.set_joint_velocity(rid, "he1", 3.0)
+    run(world, 15)
+    hj1 = world.sense(rid).joint_deg["hj1"]
+    assert hj1 >= 119.0
+    assert hj1 <= 121.0  # the stop holds against the 10 N*m motor
+    world.set_joint_velocity(rid, "he1", -3.0)
+    if not hj1 < 120.0:
+        assert world.joint_velocity_command(rid)["he1"] == 3.0
+    # A joint strictly inside its range takes commands.
+    world.set_joint_velocity(rid, "he2", 0.3)
+    assert world.joint_velocity_command(rid)["he2"] == pytest.approx(0.3)
+
+
+def test_non_finite_command_keeps_the_previous_and_unknown_effector_raises(world):
+    rid = world.add_robot(0, AIR, 0.0)
+    world.set_joint_velocity(rid, "rae2", -0.4)
+    world.set_joint_velocity(rid, "rae2", float("nan"))
+    world.set_joint_velocity(rid, "rae2", float("inf"))
+    assert world.joint_velocity_command(rid)["rae2"] == pytest.approx(-0.4)
+    with pytest.raises(KeyError):
+        world.set_joint_velocity(rid, "rle7", 1.0)  # type 0 has no toe
+    with pytest.raises(KeyError):
+        world.set_joint_velocity(rid, "rlj3", 1.0)  # a perceptor name is not an effector
+    with pytest.raises(KeyError):
+        world.set_joint_velocity(99, "he1", 1.0)
+
+
+# ----------------------------------------------------------------------------- geometry
+
+
+def _rel(world: World, rid: int, body: str) -> np.ndarray:
+    """Body centre in the torso frame (x right, y forward, z up), m."""
+    pos, orn = world.torso_pose(rid)
+    p, _ = world.body_pose(rid, body)
+    return rot(orn).T @ (p - pos)
+
+
+def test_build_pose_matches_the_description(world):
+    rid = world.add_robot(3, AIR, 0.0)
+    for b in nao_model(3).bodies:
+        assert _rel(world, rid, b.name) == pytest.approx(b.pos_m, abs=1e-9), b.name
+    com = world.center_of_mass(rid)
+    model = nao_model(3)
+    expected = sum(np.asarray(b.pos_m) * b.mass_kg for b in model.bodies) / model.total_mass_kg
+    assert com == pytest.approx(np.asarray(AIR) + expected, abs=1e-9)
+
+
+def test_joint_sign_conventions(world):
+    rid = world.add_robot(0, AIR, 0.0)
+    foot0, shank0, arm0 = (_rel(world, rid, n) for n in ("rfoot", "lshank", "rlowerarm"))
+    world.reset_robot(rid, AIR, 0.0, {"rlj3": 30.0, "llj4": -60.0, "raj1": 45.0})
+    s = world.sense(rid)
+    assert s.joint_deg["rlj3"] == pytest.approx(30.0, abs=1e-6)
+    assert s.joint_deg["llj4"] == pytest.approx(-60.0, abs=1e-6)
+    foot, shank, arm = (_rel(world, rid, n) for n in ("rfoot", "lshank", "rlowerarm"))
+    assert foot[1] > foot0[1] + 0.1  # +lj3 swings the leg forward
+    assert shank[1] < shank0[1] - 0.02  # lj4 < 0 bends the knee: the shank swings back
+    assert arm[2] > arm0[2] + 0.05  # +aj1 raises the arm
+    world.reset_robot(rid, AIR, 0.0, {"laj1": -90.0})
+    low = _rel(world, rid, "llowerarm")
+    assert low[2] < -0.05 and abs(low[1]) < 0.03  # -90 = arm hanging down
+
+
+def test_hinge_rotates_about_its_anchor(world):
+    rid = world.add_robot(0, AIR, 0.0)
+    model = nao_model(0)
+    joint = model.joint("rlj4")
+    world.reset_robot(rid, AIR, 0.0, {"rlj4": -90.0})
+    anchor = np.asarray(joint.anchor_m)
+    shank = model.body("rshank")
+    before = np.asarray(shank.pos_m) - anchor
+    after = _rel(world, rid, "rshank") - anchor
+    assert np.linalg.norm(after) == pytest.approx(np.linalg.norm(before), abs=1e-9)
+    # Rotation by -90 deg about +x: (y, z) -> (z, -y).
+    assert after == pytest.approx([before[0], before[2], -before[1]], abs=1e-9)
+
+
+# ----------------------------------------------------------------------------- teleports
+
+
+def test_teleport_faces_plus_x_at_minus_90_keeps_joints_and_stops_motion(world):
+    rid = world.add_robot(0, AIR, 0.0)
+    world.reset_robot(rid, AIR, 0.0, {"rlj3": 20.0, "laj1": -80.0, "hj1": 15.0})
+    run(world, 10)  # falling, tumbling a little
+    joints = world.sense(rid).joint_deg
+    world.teleport(rid, (2.0, 3.0, 0.4), -90.0)
+    pos, orn = world.torso_pose(rid)
+    assert pos == pytest.approx([2.0, 3.0, 0.4])
+    r = rot(orn)
+    assert r[:, 1] == pytest.approx([1.0, 0.0, 0.0], abs=1e-9)  # robot forward axis -> world +x
+    assert r[:, 2] == pytest.approx([0.0, 0.0, 1.0], abs=1e-9)  # pure yaw
+    assert world.sense(rid).joint_deg == pytest.approx(joints, abs=1e-9)
+    lin, ang = world.torso_velocity(rid)
+    assert np.abs(lin).max() == 0.0 and np.abs(ang).max() == 0.0
+    world.teleport(rid, (2.0, 3.0, 0.4), 0.0)
+    assert rot(world.torso_pose(rid)[1])[:, 1] == pytest.approx([0.0, 1.0, 0.0], abs=1e-9)
+
+
+def test_teleport_spike_then_translate_keeps_orientation(world):
+    rid = world.add_robot(0, AIR, 30.0)
+    run(world, 20)  # free fall: about -0.4 m/s^2 ... -7.6 m/s
+    lin, _ = world.torso_velocity(rid)
+    world.teleport(rid, AIR, 30.0)
+    world.step()
+    # SimSpark's spike: the velocity jumps from falling to 0 in one cycle.
+    assert world.sense(rid).acc_mps2[2] == pytest.approx(-lin[2] / 0.02 + 9.81, rel=0.05)
+    _, orn = world.torso_pose(rid)
+    world.translate(rid, (1.0, 1.0, 2.0))
+    pos, orn2 = world.torso_pose(rid)
+    assert pos == pytest.approx([1.0, 1.0, 2.0])
+    assert orn2 == pytest.approx(orn, abs=1e-12)
+    assert np.abs(world.torso_velocity(rid)[0]).max() == 0.0
+
+
+def test_reset_robot_restores_exact_state(world):
+    rid = world.add_robot(0, SPOT, 0.0)
+    pose = {"rlj3": 10.0, "llj3": 10.0, "rlj4": -20.0, "llj4": -20.0, "rlj5": 10.0, "llj5": 10.0}
+
+    def episode() -> list[tuple]:
+        world.reset_robot(rid, SPOT, 0.0, pose)
+        first = world.sense(rid)
+        assert first.acc_mps2 == pytest.approx([0.0, 0.0, 9.81])  # reads as at rest
+        assert all(v == 0.0 for v in world.joint_velocity_command(rid).values())
+        out = [full_state(world, rid)]
+        for k in range(30):
+            world.set_joint_velocity(rid, "rle1", 0.5 * math.sin(k / 3))
+            world.set_joint_velocity(rid, "lae1", -1.0)
+            world.step()
+            out.append(full_state(world, rid))
+        return out
+
+    a = episode()
+    world.set_joint_velocity(rid, "rle3", 3.0)
+    run(world, 40)  # something else happens in between
+    b = episode()
+    assert a == b
+
+
+# ----------------------------------------------------------------------------- worlds
+
+
+def _scripted(w: World, rid: int, cycles: int) -> list[tuple]:
+    out = []
+    for k in range(cycles):
+        w.set_joint_velocity(rid, "rle3", math.sin(k / 5))
+        w.set_joint_velocity(rid, "lle3", -math.sin(k / 5))
+        w.set_joint_velocity(rid, "he1", 1.0)
+        w.step()
+        out.append(full_state(w, rid))
+    return out
+
+
+def test_determinism_same_seed_same_commands_bit_identical():
+    runs = []
+    for _ in range(2):
+        with World(seed=7) as w:
+            rid = w.add_robot(0, SPOT, 0.0)
+            w.add_robot(4, (0.5, -1.0, 0.4), 90.0)
+            w.set_ball(vel_mps=(1.0, 0.0, 0.0))
+            runs.append((_scripted(w, rid, 60), w.ball_state()[0].tolist(), w.time_s))
+    assert runs[0] == runs[1]
+    assert runs[0][2] == pytest.approx(60 * 0.02)
+
+
+def test_two_worlds_are_independent():
+    with World() as solo:
+        rid = solo.add_robot(0, SPOT, 0.0)
+        expected = _scripted(solo, rid, 30)
+    a, b = World(), World()
+    try:
+        ra = a.add_robot(0, SPOT, 0.0)
+        rb = b.add_robot(1, SPOT, 0.0)  # a different robot in the other world
+        b_start = full_state(b, rb)
+        got = []
+        for k in range(30):
+            a.set_joint_velocity(ra, "rle3", math.sin(k / 5))
+            a.set_joint_velocity(ra, "lle3", -math.sin(k / 5))
+            a.set_joint_velocity(ra, "he1", 1.0)
+            b.set_joint_velocity(rb, "he1", -1.0)
+            a.step()
+            got.append(full_state(a, ra))
+        assert got == expected  # stepping a never touched b, and b's commands never reached a
+        assert full_state(b, rb) == b_start  # b was never stepped
+        assert b.time_s == 0.0 and a.time_s == pytest.approx(0.6)
+    finally:
+        a.close()
+        b.close()
+
+
+def test_add_remove_and_bad_input(world):
+    r0 = world.add_robot(0, SPOT, 0.0)
+    r1 = world.add_robot(4, (1.0, -1.0, 0.4), 0.0)
+    assert world.robot_ids == (r0, r1)
+    assert "rlj7" in world.sense(r1).joint_deg
+    world.remove_robot(r0)
+    assert world.robot_ids == (r1,)
+    with pytest.raises(KeyError):
+        world.sense(r0)
+    with pytest.raises(ValueError):
+        world.add_robot(5)
+    with pytest.raises(ValueError):
+        world.add_robot(0, (0.0, float("nan"), 0.4))
+    with pytest.raises(ValueError):
+        world.teleport(r1, (0.0, 0.0), 0.0)
+    with pytest.raises(KeyError):
+        world.reset_robot(r1, SPOT, 0.0, {"nope": 1.0})
+    with pytest.raises(KeyError):
+        world.body_pose(r1, "tail")
+    assert world.robot_ids == (r1,)  # nothing was lost
+    with pytest.raises(ValueError):
+        PhysicsSettings(substeps=0)
+    with pytest.raises(ValueError):
+        PhysicsSettings(cycle_s=float("nan"))
+
+
+def test_ball_starts_at_centre_rolls_and_can_be_placed(world):
+    pos, vel = world.ball_state()
+    assert pos == pytest.approx([0.0, 0.0, 0.042])
+    assert vel == pytest.approx([0.0, 0.0, 0.0])
+    world.set_ball(vel_mps=(2.0, 0.0, 0.0))
+    run(world, 25)
+    pos, vel = world.ball_state()
+    assert 0.5 < pos[0] < 1.0 and pos[2] == pytest.approx(0.042, abs=2e-3)
+    world.set_ball(pos_m=(3.0, 2.0, 0.042))
+    pos, vel = world.ball_state()
+    assert pos == pytest.approx([3.0, 2.0, 0.042]) and np.abs(vel).max() == 0.0
+
+
+def test_robots_collide_with_each_other_but_not_with_themselves(world):
+    # Arms swung into the legs: a robot's own parts pass through each other.
+    rid = world.add_robot(0, SPOT, 0.0)
+    world.reset_robot(rid, SPOT, 0.0, {"raj1": -90.0, "laj1": -90.0, "raj2": 10.0, "laj2": -10.0})
+    run(world, 10)
+    cid = world._cid  # white-box: ask pybullet directly
+    body = world._robots[rid].built.body_id
+    assert pb.getContactPoints(bodyA=body, bodyB=body, physicsClientId=cid) == ()
+    other = world.add_robot(0, (0.0, -0.92, 0.4), 180.0)  # facing it, arms overlapping
+    world.step()
+    other_body = world._robots[other].built.body_id
+    assert len(pb.getContactPoints(bodyA=body, bodyB=other_body, physicsClientId=cid)) > 0
+
+
+def test_sense_type(world):
+    rid = world.add_robot(0, SPOT, 0.0)
+    s = world.sense(rid)
+    assert isinstance(s, RobotSense)
+    assert s.gyro_dps.shape == (3,) and s.acc_mps2.shape == (3,)

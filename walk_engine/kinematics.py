@@ -1,0 +1,268 @@
+"""Forward kinematics, centre of mass and closed-form leg IK of the SimSpark Nao.
+
+Every number comes from :func:`walk_engine.nao_model.nao_model`; nothing here
+re-types a dimension. Frames follow the model: torso frame, x = robot's right,
+y = forward, z = up, origin at the torso centre, metres. A joint angle rotates
+the child about the joint axis (right-hand rule), expressed in the build pose
+(all joints 0), so forward kinematics is a product of rotations about fixed
+build-pose anchors.
+
+Leg IK ("foot pose -> 6 leg angles") is closed form for a fixed hip yaw-pitch
+(lj1, the "groin", shared by both legs as on UT's walk). The foot is located by
+its *ankle point*: the point of the foot body that coincides with the ankle
+pitch (lj5) anchor in the build pose. The ankle roll axis (lj6) sits a few
+millimetres from the pitch axis; the roll angle is solved first (the hip point
+must lie in the ankle body's leg plane), which makes the rest a planar 2-link
+problem.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Literal, Mapping
+
+import numpy as np
+
+from walk_engine.nao_model import NaoModel, nao_model
+
+Side = Literal["left", "right"]
+
+_EYE3 = np.eye(3)
+
+
+def rotation_matrix(axis: np.ndarray, angle_rad: float) -> np.ndarray:
+    """Right-hand rotation about unit ``axis`` (3,) by ``angle_rad``; returns (3, 3)."""
+    x, y, z = axis
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    cc = 1.0 - c
+    return np.array(
+        [
+            [c + x * x * cc, x * y * cc - z * s, x * z * cc + y * s],
+            [y * x * cc + z * s, c + y * y * cc, y * z * cc - x * s],
+            [z * x * cc - y * s, z * y * cc + x * s, c + z * z * cc],
+        ]
+    )
+
+
+def rot_x(angle_rad: float) -> np.ndarray:
+    """Rotation about the torso x axis (robot's right), (3, 3)."""
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def rot_y(angle_rad: float) -> np.ndarray:
+    """Rotation about the torso y axis (forward), (3, 3)."""
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def rot_z(angle_rad: float) -> np.ndarray:
+    """Rotation about the torso z axis (up), (3, 3)."""
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _unit(v: tuple[float, float, float]) -> np.ndarray:
+    a = np.asarray(v, dtype=float)
+    return a / np.linalg.norm(a)
+
+
+@dataclass(frozen=True)
+class _JointGeom:
+    name: str
+    parent: str
+    child: str
+    anchor_m: np.ndarray  # (3,)
+    axis: np.ndarray  # (3,) unit
+
+
+class Kinematics:
+    """FK and centre of mass of one robot type.
+
+    ``body_poses`` gives every body's rotation (3, 3) and the torso-frame
+    position (3,) of its centre; ``com_m`` the whole-robot CoM (3,), metres,
+    torso frame. Angles are SimSpark perceptor names -> degrees; missing joints
+    count as 0.
+    """
+
+    def __init__(self, robot_type: int = 0) -> None:
+        self.model: NaoModel = nao_model(robot_type)
+        self._joints = tuple(
+            _JointGeom(j.perceptor, j.parent, j.child, np.asarray(j.anchor_m, float), _unit(j.axis))
+            for j in self.model.joints
+        )
+        self._body_pos = {b.name: np.asarray(b.pos_m, float) for b in self.model.bodies}
+        self._body_mass = {b.name: b.mass_kg for b in self.model.bodies}
+        self.total_mass_kg = self.model.total_mass_kg
+        hip_r = np.asarray(self.model.joint("rlj1").anchor_m, float)
+        hip_l = np.asarray(self.model.joint("llj1").anchor_m, float)
+        self._sole_corners: dict[str, np.ndarray] = {}
+        for side in ("r", "l"):
+            foot = self.model.body(f"{side}foot")
+            c = np.asarray(foot.pos_m, float)
+            hx, hy, hz = (v / 2 for v in foot.size_m)
+            self._sole_corners[foot.name] = np.array(
+                [c + (dx, dy, -hz) for dx in (-hx, hx) for dy in (-hy, hy)])  # (4, 3) build pose
+        #: Midpoint of the two hip joints, torso frame, m: the walk's origin.
+        self.hip_centre_m: np.ndarray = 0.5 * (hip_r + hip_l)
+
+    def body_transforms(self, joint_deg: Mapping[str, float]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Body name -> (R (3, 3), t (3,)) mapping build-pose points to the torso frame.
+
+        A point ``p`` of body ``b`` given in build-pose torso coordinates is at
+        ``R @ p + t`` for the joint angles ``joint_deg`` (degrees).
+        """
+        poses: dict[str, tuple[np.ndarray, np.ndarray]] = {"torso": (_EYE3, np.zeros(3))}
+        for j in self._joints:  # the model lists joints parent-first along each limb
+            r_p, t_p = poses[j.parent]
+            r_j = rotation_matrix(j.axis, math.radians(joint_deg.get(j.name, 0.0)))
+            r_c = r_p @ r_j
+            # child maps p -> R_p (a + R_j (p - a)) + t_p
+            t_c = r_p @ (j.anchor_m - r_j @ j.anchor_m) + t_p
+            poses[j.child] = (r_c, t_c)
+        return poses
+
+    def com_m(self, joint_deg: Mapping[str, float]) -> np.ndarray:
+        """Centre of mass (3,), torso frame, metres, for ``joint_deg`` (degrees)."""
+        return self.com_and_lowest_sole_m(joint_deg, with_sole=False)[0]
+
+    def com_and_lowest_sole_m(self, joint_deg: Mapping[str, float], lean: np.ndarray | None = None,
+                              with_sole: bool = True) -> tuple[np.ndarray, float]:
+        """(CoM (3,) m, lowest sole z m) in the torso frame, or in a level frame if ``lean`` (3, 3) is given.
+
+        The lowest sole point is the lowest of the four bottom corners of both
+        foot boxes (``nan`` when ``with_sole`` is False).
+        """
+        poses = self.body_transforms(joint_deg)
+        acc = np.zeros(3)
+        for name, (r, t) in poses.items():
+            acc += self._body_mass[name] * (r @ self._body_pos[name] + t)
+        com = acc / self.total_mass_kg
+        lowest = math.nan
+        if with_sole:
+            lowest = math.inf
+            for foot_name, corners in self._sole_corners.items():
+                r, t = poses[foot_name]
+                pts = corners @ r.T + t  # (4, 3)
+                if lean is not None:
+                    pts = pts @ lean.T
+                lowest = min(lowest, float(pts[:, 2].min()))
+        if lean is not None:
+            com = lean @ com
+        return com, lowest
+
+    def foot_pose(self, joint_deg: Mapping[str, float], side: Side) -> tuple[np.ndarray, np.ndarray]:
+        """(ankle point (3,) m, foot rotation (3, 3)) of one foot, torso frame."""
+        leg = leg_ik(self.model.robot_type, side)
+        r, t = self.body_transforms(joint_deg)[f"{side[0]}foot"]
+        return r @ leg.ankle_point_build_m + t, r
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """Leg angles, radians, in joint order lj1..lj6, and whether the pose was reachable."""
+
+    angles_rad: np.ndarray  # (6,)
+    reachable: bool
+
+
+class LegIK:
+    """Closed-form IK of one SimSpark Nao leg for a given hip yaw-pitch angle.
+
+    The chain is lj1 (hip yaw-pitch, tilted axis) -> lj2 (hip roll, y) -> lj3
+    (hip pitch, x) -> lj4 (knee, x) -> lj5 (ankle pitch, x) -> lj6 (ankle roll, y),
+    with lj1-lj3 meeting in one hip point; the thigh, shank and ankle offsets are
+    read from the model and must lie in the y-z plane (checked at construction).
+    """
+
+    def __init__(self, robot_type: int, side: Side) -> None:
+        m = nao_model(robot_type)
+        s = side[0]
+        j = [m.joint(f"{s}lj{k}") for k in range(1, 7)]
+        hip = np.asarray(j[0].anchor_m, float)
+        for k in (1, 2):
+            if not np.allclose(j[k].anchor_m, hip):
+                raise ValueError(f"{j[k].perceptor}: hip joints must share one anchor for the closed-form IK")
+        expect_axes = [(0, 1, 0), (1, 0, 0), (1, 0, 0), (1, 0, 0), (0, 1, 0)]
+        for jj, ax in zip(j[1:], expect_axes):
+            if not np.allclose(_unit(jj.axis), ax):
+                raise ValueError(f"{jj.perceptor}: axis {jj.axis} does not fit the closed-form IK")
+        knee = np.asarray(j[3].anchor_m, float)
+        ankle = np.asarray(j[4].anchor_m, float)
+        roll = np.asarray(j[5].anchor_m, float)
+        self.side: Side = side
+        self.hip_m = hip
+        self.axis1 = _unit(j[0].axis)
+        self.thigh_m = knee - hip  # (3,) hip -> knee in the build pose
+        self.shank_m = ankle - knee  # (3,) knee -> ankle pitch
+        self.roll_to_ankle_m = ankle - roll  # (3,) ankle roll anchor -> ankle point
+        for name, v in (("thigh", self.thigh_m), ("shank", self.shank_m), ("ankle", self.roll_to_ankle_m)):
+            if abs(v[0]) > 1e-12:
+                raise ValueError(f"{name} offset {v} leaves the leg plane")
+        #: The ankle point in build-pose coordinates (= the lj5 anchor), m.
+        self.ankle_point_build_m = ankle
+        self.roll_anchor_build_m = roll
+        self.limits_rad = np.array([(jj.min_rad, jj.max_rad) for jj in j])  # (6, 2)
+        self.names = tuple(jj.perceptor for jj in j)
+        ty, tz = self.thigh_m[1], self.thigh_m[2]
+        sy, sz = self.shank_m[1], self.shank_m[2]
+        self._l1_sq = ty * ty + tz * tz
+        self._l2_sq = sy * sy + sz * sz
+        self._knee_r = math.sqrt(self._l1_sq * self._l2_sq)
+        self._knee_phi = math.atan2(tz * sy - ty * sz, ty * sy + tz * sz)
+        #: Hip-to-ankle distance with the knee straight, m.
+        self.max_reach_m = math.sqrt(self._l1_sq) + math.sqrt(self._l2_sq)
+
+    def solve(self, ankle_point_m: np.ndarray, foot_rot: np.ndarray, hip_yaw_pitch_rad: float) -> IKResult:
+        """Leg angles for a foot at ``ankle_point_m`` (3,) with rotation ``foot_rot`` (3, 3).
+
+        Both in the torso frame. The foot yaw is set by ``hip_yaw_pitch_rad``;
+        any other yaw in ``foot_rot`` cannot be realised and is dropped.
+        Unreachable distances straighten (or fully fold) the knee.
+        """
+        q1 = hip_yaw_pitch_rad
+        r1 = rotation_matrix(self.axis1, q1)
+        r1_t = r1.T
+        roll_point = ankle_point_m - foot_rot @ self.roll_to_ankle_m
+        ty, tz = self.thigh_m[1], self.thigh_m[2]
+        sy, sz = self.shank_m[1], self.shank_m[2]
+        # The hip point lies in the ankle body's leg plane (x = 0 relative to the
+        # roll anchor): that fixes the ankle roll before anything else.
+        h = foot_rot.T @ (self.hip_m - roll_point)
+        q6 = math.atan(-h[0] / h[2]) if h[2] != 0.0 else math.copysign(math.pi / 2, -h[0])
+        ankle = roll_point + foot_rot @ (rot_y(-q6) @ self.roll_to_ankle_m)
+        v = r1_t @ (ankle - self.hip_m)
+        # tan(q2) = vx / vz on both branches; the hip roll range (|q2| < 90 deg) picks this one
+        q2 = math.atan(v[0] / v[2]) if v[2] != 0.0 else math.copysign(math.pi / 2, v[0])
+        c2, s2 = math.cos(q2), math.sin(q2)
+        wy = v[1]
+        wz = s2 * v[0] + c2 * v[2]  # z of Rot_y(-q2) v; its x is 0 by construction
+        cos_arg = (wy * wy + wz * wz - self._l1_sq - self._l2_sq) / (2.0 * self._knee_r)
+        reachable = -1.0 <= cos_arg <= 1.0
+        cos_arg = min(1.0, max(-1.0, cos_arg))
+        q4 = self._knee_phi - math.acos(cos_arg)
+        c4, s4 = math.cos(q4), math.sin(q4)
+        uy = ty + sy * c4 - sz * s4
+        uz = tz + sy * s4 + sz * c4
+        q3 = _wrap(math.atan2(wz, wy) - math.atan2(uz, uy))
+        m = (r1 @ rot_y(q2) @ rot_x(q3 + q4)).T @ foot_rot  # = Rot_x(q5) Rot_y(q6) when reachable
+        q5 = math.atan2(m[2, 1], m[1, 1])
+        return IKResult(np.array([q1, q2, q3, q4, q5, q6]), reachable)
+
+
+def _wrap(angle_rad: float) -> float:
+    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@lru_cache(maxsize=None)
+def leg_ik(robot_type: int, side: Side) -> LegIK:
+    """The (cached) IK solver of one leg."""
+    return LegIK(robot_type, side)
+
+
+@lru_cache(maxsize=None)
+def kinematics(robot_type: int = 0) -> Kinematics:
+    """The (cached) FK/CoM model of one robot type."""
+    return Kinematics(robot_type)

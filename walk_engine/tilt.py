@@ -1,0 +1,65 @@
+"""Torso tilt estimate from the ACC and GYR perceptors: a complementary filter.
+
+Conventions (torso frame of the model: x right, y forward, z up):
+
+* ``pitch_rad`` > 0: leaning forward (head ahead of the hips);
+* ``roll_rad`` > 0: leaning to the robot's right.
+
+The accelerometer reads the specific force (about +9.81 on z when upright), so
+the gravity direction gives ``pitch = atan2(-a_y, a_z)`` and
+``roll = atan2(-a_x, a_z)``; the gyro rates (deg/s, right-hand about the torso
+axes) integrate as ``d pitch/dt = -w_x`` and ``d roll/dt = +w_y``. The filter
+trusts the gyro at high frequency and the accelerometer at low frequency.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+class TiltEstimator:
+    """Complementary filter: ``angle = a (angle + rate dt) + (1 - a) angle_acc``.
+
+    ``time_constant_s`` sets ``a = tau / (tau + dt)``; 0.2 s suits a 50 Hz loop.
+    Readings whose magnitude is far from 1 g (impacts) lean on the gyro only.
+    """
+
+    def __init__(self, time_constant_s: float = 0.2, dt_s: float = 0.02) -> None:
+        if time_constant_s < 0 or dt_s <= 0:
+            raise ValueError("time_constant_s must be >= 0 and dt_s > 0")
+        self.dt_s = dt_s
+        self.alpha = time_constant_s / (time_constant_s + dt_s)
+        self.roll_rad = 0.0
+        self.pitch_rad = 0.0
+        self._started = False
+
+    def reset(self) -> None:
+        self.roll_rad = 0.0
+        self.pitch_rad = 0.0
+        self._started = False
+
+    def update(self, gyro_dps: np.ndarray, acc_mps2: np.ndarray) -> tuple[float, float]:
+        """Fold in one perception (gyro (3,) deg/s, acc (3,) m/s^2); returns (roll_rad, pitch_rad)."""
+        ax, ay, az = (float(v) for v in acc_mps2)
+        wx, wy, _ = (math.radians(float(v)) for v in gyro_dps)
+        g = math.sqrt(ax * ax + ay * ay + az * az)
+        acc_ok = math.isfinite(g) and 4.0 < g < 16.0
+        if acc_ok:
+            pitch_acc = math.atan2(-ay, az)
+            roll_acc = math.atan2(-ax, az)
+        if not self._started:
+            if acc_ok:
+                self.pitch_rad, self.roll_rad = pitch_acc, roll_acc
+                self._started = True
+            return self.roll_rad, self.pitch_rad
+        pitch_pred = self.pitch_rad - wx * self.dt_s if math.isfinite(wx) else self.pitch_rad
+        roll_pred = self.roll_rad + wy * self.dt_s if math.isfinite(wy) else self.roll_rad
+        if acc_ok:
+            a = self.alpha
+            self.pitch_rad = a * pitch_pred + (1.0 - a) * pitch_acc
+            self.roll_rad = a * roll_pred + (1.0 - a) * roll_acc
+        else:
+            self.pitch_rad, self.roll_rad = pitch_pred, roll_pred
+        return self.roll_rad, self.pitch_rad

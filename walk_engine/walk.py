@@ -1,0 +1,337 @@
+"""The UT-style omnidirectional walk engine: command + sensors -> joint targets every 20 ms.
+
+One :meth:`WalkEngine.step` (ut-walk.md Appendix A, with the differences listed
+in docs/walk_engine.md):
+
+1. sensed CoM from FK over the measured joints, rotated into the level frame by
+   the agent's tilt estimate; desired CoM from FK over last cycle's commanded
+   angles at zero tilt (UT's one-cycle ``com_measurement_delay``), plus
+   ``default_com_pos_x``;
+2. CoM-error slow-down (mean over 20 frames) and per-frame step-size smoothing;
+3. phase clock with the double-LIPM phase reset at each step switch;
+4. foot targets (walk.gait), CoM feedback (feet shifted by ``-K * CoM``) and
+   tilt feedback (feet rotated against ``pid_tilt * pitch``, ``pid_roll * roll``);
+5. closed-form leg IK (walk_engine.kinematics), HTWK joint feedback, type-4 toe
+   and ankle cosines, arm pose with CoM-error offsets, head 0; clip to limits.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Literal, Mapping
+
+import numpy as np
+
+from walk_engine.gait import FootTarget, StepSize, cycle_phase, foot_targets, next_phase_start, lipm_k, stand_targets
+from walk_engine.kinematics import kinematics, leg_ik, rot_x, rot_y, rot_z
+from walk_engine.params import WalkParams, load_params
+
+#: Control period of the server, s.
+CYCLE_S = 0.02
+#: UT's averaging window of the CoM error, frames.
+COM_ERROR_FRAMES = 20
+#: A zero command turns into standing after this long, s (UT MotionCore).
+STOP_DELAY_S = 0.5
+
+SupportFoot = Literal["left", "right", "both"]
+
+
+@dataclass(frozen=True)
+class WalkCommand:
+    """Requested walk as fractions of the maximum step sizes, each in [-1, 1].
+
+    ``vx`` forward, ``vy`` to the left, ``turn`` counter-clockwise (to the left).
+    """
+
+    vx: float = 0.0
+    vy: float = 0.0
+    turn: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("vx", "vy", "turn"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or abs(v) > 1.0 + 1e-9:
+                raise ValueError(f"WalkCommand.{name} must be a finite fraction in [-1, 1], got {v!r}")
+            object.__setattr__(self, name, float(min(1.0, max(-1.0, v))))
+
+    @property
+    def is_zero(self) -> bool:
+        return self.vx == 0.0 and self.vy == 0.0 and self.turn == 0.0
+
+
+@dataclass
+class SensorInput:
+    """What the walk needs from one perception.
+
+    ``joint_deg``: perceptor name -> measured angle (deg); ``gyro_dps`` (3,)
+    and ``acc_mps2`` (3,) in the torso frame; ``torso_roll_rad`` (> 0 leaning
+    right) and ``torso_pitch_rad`` (> 0 leaning forward) from the agent's tilt
+    estimate (walk_engine.tilt); FRP force z per foot in N (0 off the ground).
+    """
+
+    joint_deg: Mapping[str, float]
+    gyro_dps: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    acc_mps2: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 9.81]))
+    torso_roll_rad: float = 0.0
+    torso_pitch_rad: float = 0.0
+    left_force_n: float = 0.0
+    right_force_n: float = 0.0
+
+
+def lean_matrix(pitch_rad: float, roll_rad: float) -> np.ndarray:
+    """Torso orientation relative to level (3, 3): maps torso-frame vectors to a yaw-aligned level frame."""
+    return rot_x(-pitch_rad) @ rot_y(roll_rad)
+
+
+def _to_torso_m(x_mm: float, y_mm: float, z_mm: float, hip_centre_m: np.ndarray) -> np.ndarray:
+    """Walk frame (x fwd, y left, mm, hip origin) -> torso frame (x right, y fwd, m)."""
+    return np.array([-y_mm, x_mm, z_mm]) * 1e-3 + hip_centre_m
+
+
+def _to_walk_mm(v_m: np.ndarray) -> np.ndarray:
+    """Torso-frame vector (m) -> walk-frame vector (mm)."""
+    return np.array([v_m[1], -v_m[0], v_m[2]]) * 1e3
+
+
+class WalkEngine:
+    """UT-style walk for SimSpark Nao type ``robot_type`` with parameter set ``params``.
+
+    Call :meth:`step` once per 20 ms cycle. It returns target angles (deg) for
+    every joint of the type, keyed by perceptor name; turn them into velocity
+    commands with :func:`walk_engine.servo.servo_velocities`.
+    """
+
+    def __init__(self, robot_type: int = 0, params: WalkParams | None = None) -> None:
+        self.robot_type = robot_type
+        self.params = params if params is not None else load_params()
+        self._kin = kinematics(robot_type)
+        self._model = self._kin.model
+        self._legs = {"left": leg_ik(robot_type, "left"), "right": leg_ik(robot_type, "right")}
+        self._hip_centre_m = self._kin.hip_centre_m
+        hip_half_m = abs(float(self._model.joint("rlj1").anchor_m[0]))
+        self._half_sep_mm = hip_half_m * 1e3 + 0.5 * self.params.foot_spread_mm
+        self._limits = {j.perceptor: (j.min_deg, j.max_deg) for j in self._model.joints}
+        self._axis1_z = {s: float(leg.axis1[2]) for s, leg in self._legs.items()}
+        self.reset()
+
+    # -- state ------------------------------------------------------------------
+    def reset(self) -> None:
+        """Back to standing: phase at the start of a left swing, step sizes 0, filters cleared."""
+        self._walking = False
+        self._t = -0.5
+        self._phase_start = -0.5
+        self._phase_end = 0.5
+        self._left_swing = True
+        self._step = StepSize()
+        self._zero_since_s = 0.0
+        self._com_err: deque[tuple[float, float]] = deque(maxlen=COM_ERROR_FRAMES)
+        self._last_out: dict[str, float] | None = None
+        self._support: SupportFoot = "both"
+        self.time_s = 0.0
+        #: Last sensed and desired CoM in the level walk frame, mm (for logging/tasks).
+        self.com_sensed_mm = np.zeros(3)
+        self.com_desired_mm = np.zeros(3)
+
+    @property
+    def walking(self) -> bool:
+        return self._walking
+
+    @property
+    def step_size(self) -> StepSize:
+        """The current (smoothed) step size."""
+        return self._step
+
+    @property
+    def phase(self) -> float:
+        """Gait-cycle phase in [0, 1): left swing in [0, 0.5), right swing in [0.5, 1)."""
+        return cycle_phase(self._t_hat(), self._left_swing)
+
+    @property
+    def phase_vector(self) -> np.ndarray:
+        """(2,) [sin(2 pi phase), cos(2 pi phase)], the paper's phase features."""
+        a = 2.0 * math.pi * self.phase
+        return np.array([math.sin(a), math.cos(a)])
+
+    @property
+    def support_foot(self) -> SupportFoot:
+        """Foot carrying the robot by the commanded trajectory ("both" when standing or both down)."""
+        return self._support
+
+    def _t_hat(self) -> float:
+        span = self._phase_end - self._phase_start
+        return min(1.0, max(0.0, (self._t - self._phase_start) / span)) if span > 0 else 0.0
+
+    # -- one cycle --------------------------------------------------------------
+    def step(self, command: WalkCommand, sensors: SensorInput) -> dict[str, float]:
+        """Advance one 20 ms cycle; returns perceptor name -> target angle (deg) for every joint."""
+        p = self.params
+        self.time_s += CYCLE_S
+        lean = lean_matrix(sensors.torso_pitch_rad, sensors.torso_roll_rad)
+
+        # 1. sensed and desired CoM in the level walk frame (mm)
+        sensed = self._level_com_mm(sensors.joint_deg, lean)
+        desired = self._level_com_mm(self._last_out, None) if self._last_out is not None else sensed.copy()
+        desired[0] += p.default_com_pos_x
+        self.com_sensed_mm, self.com_desired_mm = sensed, desired
+
+        # 2. walk / stand decision, slow-down and step-size smoothing
+        if command.is_zero:
+            self._zero_since_s += CYCLE_S
+        else:
+            self._zero_since_s = 0.0
+        if not command.is_zero and not self._walking:
+            self._start_walk()
+        elif self._walking and self._zero_since_s >= STOP_DELAY_S:
+            self._walking = False
+            self._step = StepSize()
+        if self._walking:
+            self._com_err.append((sensed[0] - desired[0], sensed[1] - desired[1]))
+            self._update_step_size(command)
+            self._advance_phase()
+            lead = p.target_lead_s / p.phase_length
+            t = min(self._t + lead, self._phase_end)
+            span = self._phase_end - self._phase_start
+            t_hat = min(1.0, max(0.0, (t - self._phase_start) / span))
+            left, right, groin = foot_targets(t, t_hat, self._left_swing, self._step, p, self._half_sep_mm)
+            if left.lift_mm > 0.0 and right.lift_mm > 0.0:
+                self._support = "both"  # commanded flight: report both as UT's pendulum does
+            elif left.lift_mm > 0.0:
+                self._support = "right"
+            elif right.lift_mm > 0.0:
+                self._support = "left"
+            else:
+                self._support = "both"
+        else:
+            left, right, groin = stand_targets(p, self._half_sep_mm)
+            self._support = "both"
+
+        # 3. feedback: CoM offset (mm, walk frame) and tilt rotation
+        com_offset = np.array([-p.pid_com_x * sensed[0], -p.pid_com_y * sensed[1], -p.pid_com_z * sensed[2]])
+        tilt_fb = lean_matrix(p.pid_tilt * sensors.torso_pitch_rad, p.pid_roll * sensors.torso_roll_rad).T
+        out = self._legs_deg(left, right, groin, com_offset, tilt_fb)
+
+        # 4. joint-level extras
+        pitch, roll = sensors.torso_pitch_rad, sensors.torso_roll_rad
+        if p.balance_hip_pitch or p.balance_knee_pitch or p.balance_hip_roll or p.balance_ankle_roll:
+            for s in ("l", "r"):
+                out[f"{s}lj3"] += math.degrees(p.balance_hip_pitch * pitch)
+                out[f"{s}lj4"] += math.degrees(p.balance_knee_pitch * pitch)
+                out[f"{s}lj2"] += math.degrees(p.balance_hip_roll * roll)
+                out[f"{s}lj6"] += math.degrees(p.balance_ankle_roll * roll)
+        if self._model.has_toes:
+            self._toes(out)
+        self._arms(out, desired - sensed)
+        out["hj1"] = 0.0
+        out["hj2"] = 0.0
+        for name, (lo, hi) in self._limits.items():
+            out[name] = min(hi, max(lo, out.get(name, 0.0)))
+        self._last_out = out
+        return dict(out)
+
+    # -- pieces -----------------------------------------------------------------
+    def _start_walk(self) -> None:
+        self._walking = True
+        self._t = self._phase_start = -0.5
+        self._phase_end = 0.5
+        self._left_swing = True
+        self._step = StepSize()
+        self._com_err.clear()
+
+    def _slow_factor(self) -> float:
+        p = self.params
+        if not self._com_err or p.max_acceptable_com_error <= p.max_normal_com_error:
+            return 1.0
+        n = len(self._com_err)
+        ex = abs(sum(e[0] for e in self._com_err) / n)
+        ey = abs(sum(e[1] for e in self._com_err) / n)
+        span = p.max_acceptable_com_error - p.max_normal_com_error
+        e = max((ex - p.max_normal_com_error) / span, (ey - p.max_normal_com_error) / span)
+        e = min(1.0, max(0.0, e))
+        return 1.0 - 2.0 * e / (1.0 + e)
+
+    def _update_step_size(self, command: WalkCommand) -> None:
+        p = self.params
+        slow = self._slow_factor()
+        tx = command.vx * p.max_step_size_x * slow
+        ty = command.vy * p.max_step_size_y * slow
+        tr = command.turn * p.max_step_size_angle * slow
+        s = self._step
+
+        def smooth(last: float, target: float, k: float, lim: float) -> float:
+            v = last + k * (target - last)
+            return min(lim, max(-lim, v))
+
+        self._step = StepSize(
+            smooth(s.x_mm, tx, p.pid_step_size_x, p.max_step_size_x),
+            smooth(s.y_mm, ty, p.pid_step_size_y, p.max_step_size_y),
+            smooth(s.turn_rad, tr, p.pid_step_size_rot, p.max_step_size_angle),
+        )
+
+    def _advance_phase(self) -> None:
+        p = self.params
+        self._t += CYCLE_S / p.phase_length
+        if self._t > self._phase_end:
+            k = lipm_k(p.walk_height)
+            # Match the two pendula at the boundary itself (UT uses the overshot t).
+            t_new = next_phase_start(self._phase_end, k)
+            if t_new <= -0.5:
+                self._phase_end = 0.5
+            else:
+                self._phase_end = 0.5 * (self._phase_end - t_new)
+            self._t = self._phase_start = t_new
+            self._left_swing = not self._left_swing
+
+    def _level_com_mm(self, joint_deg: Mapping[str, float], lean: np.ndarray | None) -> np.ndarray:
+        """CoM in the walk frame (mm): x, y relative to the hip centre, z above the lowest sole corner."""
+        need_z = self.params.pid_com_z != 0.0
+        com, sole_z = self._kin.com_and_lowest_sole_m(joint_deg, lean, with_sole=need_z)
+        hip = self._hip_centre_m if lean is None else lean @ self._hip_centre_m
+        w = _to_walk_mm(com - hip)
+        w[2] = (com[2] - sole_z) * 1e3 if need_z else 0.0
+        return w
+
+    def _legs_deg(self, left: FootTarget, right: FootTarget, groin_rad: float,
+                  com_offset_mm: np.ndarray, tilt_fb: np.ndarray) -> dict[str, float]:
+        """IK for both feet (walk frame targets) -> leg angles (deg) by perceptor name."""
+        out: dict[str, float] = {}
+        for side, foot in (("left", left), ("right", right)):
+            leg = self._legs[side]
+            pos_w = np.array([foot.x_mm, foot.y_mm, foot.z_mm]) + com_offset_mm
+            pos_m = tilt_fb @ (np.array([-pos_w[1], pos_w[0], pos_w[2]]) * 1e-3) + self._hip_centre_m
+            # First-order foot yaw produced by the groin; the rest is pitch (toe up) and tilt feedback.
+            yaw = self._axis1_z[side] * groin_rad
+            rot = tilt_fb @ rot_z(yaw) @ rot_x(foot.pitch_rad)
+            q = leg.solve(pos_m, rot, groin_rad).angles_rad
+            for name, a in zip(leg.names, q):
+                out[name] = math.degrees(a)
+        return out
+
+    def _toes(self, out: dict[str, float]) -> None:
+        """Type 4: toe pitch (+ = toe up) and the ankle counter-term, as UT's cosines (t' in steps)."""
+        p = self.params
+        t_prime = self._t + (1.0 if self._left_swing else 0.0)
+        if not self._walking:
+            out["llj7"] = out["rlj7"] = 0.0
+            return
+        out["llj7"] = math.degrees(p.toe_const_offset + p.toe_amplitude * math.cos(math.pi * (t_prime + p.toe_phase_offset)))
+        out["rlj7"] = math.degrees(p.toe_const_offset + p.toe_amplitude * math.cos(math.pi * (t_prime + 1.0 + p.toe_phase_offset)))
+        for s, tp in (("l", t_prime), ("r", t_prime + 1.0)):
+            # UT's ankle pitch sign is opposite to SimSpark's lj5 (toe up = + lj5 here).
+            out[f"{s}lj5"] -= math.degrees(p.ankle_const_offset + p.ankle_amplitude * math.cos(math.pi * (tp + p.ankle_phase_offset)))
+
+    def _arms(self, out: dict[str, float], com_err_mm: np.ndarray) -> None:
+        """Fixed arm pose plus CoM-error offsets (deg per mm of desired - sensed)."""
+        p = self.params
+        ax = p.pid_arm_x * float(com_err_mm[0])
+        ay = p.pid_arm_y * float(com_err_mm[1])
+        out["raj1"] = out["laj1"] = p.arm_shoulder_pitch_deg + ax
+        out["raj2"] = -p.arm_shoulder_roll_deg + ay
+        out["laj2"] = p.arm_shoulder_roll_deg + ay
+        out["raj3"] = p.arm_elbow_yaw_deg
+        out["laj3"] = -p.arm_elbow_yaw_deg
+        out["raj4"] = p.arm_elbow_roll_deg
+        out["laj4"] = -p.arm_elbow_roll_deg
+
+
