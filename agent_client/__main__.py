@@ -103,6 +103,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="stop after N cycles following the handshake (default: run until stopped)")
     ap.add_argument("--count", type=int, default=1, metavar="N",
                     help="run N agents as separate processes, unums --unum..--unum+N-1 (default 1)")
+    ap.add_argument("--servo-gain", type=float, default=None, metavar="K",
+                    help="servo P gain, rad/s per degree of error (default: the walk engine's, 0.15)")
+    ap.add_argument("--servo-predict", action="store_true",
+                    help="servo works on the angle predicted after the pending command (the 2-cycle delay)")
     ap.add_argument("--recv-timeout", type=float, default=30.0, metavar="S",
                     help="give up when the server sends nothing for S seconds (default %(default)s)")
     ap.add_argument("-v", "--verbose", action="store_true", help="debug logging")
@@ -115,6 +119,10 @@ def _child_args(args: argparse.Namespace, unum: int, index: int) -> list[str]:
            "--recv-timeout", repr(args.recv_timeout)]
     if args.nao_rsg:
         out.append("--nao-rsg")
+    if args.servo_gain is not None:
+        out += ["--servo-gain", repr(args.servo_gain)]
+    if args.servo_predict:
+        out.append("--servo-predict")
     if args.params:
         out += ["--params", args.params]
     if args.beam is not None:
@@ -136,7 +144,7 @@ def run_single(args: argparse.Namespace) -> int:
     config = AgentConfig(
         host=args.host, port=args.port, team=args.team, unum=args.unum or 0, robot_type=args.robot_type,
         use_nao_rsg=args.nao_rsg, params_path=args.params, command=args.command, beam=args.beam,
-        recv_timeout_s=args.recv_timeout,
+        recv_timeout_s=args.recv_timeout, servo_gain=args.servo_gain, servo_predict=args.servo_predict,
     )
 
     def on_term(_signum: int, _frame: object) -> None:
@@ -149,8 +157,10 @@ def run_single(args: argparse.Namespace) -> int:
         agent.connect()
         agent.handshake()
         agent.run(max_cycles=args.cycles)
-        log.info("done after %d cycles (agent compute %.3f ms/cycle mean, %.3f ms max)",
-                 agent.stats.cycles, agent.stats.compute_ms_mean, 1000 * agent.stats.compute_s_max)
+        st = agent.stats
+        log.info("done after %d cycles (agent compute %.3f ms/cycle mean, %.3f ms max; %d odd perceptions, "
+                 "%d skipped as stale)", st.cycles, st.compute_ms_mean, 1000 * st.compute_s_max,
+                 st.bad_perceptions, st.skipped_perceptions)
         return EXIT_OK
     except (KeyboardInterrupt, _Terminated):
         log.info("stopped after %d cycles", agent.stats.cycles if agent else 0)
@@ -165,7 +175,7 @@ def run_single(args: argparse.Namespace) -> int:
         log.error("%s", exc)
         return EXIT_HANDSHAKE
     except (OSError, ValueError) as exc:  # e.g. an unreadable --params file
-        log.error("%s: %s", type(exc).__name__, exc)
+        log.error("%s", exc)
         return EXIT_ERROR
     finally:
         if agent is not None:

@@ -32,8 +32,21 @@ from walk_engine.tilt import TiltEstimator
 
 log = logging.getLogger("agent_client")
 
-#: One server cycle, s; used when ``time`` is missing or does not advance.
+#: One server cycle, s.
 CYCLE_S = 0.02
+#: Accelerometer readings further than this from 1 g (m/s^2) are impacts or teleport spikes,
+#: not gravity: the tilt filter runs on the gyro alone for that cycle.
+ACC_GATE_MPS2 = 2.0
+#: Cycles after a beam in which the walk engine is told the torso is level: the beam sets roll
+#: and pitch to exactly 0, and the robot then drops onto its feet, which makes ACC read landing
+#: shocks rather than tilt.
+BEAM_LANDING_CYCLES = 10
+GRAVITY_MPS2 = 9.81
+
+
+def _finite_or_zero(v: np.ndarray) -> np.ndarray:
+    """``v`` itself when all finite (the usual case, cheap), else a copy with NaN/inf set to 0."""
+    return v if np.isfinite(v).all() else np.where(np.isfinite(v), v, 0.0)
 
 
 class HandshakeError(RuntimeError):
@@ -65,14 +78,26 @@ class AgentConfig:
     recv_timeout_s: float = 30.0
     #: Perceptions to wait for the GS that confirms init before giving up.
     init_timeout_cycles: int = 250
+    #: Real-time servers: when several perceptions are already waiting, answer only the newest.
+    skip_stale_perceptions: bool = True
+    #: Servo P gain, rad/s per degree of error; None: the walk engine's default (UT's 0.15).
+    servo_gain: float | None = None
+    #: Servo error from the angle predicted after the still-pending previous command (2-cycle delay).
+    servo_predict: bool = False
 
 
 @dataclass
 class AgentStats:
-    """Counters for logging and benchmarks; compute time excludes socket waits."""
+    """Counters for logging and benchmarks.
+
+    ``compute_s_*`` count parsing plus :meth:`NaoAgent.act` (tilt, walk engine, servo,
+    message text), never socket waits; ``compute_s_max`` is the largest ``act``.
+    """
 
     cycles: int = 0
     bad_perceptions: int = 0
+    #: Perceptions dropped unanswered because a newer one had already arrived (agent fell behind).
+    skipped_perceptions: int = 0
     compute_s_total: float = 0.0
     compute_s_max: float = 0.0
     last_errors: list[str] = field(default_factory=list)
@@ -124,6 +149,7 @@ class NaoAgent:
         self._make_command = make_command
         self._make_sensors = make_sensors
         self._tilt = TiltEstimator(dt_s=CYCLE_S)
+        self._level_cycles_left = 0
         self.command = make_command(*config.command)
         self.connection: ServerConnection | None = None
         self.unum: int | None = None
@@ -151,11 +177,24 @@ class NaoAgent:
         assert self.connection is not None, "connect() first"
         self.connection.send(message)
 
-    def receive(self) -> Perception:
-        """Wait for and parse the next perception; weird content is logged, never raised."""
+    def receive(self, skip_stale: bool | None = None) -> Perception:
+        """Wait for and parse the next perception; weird content is logged, never raised.
+
+        With ``skip_stale`` (default: ``config.skip_stale_perceptions``) older
+        perceptions already buffered are dropped unread, their ``hear`` included.
+        """
         assert self.connection is not None, "connect() first"
-        perception = parse_perception(self.connection.receive())
+        if self.config.skip_stale_perceptions if skip_stale is None else skip_stale:
+            payload, skipped = self.connection.receive_latest()
+            if skipped:
+                self.stats.skipped_perceptions += skipped
+                log.debug("fell behind: skipped %d stale perceptions", skipped)
+        else:
+            payload = self.connection.receive()
+        start = time.perf_counter()
+        perception = parse_perception(payload)
         self.observe(perception)
+        self.stats.compute_s_total += time.perf_counter() - start
         return perception
 
     def observe(self, perception: Perception) -> None:
@@ -182,10 +221,10 @@ class NaoAgent:
         """
         cfg = self.config
         self._send(scene_message(cfg.robot_type, cfg.use_nao_rsg) + SYN)
-        self.receive()
+        self.receive(skip_stale=False)
         self._send(init_message(cfg.unum, cfg.team) + SYN)
         for _ in range(cfg.init_timeout_cycles):
-            perception = self.receive()
+            perception = self.receive(skip_stale=False)  # the GS with unum/team comes only once
             if self.unum is not None:
                 break
             self._send(SYN)
@@ -204,10 +243,16 @@ class NaoAgent:
         SimSpark honours beam only in BeforeKickOff and after goals.
         """
         self.engine.reset()
-        self._tilt.reset()
+        self.reset_tilt_level()
+        self._level_cycles_left = BEAM_LANDING_CYCLES
         action = self.compute_action(perception or self.last_perception or Perception())
         self._send(beam_message(x_m, y_m, rot_deg) + action + SYN)
         log.info("beamed to (%.2f, %.2f, %.1f deg)", x_m, y_m, rot_deg)
+
+    def reset_tilt_level(self) -> None:
+        """Restart the tilt filter at exactly level (what a beam leaves), not from the next ACC reading."""
+        self._tilt.reset()
+        self._tilt.update(np.zeros(3), np.array([0.0, 0.0, GRAVITY_MPS2]))
 
     # --- the per-cycle step -------------------------------------------------------------------
 
@@ -221,20 +266,32 @@ class NaoAgent:
 
     def compute_velocities(self, perception: Perception) -> dict[str, float]:
         """Tilt estimate, walk engine step and servo: effector name -> rad/s for this perception."""
-        roll_rad, pitch_rad = self._tilt.update(perception.gyro_dps, perception.acc_mps2)
+        acc = perception.acc_mps2
+        if not abs(float(np.linalg.norm(acc)) - GRAVITY_MPS2) < ACC_GATE_MPS2:  # also catches NaN
+            acc = np.full(3, math.nan)
+        roll_rad, pitch_rad = self._tilt.update(perception.gyro_dps, acc)
+        if self._level_cycles_left > 0:
+            self._level_cycles_left -= 1
+            roll_rad = pitch_rad = 0.0
         left_n = perception.foot_force_n("lf") + perception.foot_force_n("lf1")
         right_n = perception.foot_force_n("rf") + perception.foot_force_n("rf1")
         sensors = self._make_sensors(
             joint_deg=self._joint_deg,
-            gyro_dps=np.nan_to_num(perception.gyro_dps),
-            acc_mps2=np.nan_to_num(perception.acc_mps2, nan=0.0),
+            gyro_dps=_finite_or_zero(perception.gyro_dps),
+            acc_mps2=_finite_or_zero(perception.acc_mps2),
             torso_roll_rad=roll_rad,
             torso_pitch_rad=pitch_rad,
             left_force_n=left_n,
             right_force_n=right_n,
         )
         targets_deg = self.engine.step(self.command, sensors)
-        velocities_rps = self._servo(targets_deg, self._joint_deg, robot_type=self.config.robot_type)
+        servo_options: dict[str, Any] = {}
+        if self.config.servo_gain is not None:
+            servo_options["gain"] = self.config.servo_gain
+        if self.config.servo_predict:
+            servo_options["pending_rps"] = self.last_velocities_rps
+        velocities_rps = self._servo(targets_deg, self._joint_deg, robot_type=self.config.robot_type,
+                                     **servo_options)
         self.last_velocities_rps = velocities_rps
         return velocities_rps
 

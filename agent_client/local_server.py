@@ -1,4 +1,4 @@
-"""Start a gaitforge server subprocess on free ports, and always stop it.
+"""Start a gaitforge server subprocess on free ports (the OS picks them), and always stop it.
 
 Used by the walk test when no ``--host`` is given, and by tests. The server is
 ``python -m server`` with the flags issue #2 defines; the process prints one
@@ -9,7 +9,6 @@ waits for.
 from __future__ import annotations
 
 import re
-import socket
 import subprocess
 import sys
 import tempfile
@@ -18,20 +17,14 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-
 #: The server's ready line, e.g. "gaitforge server listening: agents 127.0.0.1:3100, monitor 127.0.0.1:3200 (...)".
-READY_LINE = re.compile(r"listening: agents (?P<ahost>[^\s,]+):(?P<aport>\d+), monitor (?P<mhost>[^\s,]+):(?P<mport>\d+)")
+READY_LINE = re.compile(
+    r"listening: agents (?P<ahost>[^\s,]+):(?P<aport>\d+), monitor (?P<mhost>[^\s,]+):(?P<mport>\d+)"
+)
 
 
 class ServerStartError(RuntimeError):
     """The server process exited or stayed silent instead of listening."""
-
-
-def free_port(host: str = "127.0.0.1") -> int:
-    """A TCP port that was free a moment ago (bind port 0 and read it back)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind((host, 0))
-        return int(s.getsockname()[1])
 
 
 class LocalServer:

@@ -2,7 +2,8 @@
 
 Per trial: a fresh robot (a new agent connection, so the server builds a new
 one) is beamed facing +x, stands for ``--settle-s`` to settle, then walks at full
-forward command (1, 0, 0). The trial ends when the torso has covered
+forward command (1, 0, 0), with a proportional turn command that holds heading
++x (``--heading-hold GAIN``, 0 for none). The trial ends when the torso has covered
 ``--distance`` metres along +x from where it stood, when it falls (torso below
 ``--fall-height-m`` or its up axis tilted more than ``--fall-tilt-deg``), or at
 ``--timeout-s`` simulated seconds.
@@ -13,8 +14,9 @@ maximum lateral drift (largest |y - y_start|), and whether it fell. The summary
 averages time and speed over the trials that reached the distance, like Table 2.
 
 With no ``--host`` it starts its own server (``python -m server --sync
---no-real-time --ground-truth --no-beam-noise`` on free ports) and stops it
-afterwards, also on Ctrl-C. The agent code is the real one, over TCP. The
+--no-real-time --ground-truth --seed S`` on free ports) and stops it afterwards,
+also on Ctrl-C. SimSpark's beam noise (seeded: the run is reproducible) makes
+the trials differ; ``--no-beam-noise`` makes them identical. The agent code is the real one, over TCP. The
 torso position comes from the server's ``GT`` ground-truth perceptor; against a
 server without it (``--host`` to another server) it falls back to See's
 ``mypos`` training switch, and then to leg odometry, which is an estimate and
@@ -35,8 +37,6 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, TextIO
-
-import numpy as np
 
 from agent_client.__main__ import join_signed_values
 from agent_client.agent import AgentConfig, NaoAgent
@@ -82,15 +82,19 @@ class WalkTestConfig:
     host: str | None = None
     port: int = 3100
     seed: int = 0
-    timeout_s: float = 120.0
+    timeout_s: float = 180.0
     settle_s: float = 1.0
     start_xy_m: tuple[float, float] = (-14.0, -3.0)
     fall_height_m: float = 0.22
     fall_tilt_deg: float = 60.0
     team: str = "WalkTest"
     command: tuple[float, float, float] = (1.0, 0.0, 0.0)
-    #: Turn command per radian of heading error from the agent's own gyro (0: pure forward command).
-    heading_hold_gain: float = 0.0
+    #: Turn command per radian of heading error, heading from the position source (0: pure forward command).
+    heading_hold_gain: float = 1.0
+    servo_gain: float | None = None
+    servo_predict: bool = False
+    #: Own server only: SimSpark's beam noise (x, y +-5 cm, rot +-10 deg), seeded by ``seed``, so trials differ.
+    beam_noise: bool = True
     #: Write a per-cycle CSV (trial, time, x, y, z, heading, tilt, turn) here.
     trace_path: str | None = None
 
@@ -123,13 +127,15 @@ def _ankle_to_sole_m(robot_type: int) -> float:
 def run_trial(cfg: WalkTestConfig, host: str, port: int, trial: int, trace: TextIO | None = None) -> TrialResult:
     """Connect a fresh agent, beam, settle, walk; return the measurements.
 
-    With ``cfg.heading_hold_gain`` > 0 the turn command steers back to the start
-    heading, using only the yaw the agent integrates from its own gyro (no ground
-    truth in the loop): ``turn = clip(-gain * yaw_rad, -1, 1)``.
+    With ``cfg.heading_hold_gain`` > 0 the turn command steers back to heading
+    0 (+x): ``turn = clip(turn0 - gain * heading_rad, -1, 1)``, with the heading
+    from the position source (ground truth when the server sends it, like UT's
+    optimization harness; the gyro-integrated estimate under leg odometry).
     """
     agent = NaoAgent(AgentConfig(
         host=host, port=port, team=cfg.team, unum=0, robot_type=cfg.robot_type, params_path=cfg.params_path,
         command=(0.0, 0.0, 0.0), beam=(cfg.start_xy_m[0], cfg.start_xy_m[1], 0.0), recv_timeout_s=60.0,
+        servo_gain=cfg.servo_gain, servo_predict=cfg.servo_predict,
     ))
     agent.connect()
     try:
@@ -151,7 +157,6 @@ def run_trial(cfg: WalkTestConfig, host: str, port: int, trial: int, trace: Text
         start = pose
         start_time_s = perception.time_s
         agent.set_command(*cfg.command)
-        yaw_rad = 0.0  # the agent's own gyro-integrated heading change since the walk started
         turn = cfg.command[2]
         fell = reached = False
         max_drift_m = 0.0
@@ -179,10 +184,8 @@ def run_trial(cfg: WalkTestConfig, host: str, port: int, trial: int, trace: Text
                             f"{pose.heading_deg:.2f},{pose.tilt_deg:.2f},{turn:.3f}\n")
             if elapsed_s >= cfg.timeout_s:
                 break
-            if cfg.heading_hold_gain > 0.0:
-                if math.isfinite(perception.gyro_dps[2]):
-                    yaw_rad += math.radians(float(perception.gyro_dps[2])) * CYCLE_S
-                turn = max(-1.0, min(1.0, -cfg.heading_hold_gain * yaw_rad))
+            if cfg.heading_hold_gain > 0.0 and math.isfinite(pose.heading_deg):
+                turn = max(-1.0, min(1.0, cfg.command[2] - cfg.heading_hold_gain * math.radians(pose.heading_deg)))
                 agent.set_command(cfg.command[0], cfg.command[1], turn)
             agent.act(perception)
         log.info("trial %d: %s after %.2f s sim, %.2f m, drift %.2f m", trial,
@@ -230,7 +233,8 @@ def format_table(trials: list[TrialResult], summary: dict[str, Any], cfg: WalkTe
     lines += [
         "",
         f"Straight walk, {cfg.distance_m:g} m, robot type {cfg.robot_type}, {len(trials)} trials "
-        f"(position: {trials[0].position_source if trials else '-'})",
+        f"(position: {trials[0].position_source if trials else '-'}; heading hold "
+        f"{cfg.heading_hold_gain:g} turn/rad; params {cfg.params_path or 'engine default'})",
         f"{'':>10} {'avg':>8} {'max':>8} {'min':>8}",
         f"{'time_s':>10} {_fmt(ts['avg']):>8} {_fmt(ts['max']):>8} {_fmt(ts['min']):>8}",
         f"{'speed_mps':>10} {_fmt(sp['avg'], '.3f'):>8} {_fmt(sp['max'], '.3f'):>8} {_fmt(sp['min'], '.3f'):>8}",
@@ -241,18 +245,25 @@ def format_table(trials: list[TrialResult], summary: dict[str, Any], cfg: WalkTe
     return "\n".join(lines)
 
 
-def run_walk_test(cfg: WalkTestConfig) -> tuple[list[TrialResult], dict[str, Any]]:
-    """All trials, starting (and always stopping) a local server when ``cfg.host`` is None."""
+def run_walk_test(
+    cfg: WalkTestConfig, trials: list[TrialResult] | None = None
+) -> tuple[list[TrialResult], dict[str, Any]]:
+    """All trials, starting (and always stopping) a local server when ``cfg.host`` is None.
+
+    Finished trials are appended to ``trials`` as they end, so a caller keeps them
+    when a later trial fails or the run is interrupted.
+    """
+    trials = [] if trials is None else trials
     server: LocalServer | None = None
     try:
         if cfg.host is None:
             server = LocalServer(sync=True, real_time=False, seed=cfg.seed,
-                                 extra_args=["--ground-truth", "--no-beam-noise"]).start()
+                                 extra_args=["--ground-truth", "--beam-noise" if cfg.beam_noise else "--no-beam-noise"])
+            server.start()
             log.info("started server: %s", server.ready_line)
             host, port = server.host, server.agent_port
         else:
             host, port = cfg.host, cfg.port
-        trials = []
         trace = open(cfg.trace_path, "w") if cfg.trace_path else None  # noqa: SIM115 - closed below
         if trace is not None:
             trace.write("trial,time_s,x_m,y_m,z_m,heading_deg,tilt_deg,turn\n")
@@ -289,15 +300,21 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--host", default=None, help="use a running server instead of starting one")
     ap.add_argument("--port", type=int, default=3100, help="agent port of --host (default %(default)s)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the server started here (default %(default)s)")
-    ap.add_argument("--timeout-s", type=float, default=120.0, help="simulated seconds per trial (default %(default)s)")
+    ap.add_argument("--timeout-s", type=float, default=180.0,
+                    help="simulated seconds of walking per trial (default %(default)s)")
     ap.add_argument("--settle-s", type=float, default=1.0, help="standing time before walking (default %(default)s)")
     ap.add_argument("--start", type=_pair, default=(-14.0, -3.0), metavar="X,Y",
                     help="beam spot in the team frame (default -14,-3: 15 m fit before x = +1, off the ball line)")
     ap.add_argument("--fall-height-m", type=float, default=0.22, help="torso below this is a fall")
     ap.add_argument("--fall-tilt-deg", type=float, default=60.0, help="torso up-axis tilt above this is a fall")
-    ap.add_argument("--heading-hold", type=float, default=0.0, metavar="GAIN",
-                    help="steer to the start heading with the agent's own gyro: turn = -GAIN * yaw_rad "
-                         "(default 0: pure forward command)")
+    ap.add_argument("--heading-hold", type=float, default=1.0, metavar="GAIN",
+                    help="steer back to heading +x: turn = -GAIN * heading_rad, heading from the position source "
+                         "(default %(default)s; 0: pure forward command)")
+    ap.add_argument("--servo-gain", type=float, default=None, metavar="K",
+                    help="servo P gain, rad/s per degree (default: the walk engine's)")
+    ap.add_argument("--servo-predict", action="store_true", help="servo predicts the pending command's motion")
+    ap.add_argument("--beam-noise", action=argparse.BooleanOptionalAction, default=True,
+                    help="own server: SimSpark's seeded beam noise, so trials differ (default on)")
     ap.add_argument("--trace", metavar="CSV", default=None, help="write the per-cycle torso trajectory here")
     ap.add_argument("-v", "--verbose", action="store_true")
     return ap
@@ -316,7 +333,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         robot_type=args.robot_type, distance_m=args.distance, trials=args.trials, params_path=args.params,
         host=args.host, port=args.port, seed=args.seed, timeout_s=args.timeout_s, settle_s=args.settle_s,
         start_xy_m=args.start, fall_height_m=args.fall_height_m, fall_tilt_deg=args.fall_tilt_deg,
-        heading_hold_gain=args.heading_hold, trace_path=args.trace,
+        heading_hold_gain=args.heading_hold, trace_path=args.trace, servo_gain=args.servo_gain,
+        servo_predict=args.servo_predict, beam_noise=args.beam_noise,
     )
     if args.heading_hold < 0:
         ap.error("--heading-hold must be >= 0")
@@ -325,23 +343,31 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise _Stop()
 
     signal.signal(signal.SIGTERM, on_term)
+    trials: list[TrialResult] = []
+    error: str | None = None
+    code = 0
     try:
-        trials, summary = run_walk_test(cfg)
+        run_walk_test(cfg, trials)
     except (KeyboardInterrupt, _Stop):
-        print("walk test interrupted; server stopped", file=sys.stderr)
-        return 130
+        error, code = "interrupted", 130
     except (AgentConnectionError, ServerDisconnected, ServerStartError, RuntimeError, OSError, ValueError) as exc:
-        print(f"walk test failed: {exc}", file=sys.stderr)
-        return 1
-    print(format_table(trials, summary, cfg))
-    if args.json:
-        doc = {
+        error, code = f"failed: {exc}", 1
+    summary = summarize(trials)
+    if trials:
+        print(format_table(trials, summary, cfg))
+    if error is not None:
+        print(f"walk test {error} after {len(trials)} of {cfg.trials} trials"
+              f"{' (server stopped)' if cfg.host is None else ''}", file=sys.stderr)
+    if args.json and (trials or error is None):
+        doc: dict[str, Any] = {
             "trials": [asdict(t) for t in trials],
             "summary": summary,
             "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()},
         }
+        if error is not None:
+            doc["error"] = error
         Path(args.json).write_text(json.dumps(doc, indent=2) + "\n")
-    return 0
+    return code
 
 
 if __name__ == "__main__":

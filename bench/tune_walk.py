@@ -68,7 +68,7 @@ def _yaw_and_up(quat_xyzw: np.ndarray) -> tuple[float, float]:
 
 def run_trial(params: WalkParams, robot_type: int = 0, distance_m: float = 15.0, max_time_s: float = 60.0,
               command: tuple[float, float, float] = (1.0, 0.0, 0.0), settle_s: float = 1.0, seed: int = 0,
-              heading_gain: float = 1.0, servo_gain: float = 0.15, predict: bool = False,
+              heading_gain: float = 1.0, servo_gain: float | None = None, predict: bool = False,
               world: World | None = None) -> TrialResult:
     """Beam, stand ``settle_s``, walk until ``distance_m`` along +x, a fall, or ``max_time_s`` of walking."""
     rng = np.random.default_rng(seed)
@@ -121,8 +121,11 @@ def run_trial(params: WalkParams, robot_type: int = 0, distance_m: float = 15.0,
                     reach_s = walked * 0.02
                     break
             targets = engine.step(cmd, sensors)
-            cmd_v = servo_velocities(targets, sense.joint_deg, robot_type, gain=servo_gain,
-                                     pending_rps=last_sent if predict else None)
+            if servo_gain is None:
+                cmd_v = engine.servo(targets, sense.joint_deg)
+            else:
+                cmd_v = servo_velocities(targets, sense.joint_deg, robot_type, gain=servo_gain,
+                                         pending_rps=last_sent if predict else None)
             pending.append(cmd_v)
             last_sent = cmd_v
         pos, _ = w.torso_pose(rid)
@@ -212,12 +215,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--command", default="1,0,0", help="VX,VY,TURN fractions")
     ap.add_argument("--settle", type=float, default=1.0, help="s of standing before walking")
     ap.add_argument("--heading-gain", type=float, default=1.0, help="turn fraction per rad of heading error (0: off)")
-    ap.add_argument("--servo-gain", type=float, default=0.15, help="rad/s per degree of error")
-    ap.add_argument("--predict", action="store_true", help="servo predicts the pending command's motion")
+    ap.add_argument("--servo-gain", type=float, default=None,
+                    help="override: rad/s per degree of error (default: the set's servo_gain/servo_prediction "
+                         "through WalkEngine.servo)")
+    ap.add_argument("--predict", action="store_true", help="with --servo-gain: predict the pending command's motion")
     ap.add_argument("--json", type=Path, default=None, help="write trials and summary here")
     ap.add_argument("--cma", type=int, default=0, help="run CMA-ES for this many evaluations first")
     ap.add_argument("--cma-names", default="phase_length,step_height,max_step_size_x,fwd_offset,fwd_offset_factor,"
-                    "pid_tilt,walk_height,fraction_still,fraction_moving",
+                    "pid_tilt,walk_height,fraction_still,fraction_moving,shift_amount,fraction_on_ground,"
+                    "fraction_in_air,servo_gain,servo_prediction,target_lead_s",
                     help="comma-separated parameters to tune")
     ap.add_argument("--cma-seconds", type=float, default=8.0, help="s of walking per CMA evaluation")
     ap.add_argument("--cma-sigma", type=float, default=0.15)

@@ -32,11 +32,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     from server.app import BindError, SimServer
 
     server = SimServer(settings)
-    try:
-        server.bind()
-    except BindError as exc:
-        logging.getLogger("server").error("%s", exc.strerror)
-        return EXIT_CANNOT_BIND
 
     def stop(signum: int, _frame: object) -> None:
         logging.getLogger("server").info("%s received", signal.Signals(signum).name)
@@ -44,6 +39,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
+    try:
+        server.bind()
+    except BindError as exc:
+        logging.getLogger("server").error("%s", exc.strerror)
+        return EXIT_CANNOT_BIND
     print(server.listening_line(), flush=True)
     server.serve_forever()
     return EXIT_OK

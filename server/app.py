@@ -48,6 +48,8 @@ MONITOR_INTERVAL_CYCLES = 2
 #: Longest single wait in the sync loop, s, so timeouts and stop requests are noticed.
 MAX_POLL_S = 0.5
 _LISTEN_BACKLOG = 64
+#: SO_SNDBUF of every client socket, bytes (about 100 perceptions).
+KERNEL_SEND_BUFFER_BYTES = 128 * 1024
 
 _AGENT_LISTENER = "agent-listener"
 _MONITOR_LISTENER = "monitor-listener"
@@ -118,6 +120,8 @@ class SimServer:
             infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
         except socket.gaierror as exc:
             raise BindError(errno.EADDRNOTAVAIL, f"cannot resolve host {host!r}: {exc}") from None
+        # "localhost" may resolve to ::1 first; agents mostly connect to 127.0.0.1, so prefer IPv4.
+        infos.sort(key=lambda info: info[0] != socket.AF_INET)
         family, _, _, _, sockaddr = infos[0]
         sock = socket.socket(family, socket.SOCK_STREAM)
         # SO_REUSEADDR allows restarting over TIME_WAIT, but (on Linux) still refuses a port
@@ -266,7 +270,7 @@ class SimServer:
     def _step(self) -> None:
         for a in list(self.agents.values()):
             if a.queued and not a.closed:
-                self._run_queued(a)
+                self._guarded(a, self._run_queued, a)
         for world in self._worlds():
             world.step()
         self.game.advance(self.cycle_s)
@@ -289,11 +293,11 @@ class SimServer:
             self._poll(remaining)
 
     def _end_cycle(self) -> None:
-        for a in self.agents.values():
+        for a in list(self.agents.values()):
             a.perceptor_cycle += 1
             a.said = None
             if a.robot_id is not None and not a.closed:
-                self._build_perception(a)
+                self._guarded(a, self._build_perception, a)
         if self.cycle % MONITOR_INTERVAL_CYCLES == 0:
             self._send_monitor_updates()
 
@@ -338,12 +342,17 @@ class SimServer:
                 return
             sock.setblocking(False)
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            # A fixed kernel send buffer (instead of autotuning up to megabytes) keeps the
+            # per-client limit on unsent data meaningful: a non-reading client is noticed soon.
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, KERNEL_SEND_BUFFER_BYTES)
             conn = cls(self._next_conn_id, sock, addr, self.settings.max_frame_bytes,
                        self.settings.max_send_buffer_bytes)
             self._next_conn_id += 1
             table[conn.id] = conn
             self._sel.register(sock, selectors.EVENT_READ, conn)
             log.info("%s connected", conn.label())
+            if isinstance(conn, MonitorSession):
+                self._on_monitor_connected(conn)
 
     def _send(self, conn: Connection, frame: bytes) -> None:
         try:
@@ -373,16 +382,35 @@ class SimServer:
                 self.game.release(conn.side, conn.unum)
         else:
             self.monitors.pop(conn.id, None)
+            self._on_monitor_disconnected(conn)
+
+    def send(self, conn: Connection, frame: bytes) -> None:
+        """Queue an encoded frame for any client (a failing client is dropped with a log line)."""
+        self._send(conn, frame)
+
+    def drop_agent(self, conn: Connection, reason: str) -> None:
+        """Disconnect a client with a log line (its robot and uniform go with it)."""
+        self._drop(conn, reason)
 
     # -- agent messages ------------------------------------------------------------------------
 
     def _process_all_agent_frames(self) -> None:
         for a in list(self.agents.values()):
             while a.inbox and not a.closed:
-                self._handle_agent_frame(a, a.inbox.popleft())
+                frame = a.inbox.popleft()
+                self._guarded(a, self._handle_agent_frame, a, frame)
         for m in list(self.monitors.values()):
             while m.inbox and not m.closed:
-                self._handle_monitor_frame(m, m.inbox.popleft())
+                frame = m.inbox.popleft()
+                self._guarded(m, self._handle_monitor_frame, m, frame)
+
+    def _guarded(self, conn: Connection, fn: Callable[..., None], *args: Any) -> None:
+        """Run per-client work; an unexpected error drops that client, never the server."""
+        try:
+            fn(*args)
+        except Exception:
+            log.exception("%s: internal error while serving it", conn.label())
+            self._drop(conn, "internal server error (see the traceback above)", logging.ERROR)
 
     def _handle_agent_frame(self, a: AgentSession, frame: bytes) -> None:
         try:
@@ -404,7 +432,7 @@ class SimServer:
                 a.awaiting_syn_since = None
             elif isinstance(action, SceneRequest):
                 if a.scene_seen:
-                    a.report(Problem("second-scene", f"second (scene ...) ignored: this agent already has a robot"))
+                    a.report(Problem("second-scene", "second (scene ...) ignored: this agent already has a robot"))
                 else:
                     a.scene_seen = True
                     a.queued["scene"] = action
@@ -563,4 +591,10 @@ class SimServer:
 
     def _send_monitor_updates(self) -> None:
         """HOOK: monitor state every MONITOR_INTERVAL_CYCLES cycles; nothing is sent yet."""
+
+    def _on_monitor_connected(self, m: MonitorSession) -> None:
+        """HOOK: a monitor connected (SimSpark sends it a full state at once)."""
+
+    def _on_monitor_disconnected(self, m: MonitorSession) -> None:
+        """HOOK: a monitor is gone."""
 

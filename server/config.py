@@ -92,6 +92,8 @@ class ServerSettings:
             raise ConfigError(f"profile must be one of {PROFILES}, got {self.profile!r}")
         if self.max_frame_bytes < 64:
             raise ConfigError(f"max_frame_bytes must be >= 64, got {self.max_frame_bytes}")
+        if self.max_send_buffer_bytes < 4096:
+            raise ConfigError(f"max_send_buffer_bytes must be >= 4096, got {self.max_send_buffer_bytes}")
         if logging.getLevelName(self.log_level.upper()) not in (10, 20, 30, 40, 50):
             raise ConfigError(f"log_level must be DEBUG, INFO, WARNING, ERROR or CRITICAL, got {self.log_level!r}")
 
@@ -118,6 +120,7 @@ ENV_VARS: dict[str, str] = {
     "GAITFORGE_SERVER_BEAM_NOISE": "beam_noise",
     "GAITFORGE_SERVER_ROBOT_TYPE_LIMITS": "robot_type_limits",
     "GAITFORGE_SERVER_MAX_FRAME_BYTES": "max_frame_bytes",
+    "GAITFORGE_SERVER_MAX_SEND_BUFFER_BYTES": "max_send_buffer_bytes",
     "GAITFORGE_SERVER_LOG_LEVEL": "log_level",
     # Comma-separated NAME=VALUE overrides of PhysicsSettings, e.g. "substeps=8,solver_iterations=80".
     "GAITFORGE_SERVER_PHYSICS": "physics",
@@ -231,6 +234,8 @@ def build_parser(prog: str = "gaitforge-server") -> argparse.ArgumentParser:
     p.add_argument("--beam-noise", action=bo, help="SimSpark's beam noise (default on)")
     p.add_argument("--robot-type-limits", action=bo, help="SimSpark's per-team robot-type limits (default on)")
     p.add_argument("--max-frame-bytes", type=int, metavar="N", help="largest accepted frame payload")
+    p.add_argument("--max-send-buffer-bytes", type=int, metavar="N",
+                   help="unsent bytes allowed per client before it is dropped as not reading (default 4 MiB)")
     p.add_argument("--physics", action="append", metavar="NAME=VALUE",
                    help="override a PhysicsSettings field, e.g. --physics substeps=8 (repeatable)")
     p.add_argument("--substeps", type=int, metavar="N", help="shorthand for --physics substeps=N")
@@ -250,6 +255,8 @@ def load_settings(argv: Sequence[str] | None = None, env: Mapping[str, str] | No
     """
     env = os.environ if env is None else env
     prog_name = Path(prog).name if prog else "gaitforge-server"
+    if prog_name == "__main__.py":
+        prog_name = "python -m server"
     args = build_parser(prog_name).parse_args(argv)
 
     file_values: dict[str, Any] = {}
@@ -270,7 +277,9 @@ def load_settings(argv: Sequence[str] | None = None, env: Mapping[str, str] | No
         values[key] = _convert(key, value, f"config file {config_path}")
     for var, key in ENV_VARS.items():
         if var in env and env[var] != "":
-            values[key] = _convert(key, env[var], f"environment variable {var}")
+            value = _convert(key, env[var], f"environment variable {var}")
+            # Physics overrides add up (file, then environment, then argv); the rest replaces.
+            values[key] = tuple(values.get("physics", ())) + value if key == "physics" else value
 
     physics = list(values.get("physics", ()))
     for key in _FIELD_TYPES:

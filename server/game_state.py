@@ -208,6 +208,13 @@ class GameState:
         self.score_left, self.score_right = left, right
         self._gs_tail = None
 
+    def set_game_time(self, game_time_s: float) -> None:
+        """Trainer ``(time T)``: set the game clock, s (>= 0)."""
+        if not (math.isfinite(game_time_s) and game_time_s >= 0):
+            raise ValueError(f"game time must be a finite number >= 0, got {game_time_s!r}")
+        self.game_time_s = float(game_time_s)
+        self._gs_tail = None
+
     def advance(self, dt_s: float) -> None:
         """One cycle of the game clock (CheckTime: half time at 300 s, game over at 600 s)."""
         if self.play_mode in CLOCK_STOPPED_PLAY_MODES:

@@ -90,6 +90,10 @@ class HearingHub:
     def remove_listener(self, robot_id: int) -> None:
         self._listeners.pop(robot_id, None)
 
+    @property
+    def empty(self) -> bool:
+        return not self._listeners
+
     def say(
         self,
         speaker_id: int,

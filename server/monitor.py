@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -378,7 +378,6 @@ def _structure(snap: MonitorSnapshot) -> tuple[tuple[object, int, str, int], ...
 # ----------------------------------------------------------------------------- per-client stream
 
 
-@dataclass
 class MonitorClientView:
     """Encoder state of one monitor connection: what it has been sent so far.
 
@@ -387,11 +386,13 @@ class MonitorClientView:
     (or a robot's team/unum) changed; a partial update otherwise.
     """
 
-    _force_full: bool = True
-    _structure: tuple = ()
-    _sent_matrices: np.ndarray | None = None
-    _sent_selected: tuple[bool, ...] = ()
-    _header: _HeaderSent = field(default_factory=_HeaderSent)
+    def __init__(self) -> None:
+        self._force_full = True
+        self._structure: tuple = ()
+        #: Dynamic transforms ``(n, 16)`` as this client last received them (its diff baseline).
+        self._sent_matrices: np.ndarray | None = None
+        self._sent_selected: tuple[bool, ...] = ()
+        self._header = _HeaderSent()
 
     def request_full_state(self) -> None:
         self._force_full = True

@@ -8,7 +8,7 @@ joints, motor torque, drag) is not here: it lives in ``walk_engine.nao_model``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 
 @dataclass
@@ -18,7 +18,7 @@ class PhysicsSettings:
     #: One server cycle, s (SimSpark's simulation step). ``time_s`` advances by this per ``step()``.
     cycle_s: float = 0.02
     #: pybullet steps per cycle; pybullet's fixed time step is ``cycle_s / substeps``.
-    substeps: int = 5
+    substeps: int = 4
     #: Constraint solver iterations per pybullet step (contacts, joint limits, motors).
     solver_iterations: int = 50
     #: Gravity magnitude, m/s^2 (acts along world -z).
@@ -28,19 +28,23 @@ class PhysicsSettings:
     #: coefficients, and the ground's is 1, so this is the foot-ground mu (SimSpark: infinite).
     robot_lateral_friction: float = 1.5
     #: Torsional friction coefficient of robot bodies, m (resists a foot spinning about the normal).
-    robot_spinning_friction: float = 0.02
+    robot_spinning_friction: float = 0.0
     #: Contact spring of every robot body, N/m per contact point; 0 = rigid contact with contact_erp.
     #: SimSpark's foot-ground ERP 0.4 / CFM 1e-4 at 20 ms is k = ERP / (dt CFM) = 2e5 N/m.
-    robot_contact_stiffness_npm: float = 2e4
+    robot_contact_stiffness_npm: float = 1e4
     #: Contact damper of every robot body, N*s/m per point; SimSpark's (1 - ERP) / CFM = 6000.
-    robot_contact_damping_nspm: float = 1000.0
-    #: Contact error reduction parameter, 0..1 (SimSpark foot-ground soft ERP is 0.4 per 20 ms step).
+    robot_contact_damping_nspm: float = 300.0
+    #: Contact error reduction per pybullet step, 0..1, for contacts without a spring (the ball).
     contact_erp: float = 0.2
-    #: Friction anchor / friction error reduction, 0..1 (keeps standing feet from creeping).
+    #: Friction anchors: a contact remembers where it started and friction pulls it back there, so a
+    #: loaded foot does not creep (pybullet's plain friction is velocity-only and drifts).
+    friction_anchor: bool = True
+    #: Friction anchor error reduction, 0..1.
     friction_erp: float = 0.2
     #: Penetration allowed before contact forces push back, m (SimSpark surface layer 0.001).
     contact_slop_m: float = 0.001
-    #: Bullet's collision margin is the reason contacts appear slightly before touching, m.
+    #: Distance at which Bullet drops a cached contact point, m (its default 0.02 keeps stale points
+    #: of a rocking foot). Process-global in Bullet: every World sets it.
     contact_breaking_threshold_m: float = 0.002
 
     #: Ground as a static box (top face z = 0) instead of an infinite plane: box-box collision gives
@@ -48,7 +52,7 @@ class PhysicsSettings:
     ground_box: bool = True
     #: Half the side of the square ground box, m (the field with border walls spans +-25 m).
     ground_half_size_m: float = 30.0
-    #: Coulomb friction of the ground plane (multiplied with the other body's coefficient).
+    #: Coulomb friction of the ground (multiplied with the other body's coefficient).
     ground_lateral_friction: float = 1.0
     #: Restitution of the ground; pybullet multiplies restitutions, robots have 0, the ball 0.8.
     ground_restitution: float = 1.0
@@ -62,27 +66,46 @@ class PhysicsSettings:
     ball_linear_drag: float = 0.01
     ball_angular_drag: float = 5e-5
 
-    #: Motor drift correction: share of the angle error to the integrated reference removed per pybullet step
-    #: (pybullet's POSITION_CONTROL positionGain; 0 = pure velocity motor, which creeps under load).
+    #: Motor drift correction: share of the error to the integrated reference angle removed per
+    #: pybullet step (POSITION_CONTROL positionGain; 0 = pure velocity motor, which creeps under load).
     motor_position_gain: float = 0.1
-    #: The most the tracked reference angle may run ahead of / behind the actual angle, degrees.
-    motor_max_lag_deg: float = 0.5
+    #: The most solver error the motor undoes: the tracked reference angle stays within this of the
+    #: actual angle, degrees.
+    motor_max_lag_deg: float = 5.0
+    #: A motor whose torque reached this share of MAX_MOTOR_TORQUE_NM in the last pybullet step is
+    #: saturated: its lag is physical (ODE's motor lags the same way), so the reference follows the joint.
+    motor_saturation_share: float = 0.99
 
     #: Lower bound on every principal moment of inertia, kg*m^2 (0 = SimSpark's uniform solids).
     min_inertia_kgm2: float = 0.0
 
     #: Apply the per-body drag force -k*v and torque -k*w (k = nao_model.BODY_DRAG).
     body_drag: bool = True
-    #: Joint-limit constraint strength: the most force/torque the stop may use, N*m.
+    #: pybullet's joint stops sit this far inside each joint's (min, max), degrees. A motor pushing
+    #: into a stop leaves the joint about 0.02 deg past it; without the inset the joint would read
+    #: "at or beyond the stop" forever and ignore every later command.
+    joint_stop_inset_deg: float = 0.1
+    #: Share of a joint's overshoot past its stop corrected per pybullet step (ODE StopERP 0.8).
+    joint_stop_erp: float = 0.8
+    #: Most torque a joint stop may apply, N*m (pybullet jointLimitForce; ODE's stops are unbounded).
     joint_limit_torque_nm: float = 1000.0
 
     def __post_init__(self) -> None:
-        if not (self.cycle_s > 0 and math.isfinite(self.cycle_s)):
-            raise ValueError(f"cycle_s must be a positive finite number of seconds, got {self.cycle_s!r}")
-        if int(self.substeps) != self.substeps or self.substeps < 1:
-            raise ValueError(f"substeps must be an integer >= 1, got {self.substeps!r}")
-        if int(self.solver_iterations) != self.solver_iterations or self.solver_iterations < 1:
-            raise ValueError(f"solver_iterations must be an integer >= 1, got {self.solver_iterations!r}")
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool):
+                continue
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+                raise ValueError(f"{f.name} must be a finite number >= 0, got {value!r}")
+        if not self.cycle_s > 0:
+            raise ValueError(f"cycle_s must be > 0 s, got {self.cycle_s!r}")
+        for name in ("substeps", "solver_iterations"):
+            value = getattr(self, name)
+            if int(value) != value or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        for name in ("contact_erp", "friction_erp", "joint_stop_erp", "motor_position_gain", "motor_saturation_share"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"{name} must be within 0..1, got {getattr(self, name)!r}")
 
     @property
     def time_step_s(self) -> float:

@@ -21,6 +21,7 @@ is its link index.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,6 +49,9 @@ class BuiltRobot:
     #: Joint lower/upper limits in model.joints order, rad, shape (n_joints,) each.
     joint_min_rad: np.ndarray
     joint_max_rad: np.ndarray
+    #: Where pybullet's stops sit (the limits moved inward by settings.joint_stop_inset_deg), rad, (n_joints,).
+    stop_min_rad: np.ndarray
+    stop_max_rad: np.ndarray
     #: Joint speed limits in model.joints order, rad/s, shape (n_joints,).
     joint_max_speed_rps: np.ndarray
 
@@ -76,13 +80,23 @@ def _collision_shape(client: int, body: Body, frame_offset_m: Vec3) -> int:
 
 
 def build_robot(client: int, model: NaoModel, torso_pos_m: Vec3, torso_orn_xyzw: tuple[float, float, float, float],
-                settings: PhysicsSettings) -> BuiltRobot:
+                settings: PhysicsSettings, shape_cache: dict[tuple[int, str], int] | None = None) -> BuiltRobot:
     """Create the multibody of ``model`` in pybullet client ``client``.
 
     The robot starts with every joint at 0 (the build pose), torso centre at
     ``torso_pos_m`` (world, m) with orientation ``torso_orn_xyzw``; every joint
     motor is a velocity motor with target 0 and ``MAX_MOTOR_TORQUE_NM``.
+    ``shape_cache`` ((robot type, body name) -> collision shape id, per client) lets
+    rebuilt and further robots reuse their collision shapes instead of creating new ones.
     """
+    cache = shape_cache if shape_cache is not None else {}
+
+    def shape(body: Body, offset: Vec3) -> int:
+        key = (model.robot_type, body.name)
+        if key not in cache:
+            cache[key] = _collision_shape(client, body, offset)
+        return cache[key]
+
     joint_of_child = {j.child: j for j in model.joints}
     link_of_body = {b.name: i - 1 for i, b in enumerate(model.bodies)}
     torso = model.bodies[0]
@@ -96,7 +110,7 @@ def build_robot(client: int, model: NaoModel, torso_pos_m: Vec3, torso_orn_xyzw:
         j = joint_of_child[b.name]
         offset = _sub(b.pos_m, frame_pos[b.name])
         masses.append(b.mass_kg)
-        shapes.append(_collision_shape(client, b, offset))
+        shapes.append(shape(b, offset))
         positions.append(_sub(frame_pos[b.name], frame_pos[j.parent]))
         inertial_pos.append(offset)
         # pybullet parent index: 0 = base, k = link k-1.
@@ -106,7 +120,7 @@ def build_robot(client: int, model: NaoModel, torso_pos_m: Vec3, torso_orn_xyzw:
     identity = [(0.0, 0.0, 0.0, 1.0)] * n_links
     body_id = pb.createMultiBody(
         baseMass=torso.mass_kg,
-        baseCollisionShapeIndex=_collision_shape(client, torso, (0.0, 0.0, 0.0)),
+        baseCollisionShapeIndex=shape(torso, (0.0, 0.0, 0.0)),
         baseVisualShapeIndex=-1,
         basePosition=torso_pos_m,
         baseOrientation=torso_orn_xyzw,
@@ -139,16 +153,20 @@ def build_robot(client: int, model: NaoModel, torso_pos_m: Vec3, torso_orn_xyzw:
         pb.changeDynamics(body_id, link, localInertiaDiagonal=inertia,
                           lateralFriction=settings.robot_lateral_friction,
                           spinningFriction=settings.robot_spinning_friction,
-                          rollingFriction=0.0, restitution=0.0, **contact,
+                          rollingFriction=0.0, restitution=0.0, frictionAnchor=settings.friction_anchor, **contact,
                           physicsClientId=client)
     # Damping is per multibody in pybullet (default 0.04); drag is applied per body by the World instead.
     pb.changeDynamics(body_id, TORSO_LINK, linearDamping=0.0, angularDamping=0.0,
                       activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=client)
+    inset_rad = math.radians(settings.joint_stop_inset_deg)
     for j, idx in zip(model.joints, joint_indices):
         # Separate call: joint limits combined with other options in one call are ignored (bullet3 #4133).
-        pb.changeDynamics(body_id, idx, jointLowerLimit=j.min_rad, jointUpperLimit=j.max_rad,
+        # The stop sits a little inside the range: a joint driven into it rests strictly inside (SimSpark's
+        # bouncing ODE stop does the same), so the "ignore commands at the stop" rule cannot lock it forever.
+        pb.changeDynamics(body_id, idx, jointLowerLimit=j.min_rad + inset_rad, jointUpperLimit=j.max_rad - inset_rad,
                           physicsClientId=client)
-        pb.changeDynamics(body_id, idx, jointLimitForce=settings.joint_limit_torque_nm, physicsClientId=client)
+        if settings.joint_limit_torque_nm > 0:
+            pb.changeDynamics(body_id, idx, jointLimitForce=settings.joint_limit_torque_nm, physicsClientId=client)
     n_joints = len(joint_indices)
     pb.setJointMotorControlArray(body_id, list(joint_indices), pb.VELOCITY_CONTROL,
                                  targetVelocities=[0.0] * n_joints, forces=[MAX_MOTOR_TORQUE_NM] * n_joints,
@@ -161,5 +179,7 @@ def build_robot(client: int, model: NaoModel, torso_pos_m: Vec3, torso_orn_xyzw:
         all_links=tuple(range(-1, n_links)),
         joint_min_rad=np.array([j.min_rad for j in model.joints]),
         joint_max_rad=np.array([j.max_rad for j in model.joints]),
+        stop_min_rad=np.array([j.min_rad + inset_rad for j in model.joints]),
+        stop_max_rad=np.array([j.max_rad - inset_rad for j in model.joints]),
         joint_max_speed_rps=np.array([j.max_speed_rps for j in model.joints]),
     )

@@ -71,11 +71,9 @@ class AgentSenses:
         hub = self._hubs.get(a.world)
         if hub is not None:
             hub.remove_listener(a.id)
+            if hub.empty:
+                del self._hubs[a.world]  # do not keep a closed per-agent world alive
         self._marker_cache.pop(a.world, None)
-
-    def world_closed(self, world: Any) -> None:
-        self._hubs.pop(world, None)
-        self._marker_cache.pop(world, None)
 
     def _hub(self, world: Any) -> HearingHub:
         hub = self._hubs.get(world)

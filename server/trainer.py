@@ -39,6 +39,7 @@ reports every dropped command with the reason; the other commands still run.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Union
 
@@ -357,7 +358,9 @@ def _parse_reset(args: list[SExp]) -> ResetRobotCommand:
     return ResetRobotCommand(player, pos, yaw, joints)  # type: ignore[arg-type]
 
 
-def _simple(name: str, cls: type) -> object:
+def _simple(name: str, cls: type) -> Callable[[list[SExp]], TrainerCommand]:
+    """The parser of a command without arguments."""
+
     def parse(args: list[SExp]) -> TrainerCommand:
         _no_args(name, args)
         return cls()

@@ -177,39 +177,48 @@ def clip_segment_to_cone(
     of a cone-border equation along the segment (the two planes ``h = +-half_h``,
     the quadric ``|v| = half_v``) splits it into pieces whose midpoints are tested.
     """
-    d = b - a
+    ax, ay, az = float(a[0]), float(a[1]), float(a[2])
+    dx, dy, dz = float(b[0]) - ax, float(b[1]) - ay, float(b[2]) - az
     cuts = [0.0, 1.0]
     if half_h_deg < 180.0:
         for phi_deg in (half_h_deg, -half_h_deg):
+            # Plane through the z axis at horizontal angle phi: normal (cos phi, sin phi, 0).
             phi = math.radians(phi_deg)
-            normal = np.array([math.cos(phi), math.sin(phi), 0.0])
-            denom = float(normal @ d)
+            nx, ny = math.cos(phi), math.sin(phi)
+            denom = nx * dx + ny * dy
             if denom != 0.0:
-                t = -float(normal @ a) / denom
+                t = -(nx * ax + ny * ay) / denom
                 if 0.0 < t < 1.0:
                     cuts.append(t)
     if half_v_deg < 90.0:
+        # |v| = half_v  <=>  tan^2(half_v) (x^2 + y^2) - z^2 = 0, quadratic in t.
         tan2 = math.tan(math.radians(half_v_deg)) ** 2
-        qa = tan2 * (d[0] ** 2 + d[1] ** 2) - d[2] ** 2
-        qb = 2.0 * (tan2 * (a[0] * d[0] + a[1] * d[1]) - a[2] * d[2])
-        qc = tan2 * (a[0] ** 2 + a[1] ** 2) - a[2] ** 2
-        for t in _quadratic_roots(float(qa), float(qb), float(qc)):
+        qa = tan2 * (dx * dx + dy * dy) - dz * dz
+        qb = 2.0 * (tan2 * (ax * dx + ay * dy) - az * dz)
+        qc = tan2 * (ax * ax + ay * ay) - az * az
+        for t in _quadratic_roots(qa, qb, qc):
             if 0.0 < t < 1.0:
                 cuts.append(t)
     cuts.sort()
     limit_h, limit_v = half_h_deg + _BORDER_EPS_DEG, half_v_deg + _BORDER_EPS_DEG
-    visible: list[tuple[float, float]] = []
+    first: float | None = None
+    last = 0.0
     for t0, t1 in zip(cuts, cuts[1:]):
         if t1 - t0 <= 1e-12:
             continue
-        mid = a + 0.5 * (t0 + t1) * d
-        if float(mid @ mid) == 0.0:
+        tm = 0.5 * (t0 + t1)
+        x, y, z = ax + tm * dx, ay + tm * dy, az + tm * dz
+        if x == 0.0 and y == 0.0 and z == 0.0:
             continue
-        if in_cone(polar_of(mid), limit_h, limit_v):
-            visible.append((t0, t1))
-    if not visible:
+        h = normalize_deg(math.degrees(math.atan2(y, x)) - 90.0)
+        v = math.degrees(math.atan2(z, math.hypot(x, y)))
+        if abs(h) <= limit_h and abs(v) <= limit_v:
+            if first is None:
+                first = t0
+            last = t1
+    if first is None:
         return None
-    return visible[0][0], visible[-1][1]
+    return first, last
 
 
 def _quadratic_roots(a: float, b: float, c: float) -> list[float]:
@@ -277,23 +286,31 @@ class VisionPerceptor:
             # Row-vector form of R^T (p - head) for an (n, 3) array, plus the calibration offset.
             return (points - head) @ rot + self.calibration_error_m
 
-        static_rel = to_camera(np.vstack([self._static_pos, ball[None, :]]))
-        for name, rel in zip(self._static_names + [fld.BALL_PERCEPT_NAME], static_rel):
-            pol = self._visible_point(rel)
-            if pol is not None:
-                out.objects.append((name, pol))
+        # Every reported point is collected first (camera-frame vectors, in output order) so the
+        # polar coordinates and the noise are computed in one vectorised pass.
+        points: list[np.ndarray] = []
 
-        for robot in sorted(robots, key=lambda r: r.robot_id):
-            if robot.team_name is None or not robot.markers:
-                continue
-            rels = to_camera(np.array([pos for _, pos in robot.markers], dtype=float))
-            seen = SeenPlayer(robot.team_name, robot.unum)
-            for (part, _), rel in zip(robot.markers, rels):
-                pol = self._visible_point(rel)
-                if pol is not None:
-                    seen.parts.append((part, pol))
-            if seen.parts:
-                out.players.append(seen)
+        static_rel = to_camera(np.vstack([self._static_pos, ball[None, :]]))
+        for name, rel, seen in zip(self._static_names + [fld.BALL_PERCEPT_NAME], static_rel,
+                                   self._visible(static_rel)):
+            if seen:
+                out.objects.append((name, _PENDING))
+                points.append(rel)
+
+        players = [r for r in sorted(robots, key=lambda r: r.robot_id) if r.team_name is not None and r.markers]
+        if players:
+            marker_rel = to_camera(np.array([pos for r in players for _, pos in r.markers], dtype=float))
+            marker_seen = self._visible(marker_rel)
+            k = 0
+            for robot in players:
+                player = SeenPlayer(robot.team_name, robot.unum)  # type: ignore[arg-type]
+                for part, _ in robot.markers:
+                    if marker_seen[k]:
+                        player.parts.append((part, _PENDING))
+                        points.append(marker_rel[k])
+                    k += 1
+                if player.parts:
+                    out.players.append(player)
 
         if cfg.sense_my_pos:
             out.my_pos_m = _vec3(to_team_frame(head, team_side))
@@ -303,37 +320,72 @@ class VisionPerceptor:
         if cfg.sense_ball_pos:
             out.ball_pos_m = _vec3(to_team_frame(ball, team_side))
 
+        n_lines = 0
         if cfg.sense_lines:
             begins = to_camera(self._line_begin)
             ends = to_camera(self._line_end)
-            for a, b in zip(begins, ends):
+            candidates = self._may_see_lines(begins, ends)
+            for a, b in zip(begins[candidates], ends[candidates]):
                 clip = clip_segment_to_cone(a, b, cfg.half_h_deg, cfg.half_v_deg)
                 if clip is None:
                     continue
                 t0, t1 = clip
-                p0 = self._noisy(polar_of(a + t0 * (b - a)))
-                p1 = self._noisy(polar_of(a + t1 * (b - a)))
-                out.lines.append((p0, p1))
+                points += [a + t0 * (b - a), b if t1 == 1.0 else a + t1 * (b - a)]
+                n_lines += 1
+
+        if not points:
+            return out
+        d, h, v = _polar_arrays(np.array(points))
+        if cfg.add_noise:
+            noise = self._rng.standard_normal((len(d), 3))
+            d = d + noise[:, 0] * cfg.sigma_dist_pct * d / 100.0
+            h = h + noise[:, 1] * cfg.sigma_h_deg
+            v = v + noise[:, 2] * cfg.sigma_v_deg
+        polars = [Polar(float(dd), float(hh), float(vv)) for dd, hh, vv in zip(d, h, v)]
+        k = 0
+        for i, (name, _) in enumerate(out.objects):
+            out.objects[i] = (name, polars[k])
+            k += 1
+        for player in out.players:
+            for i, (part, _) in enumerate(player.parts):
+                player.parts[i] = (part, polars[k])
+                k += 1
+        for _ in range(n_lines):
+            out.lines.append((polars[k], polars[k + 1]))
+            k += 2
         return out
 
-    def _visible_point(self, rel: np.ndarray) -> Polar | None:
-        pol = polar_of(rel)
-        if pol.dist_m <= self.config.min_dist_m:
-            return None
-        if not in_cone(pol, self.config.half_h_deg, self.config.half_v_deg):
-            return None
-        return self._noisy(pol)
-
-    def _noisy(self, pol: Polar) -> Polar:
+    def _visible(self, rel: np.ndarray) -> np.ndarray:
+        """Boolean mask ``(n,)``: which camera-frame points ``(n, 3)`` are reported (cone and distance)."""
+        d, h, v = _polar_arrays(rel)
         cfg = self.config
-        if not cfg.add_noise:
-            return pol
-        n_d, n_h, n_v = self._rng.standard_normal(3)
-        return Polar(
-            pol.dist_m + n_d * cfg.sigma_dist_pct * pol.dist_m / 100.0,
-            pol.h_deg + n_h * cfg.sigma_h_deg,
-            pol.v_deg + n_v * cfg.sigma_v_deg,
-        )
+        return (d > cfg.min_dist_m) & (np.abs(h) <= cfg.half_h_deg) & (np.abs(v) <= cfg.half_v_deg)
+
+    def _may_see_lines(self, begins: np.ndarray, ends: np.ndarray) -> np.ndarray:
+        """Cheap reject ``(n,)``: False for lines with both ends beyond the same side plane of a narrow cone."""
+        half_h = self.config.half_h_deg
+        keep = np.ones(len(begins), dtype=bool)
+        if half_h < 90.0:
+            sin_h, cos_h = math.sin(math.radians(half_h)), math.cos(math.radians(half_h))
+            for sign in (1.0, -1.0):
+                # |h| <= half_h  <=>  sin(half_h) y + sign cos(half_h) x >= 0 for both signs.
+                fb = sin_h * begins[:, 1] + sign * cos_h * begins[:, 0]
+                fe = sin_h * ends[:, 1] + sign * cos_h * ends[:, 0]
+                keep &= ~((fb < 0) & (fe < 0))
+        return keep
+
+
+_PENDING = Polar(math.nan, math.nan, math.nan)
+
+
+def _polar_arrays(rel: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distance (m), horizontal and vertical angle (deg) of camera-frame points ``(n, 3)``; arrays ``(n,)``."""
+    x, y, z = rel[:, 0], rel[:, 1], rel[:, 2]
+    d = np.sqrt(x * x + y * y + z * z)
+    h = np.degrees(np.arctan2(y, x)) - 90.0  # in (-270, 90]
+    h = np.where(h <= -180.0, h + 360.0, h)
+    v = np.degrees(np.arctan2(z, np.hypot(x, y)))
+    return d, h, v
 
 
 def _vec3(v: np.ndarray) -> Vec3:

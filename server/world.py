@@ -11,9 +11,13 @@ only while the joint is strictly inside its limits, driven with at most
 ``MAX_MOTOR_TORQUE_NM``. ODE solves this exactly; pybullet's iterative solver
 leaves a small velocity error every step that would make joints creep under
 load, so the motor also tracks a reference angle integrated from the
-commanded velocity since the command last changed (bounded to
-``settings.motor_max_lag_deg`` from the actual angle). Without load the joint
-moves ``velocity * cycle_s`` per cycle.
+commanded velocity. The reference stays within ``settings.motor_max_lag_deg``
+of the actual angle and follows it while the motor is at its torque limit (a
+blocked joint does not wind up), and it never runs past a stop. Without load
+the joint moves ``velocity * cycle_s`` per cycle.
+
+Note: Bullet's contact breaking threshold is process-global; every World sets
+the same value from its settings.
 """
 
 from __future__ import annotations
@@ -83,7 +87,7 @@ def _rot(orn_xyzw: Sequence[float], client: int) -> np.ndarray:
 class _Robot:
     """Mutable per-robot state kept by the World next to pybullet's."""
 
-    def __init__(self, built: BuiltRobot) -> None:
+    def __init__(self, built: BuiltRobot, settings: PhysicsSettings) -> None:
         self.built = built
         n = len(built.joint_indices)
         self.effector_index = {j.effector: k for k, j in enumerate(built.model.joints)}
@@ -102,19 +106,26 @@ class _Robot:
         self.frp_links = {name: built.link_of_body[body] for name, body in built.model.frp_bodies.items()}
         self.links = list(built.all_links[1:])
         self.joint_list = list(built.joint_indices)
+        self.position_gains = [settings.motor_position_gain] * n
+        self.velocity_gains = [1.0] * n
+        self.max_torques_nm = [MAX_MOTOR_TORQUE_NM] * n
 
 
 class World:
-    """Ground plane z = 0, the ball and any number of Nao robots, in one pybullet DIRECT client."""
+    """Ground (top face z = 0), the ball and any number of Nao robots, in one pybullet DIRECT client."""
 
     def __init__(self, settings: PhysicsSettings | None = None, seed: int = 0) -> None:
         self.settings = settings if settings is not None else PhysicsSettings()
         #: Seed of the world's random generator (the physics itself is deterministic; noise users draw here).
         self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
-        #: Simulated seconds since start.
+        #: Simulated seconds since start (cycles * cycle_s, so it does not drift).
         self.time_s = 0.0
+        #: Number of step() calls so far.
+        self.cycle = 0
         self._robots: dict[int, _Robot] = {}
+        #: Collision shapes shared by all robots of a type: (robot type, body name) -> shape id.
+        self._shapes: dict[tuple[int, str], int] = {}
         self._next_id = 0
         self._closed = False
         s = self.settings
@@ -125,6 +136,7 @@ class World:
             fixedTimeStep=s.time_step_s,
             numSubSteps=0,
             numSolverIterations=s.solver_iterations,
+            erp=s.joint_stop_erp,
             contactERP=s.contact_erp,
             frictionERP=s.friction_erp,
             contactSlop=s.contact_slop_m,
@@ -178,10 +190,10 @@ class World:
         pos = _vec3(torso_pos_m, "torso_pos_m")
         yaw = _finite(model_yaw_deg, "model_yaw_deg")
         self._check_open()
-        built = build_robot(self._cid, model, pos, _yaw_quat(yaw), self.settings)
+        built = build_robot(self._cid, model, pos, _yaw_quat(yaw), self.settings, self._shapes)
         robot_id = self._next_id
         self._next_id += 1
-        self._robots[robot_id] = _Robot(built)
+        self._robots[robot_id] = _Robot(built, self.settings)
         return robot_id
 
     def remove_robot(self, robot_id: int) -> None:
@@ -215,11 +227,7 @@ class World:
         if not (robot.built.joint_min_rad[k] < q < robot.built.joint_max_rad[k]):
             return
         vmax = robot.built.joint_max_speed_rps[k]
-        v = min(max(v, -vmax), vmax)
-        if v != robot.cmd_rps[k]:
-            # A new command starts from where the joint is: no catching up on earlier solver error.
-            robot.cmd_rps[k] = v
-            robot.ref_rad[k] = q
+        robot.cmd_rps[k] = min(max(v, -vmax), vmax)
 
     def joint_velocity_command(self, robot_id: int) -> dict[str, float]:
         """Effector name -> the sticky velocity command currently applied, rad/s."""
@@ -266,8 +274,8 @@ class World:
                     raise KeyError(f"unknown joint {name!r} for robot type {model.robot_type}")
                 q[names[name]] = math.radians(_finite(deg, f"joint_deg[{name!r}]"))
         orn = _yaw_quat(yaw)
+        fresh = _Robot(build_robot(self._cid, model, pos, orn, self.settings, self._shapes), self.settings)
         pb.removeBody(robot.built.body_id, physicsClientId=self._cid)
-        fresh = _Robot(build_robot(self._cid, model, pos, orn, self.settings))
         self._robots[robot_id] = fresh
         self._place(fresh, pos, orn, q)
         # As at rest: the next ACC update sees no velocity change.
@@ -292,11 +300,17 @@ class World:
         c = self._cid
         dt = s.time_step_s
         lag = math.radians(s.motor_max_lag_deg)
+        saturated_nm = s.motor_saturation_share * MAX_MOTOR_TORQUE_NM
         for robot in self._robots.values():
             self._update_acc(robot)
-            q = self._joint_rad(robot)
-            # Bound the tracked reference to the actual angle: a blocked joint must not wind up.
-            np.clip(robot.ref_rad, q - lag, q + lag, out=robot.ref_rad)
+            states = pb.getJointStates(robot.built.body_id, robot.joint_list, physicsClientId=c)
+            q = np.fromiter((st[0] for st in states), float, len(states))
+            torque_nm = np.fromiter((st[3] for st in states), float, len(states))
+            # A motor at its torque limit really lags (ODE's would too): its reference follows the joint.
+            # Otherwise the reference only undoes solver error, at most motor_max_lag_deg of it.
+            ref = robot.ref_rad
+            np.copyto(ref, q, where=np.abs(torque_nm) >= saturated_nm)
+            np.clip(ref, q - lag, q + lag, out=ref)
             robot.q_cache = None
         if s.body_drag:
             self._apply_drag()
@@ -304,17 +318,24 @@ class World:
         for _ in range(n_sub):
             for robot in self._robots.values():
                 b = robot.built
-                n = len(robot.joint_list)
+                ref = robot.ref_rad
+                # The motor never drives past a stop (pybullet's stop only acts once a joint is past it,
+                # and loses against motors in fast motion); at the stop it holds, like ODE's hard stop.
+                np.clip(ref, b.stop_min_rad, b.stop_max_rad, out=ref)
+                pushing_out = ((ref >= b.stop_max_rad) & (robot.cmd_rps > 0)) | (
+                    (ref <= b.stop_min_rad) & (robot.cmd_rps < 0))
+                target_rps = np.where(pushing_out, 0.0, robot.cmd_rps)
                 pb.setJointMotorControlArray(
                     b.body_id, robot.joint_list, pb.POSITION_CONTROL,
-                    targetPositions=robot.ref_rad, targetVelocities=robot.cmd_rps,
-                    positionGains=[s.motor_position_gain] * n, velocityGains=[1.0] * n,
-                    forces=[MAX_MOTOR_TORQUE_NM] * n, physicsClientId=c)
+                    targetPositions=ref, targetVelocities=target_rps,
+                    positionGains=robot.position_gains, velocityGains=robot.velocity_gains,
+                    forces=robot.max_torques_nm, physicsClientId=c)
                 # pybullet's target velocity is v + gain * (target - q) / dt: the target is where the
                 # joint should be now, so it advances after the step.
-                robot.ref_rad += robot.cmd_rps * dt
+                ref += target_rps * dt
             pb.stepSimulation(physicsClientId=c)
-        self.time_s += s.cycle_s
+        self.cycle += 1
+        self.time_s = self.cycle * s.cycle_s
 
     def _update_acc(self, robot: _Robot) -> None:
         """SimSpark accelerometer: (v_now - v_prev) / cycle - g, in the torso frame, before the physics step."""
@@ -394,7 +415,9 @@ class World:
                   if cp[8] <= 0.0 or cp[9] > 0.0]
         if not points:
             return None
-        forces = np.array([np.multiply(cp[9], cp[7]) + np.multiply(cp[10], cp[11]) + np.multiply(cp[12], cp[13])
+        # Force on A (the foot): normal along contactNormalOnB (B -> A); pybullet's friction
+        # directions are those of the force on B, hence the minus (checked by a test on a tilted gravity).
+        forces = np.array([np.multiply(cp[9], cp[7]) - np.multiply(cp[10], cp[11]) - np.multiply(cp[12], cp[13])
                            for cp in points])
         where = np.array([cp[5] for cp in points])
         weights = np.linalg.norm(forces, axis=1)

@@ -86,8 +86,10 @@ def start_server(args: Sequence[str], stderr_path: Path, env: Mapping[str, str] 
     if default_ports:
         argv += ["--agent-port", "0", "--monitor-port", "0"]
     argv += list(args)
-    full_env = dict(os.environ)
-    full_env.pop("GAITFORGE_SERVER_PROFILE", None)
+    # Hermetic: the developer's own GAITFORGE_* server settings must not leak into tests.
+    full_env = {k: v for k, v in os.environ.items() if not k.startswith(("GAITFORGE_SERVER_", "GAITFORGE_HOST",
+                                                                         "GAITFORGE_AGENT_PORT",
+                                                                         "GAITFORGE_MONITOR_PORT"))}
     full_env.update(env or {})
     stderr_file = open(stderr_path, "wb")
     proc = subprocess.Popen(argv, cwd=REPO_ROOT, env=full_env, stdout=subprocess.PIPE, stderr=stderr_file,

@@ -118,3 +118,89 @@ class MonitorModel:
         assert mesh.parent is not None
         # A fixed mesh-rotation transform (no translation) may sit between body and mesh: same position.
         return mesh.parent.world_matrix()[:3, 3]
+
+
+class MonitorClient:
+    """A raw-socket monitor/trainer: reads frames into a :class:`MonitorModel`, sends trainer commands."""
+
+    def __init__(self, host: str, port: int, timeout_s: float = 10.0) -> None:
+        import socket
+
+        self.sock = socket.create_connection((host, port), timeout=timeout_s)
+        self.model = MonitorModel()
+        self.messages: list[str] = []
+
+    def send(self, text: str) -> None:
+        from simwire import encode_frame
+
+        self.sock.sendall(encode_frame(text))
+
+    def read_one(self, timeout_s: float = 10.0) -> str:
+        """Block for the next monitor message and apply it to the model."""
+        from simwire import read_frame
+
+        self.sock.settimeout(timeout_s)
+        text = read_frame(self.sock).decode("ascii")
+        self.messages.append(text)
+        self.model.feed(text)
+        return text
+
+    def drain(self, wait_s: float = 0.2, max_s: float = 5.0) -> int:
+        """Read every message that arrives within ``wait_s`` of the previous one, for at most ``max_s``.
+
+        Returns how many were read (a real-time server never falls silent: ``max_s`` ends it).
+        """
+        import socket
+        import time
+
+        n = 0
+        deadline = time.monotonic() + max_s
+        while time.monotonic() < deadline:
+            try:
+                self.read_one(wait_s)
+            except (socket.timeout, TimeoutError):
+                return n
+            n += 1
+        return n
+
+    def close(self) -> None:
+        try:
+            self.sock.close()
+        except OSError:
+            pass
+
+    def __enter__(self) -> "MonitorClient":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def parse_see(text: str) -> dict | None:
+    """The ``See`` of a perception as ``{"objects": {name: (d, h, v)}, "players": [...], "lines": [...], ...}``."""
+    for expr in parse_sexp(text):
+        if expr[0] != "See":
+            continue
+        out: dict = {"objects": {}, "players": [], "lines": []}
+        for item in expr[1:]:
+            name = item[0]
+            if name == "P":
+                player: dict = {"parts": {}}
+                for sub in item[1:]:
+                    if sub[0] == "team":
+                        player["team"] = sub[1]
+                    elif sub[0] == "id":
+                        player["id"] = int(sub[1])
+                    else:
+                        player["parts"][sub[0]] = tuple(float(v) for v in sub[1][1:])
+                out["players"].append(player)
+            elif name == "L":
+                out["lines"].append((tuple(float(v) for v in item[1][1:]), tuple(float(v) for v in item[2][1:])))
+            elif name in ("mypos", "ballpos"):
+                out[name] = tuple(float(v) for v in item[1:])
+            elif name == "myorien":
+                out[name] = float(item[1])
+            else:
+                out["objects"][name] = tuple(float(v) for v in item[1][1:])
+        return out
+    return None

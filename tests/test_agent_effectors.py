@@ -84,6 +84,16 @@ def test_refused_connection_is_a_clear_error(free_port_no_listener):
     assert "refused" in proc.stderr and "Traceback" not in proc.stderr
 
 
+def test_unreadable_params_file_is_a_clear_error(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("walk = [\n")
+    for path in (bad, tmp_path / "missing.toml"):
+        proc = subprocess.run([sys.executable, "-m", "agent_client", "--params", str(path)],
+                              capture_output=True, text=True, timeout=60)
+        assert proc.returncode == 1
+        assert str(path) in proc.stderr and "Traceback" not in proc.stderr
+
+
 @pytest.fixture
 def free_port_no_listener():
     with socket.socket() as s:

@@ -24,12 +24,14 @@ from walk_engine.nao_model import nao_model
 class ScriptedServer:
     """Accepts one agent; replies to every message with one perception until ``cycles`` are done."""
 
-    def __init__(self, cycles: int, init_ok: bool = True, garbage_every: int = 0) -> None:
+    def __init__(self, cycles: int, init_ok: bool = True, garbage_every: int = 0,
+                 acc_text=lambda k: "0.00 0.00 9.81") -> None:
         self.listener = socket.create_server(("127.0.0.1", 0))
         self.port = self.listener.getsockname()[1]
         self.cycles = cycles
         self.init_ok = init_ok
         self.garbage_every = garbage_every
+        self.acc_text = acc_text
         self.received: list[list] = []
         self.joint_deg = {name: 0.0 for name in nao_model(0).joint_names}
         self.error: BaseException | None = None
@@ -40,7 +42,7 @@ class ScriptedServer:
         hj = "".join(f"(HJ (n {n}) (ax {a:.2f}))" for n, a in self.joint_deg.items())
         text = (
             f"(time (now {k * 0.02:.2f}))(GS {gs_extra}(sl 0) (sr 0) (t 0.00) (pm BeforeKickOff))"
-            f"(GYR (n torso) (rt 0.00 0.00 0.00))(ACC (n torso) (a 0.00 0.00 9.81)){hj}"
+            f"(GYR (n torso) (rt 0.00 0.00 0.00))(ACC (n torso) (a {self.acc_text(k)})){hj}"
             "(FRP (n lf) (c 0.00 -0.01 -0.01) (f 0.00 0.00 22.60))"
         )
         if self.garbage_every and k % self.garbage_every == 0:
@@ -192,3 +194,26 @@ def test_server_disconnect_raises_server_disconnected():
     finally:
         agent.close()
     assert agent.stats.cycles >= 3
+
+
+def test_tilt_is_level_after_beam_and_ignores_acc_spikes():
+    lean_rad = math.radians(20.0)
+    lean = f"0.00 {-9.81 * math.sin(lean_rad):.2f} {9.81 * math.cos(lean_rad):.2f}"
+    # every other reading is an impact spike of 3 g, which must not count as tilt
+    server = ScriptedServer(cycles=120, acc_text=lambda k: "0.00 0.00 29.43" if k % 2 else lean)
+    engine = ConstantTargetEngine(0.0)
+    agent = make_agent(server.port, engine)
+    agent.connect()
+    try:
+        agent.handshake()
+        agent.run(max_cycles=100)
+    finally:
+        agent.close()
+    pitches = [s["torso_pitch_rad"] for s in engine.sensors]
+    from agent_client.agent import BEAM_LANDING_CYCLES
+
+    # the first action is the one sent with the beam; then BEAM_LANDING_CYCLES - 1 more level ones
+    assert pitches[:BEAM_LANDING_CYCLES] == [0.0] * BEAM_LANDING_CYCLES
+    assert pitches[BEAM_LANDING_CYCLES] != 0.0
+    assert pitches[-1] == pytest.approx(lean_rad, abs=0.01)
+    assert all(abs(p) < lean_rad + 0.01 for p in pitches)  # the 3 g spikes never pushed it past the lean

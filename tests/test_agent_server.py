@@ -157,3 +157,15 @@ def test_server_going_away_ends_agent_with_exit_code_4():
     assert code == 4, err
     assert "closed the connection" in err
     assert "ERROR" in err
+
+
+def test_real_time_server_without_sync():
+    srv = LocalServer(sync=False, real_time=True)
+    try:
+        srv.start()
+        proc = subprocess.run(_agent_cmd(srv.agent_port, "--cycles", "50", "--command", "1,0,0"),
+                              capture_output=True, text=True, timeout=120, cwd=REPO)
+    finally:
+        srv.stop()
+    assert proc.returncode == 0, proc.stderr
+    assert "done after 50 cycles" in proc.stderr and " 0 odd perceptions" in proc.stderr

@@ -221,3 +221,24 @@ def test_silent_synced_agent_is_disconnected_after_sync_timeout(server_factory):
         for _ in range(5):
             p2 = a.exchange("(syn)")
         assert p2.time_s > p.time_s
+
+
+def test_agent_that_stops_reading_is_dropped_without_blocking_others(server_factory):
+    sp = server_factory("--no-sync", "--no-real-time", "--max-send-buffer-bytes", "65536")
+    slow = socket.socket()
+    slow.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    slow.connect((sp.host, sp.agent_port))
+    slow.sendall(encode_frame("(scene rsg/agent/nao/nao_hetero.rsg 0)"))
+    with sp.agent() as reader:
+        reader.send("(scene rsg/agent/nao/nao_hetero.rsg 1)")
+        last = 0.0
+        # The reader keeps reading the free-running stream; the slow one never reads.
+        while not sp.wait_for_log(r"disconnected: not reading: more than 65536 unsent bytes", 0.0):
+            for _ in range(50):
+                p = reader.recv()
+                assert p.time_s > last
+                last = p.time_s
+            assert last < 600.0, "the slow agent was never dropped"
+        for _ in range(20):
+            assert reader.recv().time_s > last
+    slow.close()

@@ -177,3 +177,47 @@ def test_per_agent_worlds_keep_robots_apart(server_factory):
         # Both stand on the same spot, each alone in its own world.
         for p in (pa, pb_):
             assert p.ground_truth["pos"] == pytest.approx((-2.0, 0.0, 0.385), abs=0.03)
+
+
+def scripted_run(sp) -> list[str]:
+    """A fixed agent script; returns every perception text it received."""
+    texts = []
+    with sp.agent() as a:
+        texts.append(a.exchange("(scene rsg/agent/nao/nao_hetero.rsg 0)(syn)").text)
+        texts.append(a.exchange("(init (unum 0)(teamname Det))(syn)").text)
+        texts.append(a.exchange("(beam -7 2 30)(syn)").text)
+        for i in range(25):
+            texts.append(a.exchange(f"(he1 {0.1 * (i % 7):.2f})(rle3 {-0.4 if i < 12 else 0.4})(syn)").text)
+    return texts
+
+
+def test_same_seed_same_perceptions_other_seed_other_beam_noise(server_factory):
+    runs = {}
+    for key, seed in (("a", "5"), ("b", "5"), ("c", "6")):
+        sp = server_factory("--sync", "--no-real-time", "--ground-truth", "--seed", seed)
+        runs[key] = scripted_run(sp)
+        sp.stop()
+    assert runs["a"] == runs["b"]
+    assert runs["a"] != runs["c"]
+
+
+def test_real_time_mode_streams_every_cycle_without_syn(server_factory):
+    sp = server_factory("--real-time")
+    with sp.agent() as a:
+        a.send("(scene rsg/agent/nao/nao_hetero.rsg 0)")
+        first = a.recv()
+        a.send("(init (unum 0)(teamname RT))")
+        # No (syn), no further messages: perceptions keep coming, one per 20 ms cycle.
+        times = [first.time_s] + [a.recv().time_s for _ in range(25)]
+        assert {f"{t1 - t0:.2f}" for t0, t1 in zip(times, times[1:])} == {"0.02"}
+
+
+def test_sync_with_real_time_still_waits_and_advances_one_cycle_per_syn(server_factory):
+    sp = server_factory("--sync", "--real-time")
+    with sp.agent() as a:
+        a.handshake(0, team="Both")
+        times = [a.exchange("(syn)").time_s for _ in range(10)]
+        assert {f"{t1 - t0:.2f}" for t0, t1 in zip(times, times[1:])} == {"0.02"}
+        a.send("(syn)")
+        a.recv()
+        assert a.nothing_arrives(0.2), "synced: no perception without the next (syn)"

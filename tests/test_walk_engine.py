@@ -174,3 +174,16 @@ def test_bad_commands_are_rejected():
     with pytest.raises(ValueError):
         WalkCommand(math.nan, 0.0, 0.0)
     assert WalkCommand(1.0 + 1e-12, 0.0, 0.0).vx == 1.0
+
+
+def test_engine_servo_uses_the_set_gain_and_remembers_the_pending_command():
+    p = UT_DEFAULT.replace(servo_gain=0.3, servo_prediction=1.0)
+    engine = WalkEngine(0, p)
+    meas = {j.perceptor: 0.0 for j in nao_model(0).joints}
+    targets = {name: 0.0 for name in meas}
+    targets["rlj3"] = 10.0
+    first = engine.servo(targets, meas)
+    assert first["rle3"] == pytest.approx(3.0)  # 0.3 (rad/s)/deg x 10 deg
+    second = engine.servo(targets, meas)  # the first command (3 rad/s) is still pending
+    assert second["rle3"] == pytest.approx(0.3 * (10.0 - math.degrees(3.0) * 0.02))
+    assert set(first) == set(nao_model(0).effector_names)

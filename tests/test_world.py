@@ -149,22 +149,24 @@ def test_velocities_are_sticky(world):
 def test_commands_are_ignored_at_or_beyond_a_stop(world):
     rid = world.add_robot(0, AIR, 0.0)
     world.set_joint_velocity(rid, "he1", 2.0)
-    world.reset_robot(rid, AIR, 0.0, {"hj1": 120.0})  # exactly at the stop, commands cleared
+    world.reset_robot(rid, AIR, 0.0, {"hj1": 120.0, "rlj4": -131.0})  # at hj1's stop, past rlj4's; commands 0
     world.set_joint_velocity(rid, "he1", -1.0)
+    world.set_joint_velocity(rid, "rle4", 1.0)
     assert world.joint_velocity_command(rid)["he1"] == 0.0
-    # Drive into a stop: once there, reversing is ignored and the old velocity keeps pushing.
+    assert world.joint_velocity_command(rid)["rle4"] == 0.0
+    world.set_joint_velocity(rid, "he2", 0.3)  # strictly inside: taken
+    assert world.joint_velocity_command(rid)["he2"] == pytest.approx(0.3)
+    # Driving into a stop: the stop holds against the 10 N*m motor, just inside the range, so the
+    # joint can be driven out again (SimSpark's bouncing stop behaves alike).
     world.reset_robot(rid, AIR, 0.0, {"hj1": 110.0})
     world.set_joint_velocity(rid, "he1", 3.0)
     run(world, 15)
     hj1 = world.sense(rid).joint_deg["hj1"]
-    assert hj1 >= 119.0
-    assert hj1 <= 121.0  # the stop holds against the 10 N*m motor
+    assert 119.5 < hj1 < 120.0
     world.set_joint_velocity(rid, "he1", -3.0)
-    if not hj1 < 120.0:
-        assert world.joint_velocity_command(rid)["he1"] == 3.0
-    # A joint strictly inside its range takes commands.
-    world.set_joint_velocity(rid, "he2", 0.3)
-    assert world.joint_velocity_command(rid)["he2"] == pytest.approx(0.3)
+    assert world.joint_velocity_command(rid)["he1"] == -3.0
+    run(world, 2)
+    assert world.sense(rid).joint_deg["hj1"] < hj1 - 5.0
 
 
 def test_non_finite_command_keeps_the_previous_and_unknown_effector_raises(world):
@@ -367,6 +369,10 @@ def test_add_remove_and_bad_input(world):
         PhysicsSettings(substeps=0)
     with pytest.raises(ValueError):
         PhysicsSettings(cycle_s=float("nan"))
+    with pytest.raises(ValueError):
+        PhysicsSettings(robot_lateral_friction=-1.0)
+    with pytest.raises(ValueError):
+        PhysicsSettings(contact_erp=1.5)
 
 
 def test_ball_starts_at_centre_rolls_and_can_be_placed(world):
@@ -401,3 +407,97 @@ def test_sense_type(world):
     s = world.sense(rid)
     assert isinstance(s, RobotSense)
     assert s.gyro_dps.shape == (3,) and s.acc_mps2.shape == (3,)
+
+
+def test_frp_friction_is_the_force_on_the_foot(world):
+    """Tilted gravity pulls the robot along +x/-y: the feet's friction must read the opposite."""
+    rid = world.add_robot(0, SPOT, 0.0)
+    run(world, 25)
+    g_xy = (1.0, -0.5)
+    pb.setGravity(g_xy[0], g_xy[1], -9.81, physicsClientId=world._cid)  # white-box: tilt gravity only
+    run(world, 50)
+    s = world.sense(rid)
+    mass = nao_model(0).total_mass_kg
+    total = s.frp["rf"][1] + s.frp["lf"][1]  # yaw 0: foot frame axes = world axes
+    assert total[0] == pytest.approx(-mass * g_xy[0], rel=0.1)
+    assert total[1] == pytest.approx(-mass * g_xy[1], rel=0.1)
+    assert total[2] == pytest.approx(mass * 9.81, rel=0.02)
+
+
+def test_loaded_joints_track_velocity_commands(world):
+    """A squat by velocity commands: knees follow the integrated command and the torso stays level."""
+    rid = world.add_robot(0, SPOT, 0.0)
+    run(world, 25)
+    knee_rad = 0.0
+    for k in range(75):
+        v = 0.75 * math.sin(2 * math.pi * k / 150)
+        for side in "rl":
+            world.set_joint_velocity(rid, f"{side}le3", v / 2)
+            world.set_joint_velocity(rid, f"{side}le4", -v)
+            world.set_joint_velocity(rid, f"{side}le5", v / 2)
+        world.step()
+        knee_rad -= v * 0.02
+    s = world.sense(rid)
+    assert knee_rad == pytest.approx(math.radians(-41.0), abs=math.radians(1))
+    for side in "rl":
+        assert s.joint_deg[f"{side}lj4"] == pytest.approx(math.degrees(knee_rad), abs=0.5)
+    assert rot(world.torso_pose(rid)[1])[2, 2] > math.cos(math.radians(1.0))
+    assert set(s.frp) == {"rf", "lf"}
+
+
+@pytest.mark.parametrize("robot_type", ROBOT_TYPES)
+def test_random_commands_never_explode(world, robot_type):
+    """Flailing (random velocities, falls, limbs hitting the ground): finite, bounded, above ground."""
+    rid = world.add_robot(robot_type, SPOT, 0.0)
+    rng = np.random.default_rng(robot_type)
+    effectors = world.robot_model(rid).effector_names
+    for k in range(150):
+        if k % 5 == 0:
+            for e in effectors:
+                world.set_joint_velocity(rid, e, rng.uniform(-7.0, 7.0))
+        world.step()
+        s = world.sense(rid)
+        pos, _ = world.torso_pose(rid)
+        lin, ang = world.torso_velocity(rid)
+        assert np.isfinite(np.concatenate([pos, lin, ang, s.acc_mps2, list(s.joint_deg.values())])).all()
+        assert np.linalg.norm(lin) < 10.0 and np.linalg.norm(ang) < 60.0
+        assert pos[2] > 0.03  # never through the floor
+        for j in world.robot_model(rid).joints:
+            # Hard impacts may push a joint briefly past its stop (pybullet's stop acts only once a joint
+            # is past it; measured up to ~13 deg in falls), never far and never for long.
+            assert j.min_deg - 20.0 < s.joint_deg[j.perceptor] < j.max_deg + 20.0, j.perceptor
+    for e in effectors:
+        world.set_joint_velocity(rid, e, 0.0)
+    run(world, 25)
+    s = world.sense(rid)
+    for j in world.robot_model(rid).joints:
+        assert j.min_deg - 0.5 < s.joint_deg[j.perceptor] < j.max_deg + 0.5, j.perceptor
+
+
+def _ramp(w: World, rid: int, start: dict[str, float], end: dict[str, float], cycles: int) -> None:
+    """Drive joints along a straight line from ``start`` to ``end`` (degrees) by velocity commands."""
+    for k in range(cycles):
+        a = (k + 1) / cycles
+        q = w.sense(rid).joint_deg
+        for name, goal in end.items():
+            target = start.get(name, 0.0) * (1 - a) + goal * a
+            w.set_joint_velocity(rid, name.replace("j", "e", 1), math.radians(target - q[name]) / 0.02 * 0.5)
+        w.step()
+
+
+def test_single_support_carries_the_weight_without_creeping(world):
+    """Shift the weight onto the right foot (hip/ankle roll), lift the left foot and hold."""
+    rid = world.add_robot(0, SPOT, 0.0)
+    run(world, 25)
+    shift = {"rlj2": 14.0, "llj2": 14.0, "rlj6": -14.0, "llj6": -14.0}
+    _ramp(world, rid, {}, shift, 100)
+    lift = dict(shift, llj3=30.0, llj4=-60.0, llj5=30.0)
+    _ramp(world, rid, shift, lift, 100)
+    foot0, _ = world.body_pose(rid, "rfoot")
+    _ramp(world, rid, lift, lift, 50)
+    s = world.sense(rid)
+    assert set(s.frp) == {"rf"}
+    assert s.frp["rf"][1][2] == pytest.approx(nao_model(0).total_mass_kg * 9.81, rel=0.02)
+    assert world.body_pose(rid, "lfoot")[0][2] > 0.03  # lifted about 3 cm
+    assert np.linalg.norm(world.body_pose(rid, "rfoot")[0] - foot0) < 1e-4  # the stance foot stays put
+    assert rot(world.torso_pose(rid)[1])[2, 2] > math.cos(math.radians(4))

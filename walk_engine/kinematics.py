@@ -69,44 +69,66 @@ def _unit(v: tuple[float, float, float]) -> np.ndarray:
     return a / np.linalg.norm(a)
 
 
-@dataclass(frozen=True)
-class _JointGeom:
-    name: str
-    parent: str
-    child: str
-    anchor_m: np.ndarray  # (3,)
-    axis: np.ndarray  # (3,) unit
-
-
 class Kinematics:
     """FK and centre of mass of one robot type.
 
-    ``body_poses`` gives every body's rotation (3, 3) and the torso-frame
-    position (3,) of its centre; ``com_m`` the whole-robot CoM (3,), metres,
-    torso frame. Angles are SimSpark perceptor names -> degrees; missing joints
-    count as 0.
+    Angles are SimSpark perceptor names -> degrees; missing joints count as 0.
+    The chain is evaluated level by level (all limbs at once) with numpy.
     """
 
     def __init__(self, robot_type: int = 0) -> None:
         self.model: NaoModel = nao_model(robot_type)
-        self._joints = tuple(
-            _JointGeom(j.perceptor, j.parent, j.child, np.asarray(j.anchor_m, float), _unit(j.axis))
-            for j in self.model.joints
-        )
-        self._body_pos = {b.name: np.asarray(b.pos_m, float) for b in self.model.bodies}
-        self._body_mass = {b.name: b.mass_kg for b in self.model.bodies}
+        joints = self.model.joints
+        self._names = tuple(j.perceptor for j in joints)
+        child_index = {j.child: k for k, j in enumerate(joints)}
+        self._parent = np.array([child_index.get(j.parent, -1) for j in joints])  # -1: the torso
+        depth = [0] * len(joints)
+        for k, j in enumerate(joints):  # parents come first (the model guarantees it)
+            depth[k] = 0 if self._parent[k] < 0 else depth[self._parent[k]] + 1
+        self._levels = [np.array([k for k in range(len(joints)) if depth[k] == d]) for d in range(max(depth) + 1)]
+        axes = np.array([_unit(j.axis) for j in joints])  # (n, 3)
+        self._anchor = np.array([j.anchor_m for j in joints], dtype=float)  # (n, 3)
+        kx = np.zeros((len(joints), 3, 3))
+        kx[:, 0, 1], kx[:, 0, 2], kx[:, 1, 2] = -axes[:, 2], axes[:, 1], -axes[:, 0]
+        kx[:, 1, 0], kx[:, 2, 0], kx[:, 2, 1] = axes[:, 2], -axes[:, 1], axes[:, 0]
+        self._k = kx  # cross-product matrices of the axes
+        self._k2 = kx @ kx
+        self._eye_n = np.broadcast_to(np.eye(3), kx.shape).copy()
+        self._level_parents = [(lvl, self._parent[lvl]) for lvl in self._levels[1:]]
+        bodies = {b.name: b for b in self.model.bodies}
+        self._child_names = tuple(j.child for j in joints)
+        self._child_pos = np.array([bodies[j.child].pos_m for j in joints], dtype=float)  # (n, 3)
+        self._child_mass = np.array([bodies[j.child].mass_kg for j in joints])  # (n,)
+        torso = bodies["torso"]
+        self._torso_moment = torso.mass_kg * np.asarray(torso.pos_m, float)
         self.total_mass_kg = self.model.total_mass_kg
-        hip_r = np.asarray(self.model.joint("rlj1").anchor_m, float)
-        hip_l = np.asarray(self.model.joint("llj1").anchor_m, float)
-        self._sole_corners: dict[str, np.ndarray] = {}
+        self._foot_joint = {f"{s}foot": child_index[f"{s}foot"] for s in ("r", "l")}
+        corners = []
         for side in ("r", "l"):
-            foot = self.model.body(f"{side}foot")
+            foot = bodies[f"{side}foot"]
             c = np.asarray(foot.pos_m, float)
             hx, hy, hz = (v / 2 for v in foot.size_m)
-            self._sole_corners[foot.name] = np.array(
-                [c + (dx, dy, -hz) for dx in (-hx, hx) for dy in (-hy, hy)])  # (4, 3) build pose
+            corners.append([c + (dx, dy, -hz) for dx in (-hx, hx) for dy in (-hy, hy)])
+        self._sole_corners = np.array(corners)  # (2, 4, 3): right, left; build pose
+        hip_r = np.asarray(self.model.joint("rlj1").anchor_m, float)
+        hip_l = np.asarray(self.model.joint("llj1").anchor_m, float)
         #: Midpoint of the two hip joints, torso frame, m: the walk's origin.
         self.hip_centre_m: np.ndarray = 0.5 * (hip_r + hip_l)
+
+    def _chain(self, joint_deg: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
+        """Per joint child body: rotations (n, 3, 3) and translations (n, 3), build pose -> torso frame."""
+        q = np.radians(np.fromiter((joint_deg.get(n, 0.0) for n in self._names), float, len(self._names)))
+        s, c = np.sin(q)[:, None, None], np.cos(q)[:, None, None]
+        r_local = self._eye_n + s * self._k + (1.0 - c) * self._k2  # Rodrigues, (n, 3, 3)
+        # child maps p -> a + R (p - a): translation a - R a
+        t_local = self._anchor - (r_local @ self._anchor[:, :, None])[:, :, 0]
+        r_w = r_local.copy()
+        t_w = t_local.copy()
+        for lvl, par in self._level_parents:
+            r_p = r_w[par]
+            r_w[lvl] = r_p @ r_local[lvl]
+            t_w[lvl] = (r_p @ t_local[lvl][:, :, None])[:, :, 0] + t_w[par]
+        return r_w, t_w
 
     def body_transforms(self, joint_deg: Mapping[str, float]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """Body name -> (R (3, 3), t (3,)) mapping build-pose points to the torso frame.
@@ -114,14 +136,10 @@ class Kinematics:
         A point ``p`` of body ``b`` given in build-pose torso coordinates is at
         ``R @ p + t`` for the joint angles ``joint_deg`` (degrees).
         """
-        poses: dict[str, tuple[np.ndarray, np.ndarray]] = {"torso": (_EYE3, np.zeros(3))}
-        for j in self._joints:  # the model lists joints parent-first along each limb
-            r_p, t_p = poses[j.parent]
-            r_j = rotation_matrix(j.axis, math.radians(joint_deg.get(j.name, 0.0)))
-            r_c = r_p @ r_j
-            # child maps p -> R_p (a + R_j (p - a)) + t_p
-            t_c = r_p @ (j.anchor_m - r_j @ j.anchor_m) + t_p
-            poses[j.child] = (r_c, t_c)
+        r_w, t_w = self._chain(joint_deg)
+        poses = {"torso": (np.eye(3), np.zeros(3))}
+        for k, name in enumerate(self._child_names):
+            poses[name] = (r_w[k], t_w[k])
         return poses
 
     def com_m(self, joint_deg: Mapping[str, float]) -> np.ndarray:
@@ -135,20 +153,16 @@ class Kinematics:
         The lowest sole point is the lowest of the four bottom corners of both
         foot boxes (``nan`` when ``with_sole`` is False).
         """
-        poses = self.body_transforms(joint_deg)
-        acc = np.zeros(3)
-        for name, (r, t) in poses.items():
-            acc += self._body_mass[name] * (r @ self._body_pos[name] + t)
-        com = acc / self.total_mass_kg
+        r_w, t_w = self._chain(joint_deg)
+        pos = (r_w @ self._child_pos[:, :, None])[:, :, 0] + t_w  # (n, 3) body centres
+        com = (self._child_mass @ pos + self._torso_moment) / self.total_mass_kg
         lowest = math.nan
         if with_sole:
-            lowest = math.inf
-            for foot_name, corners in self._sole_corners.items():
-                r, t = poses[foot_name]
-                pts = corners @ r.T + t  # (4, 3)
-                if lean is not None:
-                    pts = pts @ lean.T
-                lowest = min(lowest, float(pts[:, 2].min()))
+            idx = [self._foot_joint["rfoot"], self._foot_joint["lfoot"]]
+            pts = np.einsum("fij,fcj->fci", r_w[idx], self._sole_corners) + t_w[idx][:, None, :]  # (2, 4, 3)
+            if lean is not None:
+                pts = pts @ lean.T
+            lowest = float(pts[..., 2].min())
         if lean is not None:
             com = lean @ com
         return com, lowest

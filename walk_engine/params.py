@@ -93,6 +93,9 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     _S("sine_delta_rad", "rad", -math.pi, math.pi, "paper eq. 11: phase offset delta of the sinusoid"),
     _S("target_lead_s", "s", 0, 0.1, "trajectories are evaluated this far ahead of the clock "
        "(compensates the servo lag and the 2-cycle action delay)"),
+    _S("servo_gain", "(rad/s)/deg", 0.05, 0.6, "joint servo P gain for WalkEngine.servo (UT: 0.15)"),
+    _S("servo_prediction", "1", 0, 1, "share of the still-pending previous command assumed done before "
+       "the new one acts (0 = UT, 1 = full 2-cycle delay compensation)"),
     _S("arm_shoulder_pitch_deg", "deg", -120, 0, "arm pose: shoulder pitch (aj1; -90 = arms down)"),
     _S("arm_shoulder_roll_deg", "deg", 0, 45, "arm pose: shoulder roll away from the body (aj2)"),
     _S("arm_elbow_yaw_deg", "deg", -90, 90, "arm pose: elbow yaw (aj3), mirrored for the left arm"),
@@ -153,6 +156,8 @@ class WalkParams:
     sine_dh_mm: float = 20.0
     sine_delta_rad: float = 0.0
     target_lead_s: float = 0.0
+    servo_gain: float = 0.15
+    servo_prediction: float = 0.0
     arm_shoulder_pitch_deg: float = -80.0
     arm_shoulder_roll_deg: float = 15.0
     arm_elbow_yaw_deg: float = 0.0

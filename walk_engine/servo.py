@@ -23,6 +23,7 @@ def servo_velocities(
     pending_rps: Mapping[str, float] | None = None,
     dt_s: float = 0.02,
     speed_scale: float = 1.0,
+    prediction: float = 1.0,
 ) -> dict[str, float]:
     """Joint velocity commands (EFFECTOR name -> rad/s) that drive joints to ``targets_deg``.
 
@@ -36,7 +37,7 @@ def servo_velocities(
     after the perception it answers, so the command sent one cycle earlier will
     still move the joint before this one acts. Pass those earlier commands as
     ``pending_rps`` (effector or perceptor name -> rad/s) and the error is taken
-    from the predicted angle ``measured + pending * dt_s`` instead.
+    from the predicted angle ``measured + prediction * pending * dt_s`` instead.
     """
     model = nao_model(robot_type)
     out: dict[str, float] = {}
@@ -48,7 +49,7 @@ def servo_velocities(
             raise KeyError(f"servo_velocities: no measured angle for joint {joint.perceptor!r}") from None
         if pending_rps is not None:
             pending = pending_rps.get(joint.effector, pending_rps.get(joint.perceptor, 0.0))
-            angle = angle + math.degrees(pending) * dt_s
+            angle = angle + prediction * math.degrees(pending) * dt_s
         target = min(joint.max_deg, max(joint.min_deg, target))
         err = target - angle
         v = gain * err

@@ -27,6 +27,7 @@ import numpy as np
 from walk_engine.gait import FootTarget, StepSize, cycle_phase, foot_targets, next_phase_start, lipm_k, stand_targets
 from walk_engine.kinematics import kinematics, leg_ik, rot_x, rot_y, rot_z
 from walk_engine.params import WalkParams, load_params
+from walk_engine.servo import servo_velocities
 
 #: Control period of the server, s.
 CYCLE_S = 0.02
@@ -128,6 +129,7 @@ class WalkEngine:
         self._zero_since_s = 0.0
         self._com_err: deque[tuple[float, float]] = deque(maxlen=COM_ERROR_FRAMES)
         self._last_out: dict[str, float] | None = None
+        self._last_sent: dict[str, float] = {}
         self._support: SupportFoot = "both"
         self.time_s = 0.0
         #: Last sensed and desired CoM in the level walk frame, mm (for logging/tasks).
@@ -229,6 +231,21 @@ class WalkEngine:
             out[name] = min(hi, max(lo, out.get(name, 0.0)))
         self._last_out = out
         return dict(out)
+
+    def servo(self, targets_deg: Mapping[str, float], measured_deg: Mapping[str, float]) -> dict[str, float]:
+        """Velocity commands (effector name -> rad/s) for ``targets_deg`` with this set's servo settings.
+
+        Uses ``params.servo_gain`` and, with ``params.servo_prediction`` > 0, the
+        previous call's commands as the still-pending ones (the server applies a
+        command two cycles after the perception it answers). Call once per cycle
+        and send what it returns.
+        """
+        p = self.params
+        v = servo_velocities(targets_deg, measured_deg, self.robot_type, gain=p.servo_gain,
+                             pending_rps=self._last_sent if p.servo_prediction > 0.0 else None,
+                             prediction=p.servo_prediction)
+        self._last_sent = v
+        return v
 
     # -- pieces -----------------------------------------------------------------
     def _start_walk(self) -> None:

@@ -1,0 +1,241 @@
+"""Server throughput: cycles/s and server CPU per cycle for 1, 4 and 11 agents, vs. in-process stepping.
+
+For each agent count the bench starts ``python -m server --sync --no-real-time`` on free
+ports, connects that many raw agents (robot types 0..4 in turn, one team) that answer every
+perception at once with ``(syn)``, and measures over a window of cycles:
+
+- server cycles/s (wall clock) and server CPU ms/cycle (utime + stime of the server process
+  from /proc, so it includes pybullet);
+- the same World stepped in-process with no sockets: ``step()`` alone, and ``step()`` plus
+  ``sense()`` of every robot (the physics work the server cannot avoid);
+- the difference, i.e. what sockets, parsing and perception text cost the server.
+
+Usage: ``.venv/bin/python bench/server_throughput.py [--agents 1 4 11] [--cycles 400] [--repeat 3]``
+(Linux only: it reads /proc/PID/stat). Prints a table; asserts nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import selectors
+import socket
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO_ROOT))
+
+from server.game_state import GameState  # noqa: E402
+from simwire import FrameDecoder, encode_frame, read_frame  # noqa: E402
+
+READY_RE = re.compile(r"listening: agents (\S+):(\d+),")
+SYN = encode_frame(b"(syn)")
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+
+
+def process_cpu_s(pid: int) -> float:
+    """utime + stime of a process, s (from /proc/PID/stat)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLK_TCK
+
+
+SERVER_ARGS = ["--sync", "--no-real-time", "--no-beam-noise", "--agent-port", "0", "--monitor-port", "0",
+               "--log-level", "WARNING"]
+
+
+class NullWorld:
+    """The World API with no physics: constant readings (both feet in contact), free steps.
+
+    Serving it measures what the server itself costs per cycle: sockets, parsing, perception text.
+    """
+
+    def __init__(self, seed: int = 0) -> None:
+        from server.world import RobotSense
+        from walk_engine.nao_model import nao_model
+
+        self._sense = {t: RobotSense(gyro_dps=(0.1, -0.2, 0.3), acc_mps2=(0.0, 0.1, 9.81),
+                                     joint_deg={j: 1.234 for j in nao_model(t).joint_names},
+                                     frp={name: ((0.01, -0.01, -0.01), (0.1, 0.2, 22.6))
+                                          for name in nao_model(t).frp_bodies})
+                       for t in range(5)}
+        self._types: dict[int, int] = {}
+
+    def add_robot(self, robot_type: int, torso_pos_m=(0, 0, 0), model_yaw_deg: float = 0.0) -> int:
+        rid = len(self._types)
+        self._types[rid] = robot_type
+        return rid
+
+    def remove_robot(self, robot_id: int) -> None:
+        self._types.pop(robot_id, None)
+
+    def set_joint_velocity(self, robot_id: int, effector: str, velocity_rps: float) -> None:
+        pass
+
+    def teleport(self, robot_id: int, torso_pos_m, model_yaw_deg: float) -> None:
+        pass
+
+    def step(self) -> None:
+        pass
+
+    def sense(self, robot_id: int):
+        return self._sense[self._types[robot_id]]
+
+    def close(self) -> None:
+        pass
+
+
+def serve_null_world() -> None:
+    """Run a real SimServer over a NullWorld (the bench starts this in a subprocess)."""
+    from server.app import SimServer
+    from server.config import load_settings
+
+    server = SimServer(load_settings(SERVER_ARGS, env={}), world_factory=NullWorld)
+    server.bind()
+    print(server.listening_line(), flush=True)
+    import signal
+
+    signal.signal(signal.SIGTERM, lambda *_: server.request_stop())
+    server.serve_forever()
+
+
+def start_server(null_world: bool = False) -> tuple[subprocess.Popen, int]:
+    cmd = [sys.executable, __file__, "--serve-null-world"] if null_world else \
+        [sys.executable, "-m", "server", *SERVER_ARGS]
+    proc = subprocess.Popen(cmd, cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    assert proc.stdout is not None
+    line = proc.stdout.readline()
+    m = READY_RE.search(line)
+    if m is None:
+        proc.kill()
+        raise RuntimeError(f"server did not start: {line!r}")
+    return proc, int(m.group(2))
+
+
+def connect_agents(port: int, n: int) -> list[socket.socket]:
+    """n agents with robots and uniforms, not yet synced (each answered one perception per message)."""
+    socks = []
+    for i in range(n):
+        s = socket.create_connection(("127.0.0.1", port), timeout=30)
+        s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        for msg in (f"(scene rsg/agent/nao/nao_hetero.rsg {i % 5})", "(init (unum 0)(teamname Bench))"):
+            s.sendall(encode_frame(msg.encode()))
+            read_frame(s)
+        socks.append(s)
+    return socks
+
+
+def run_agents(socks: list[socket.socket], cycles: int) -> float:
+    """Every agent answers every perception with (syn) until agent 0 saw ``cycles`` perceptions.
+
+    Returns the wall time in s.
+    """
+    sel = selectors.DefaultSelector()
+    decoders = {}
+    for s in socks:
+        s.setblocking(False)
+        sel.register(s, selectors.EVENT_READ)
+        decoders[s] = FrameDecoder()
+    seen = 0
+    t0 = time.perf_counter()
+    for s in socks:
+        s.sendall(SYN)
+    while seen < cycles:
+        for key, _ in sel.select(10.0):
+            s = key.fileobj
+            frames = decoders[s].feed(s.recv(1 << 16))
+            for _ in frames:
+                s.sendall(SYN)
+            if s is socks[0]:
+                seen += len(frames)
+    wall = time.perf_counter() - t0
+    sel.close()
+    for s in socks:
+        s.setblocking(True)
+    return wall
+
+
+def bench_server(n: int, cycles: int, warmup: int, null_world: bool = False) -> dict[str, float]:
+    proc, port = start_server(null_world)
+    try:
+        socks = connect_agents(port, n)
+        run_agents(socks, warmup)
+        cpu0 = process_cpu_s(proc.pid)
+        me0 = time.process_time()
+        wall = run_agents(socks, cycles)
+        cpu = process_cpu_s(proc.pid) - cpu0
+        me = time.process_time() - me0
+        for s in socks:
+            s.close()
+    finally:
+        proc.terminate()
+        proc.wait(10)
+    return {"cycles_per_s": cycles / wall, "server_cpu_ms": 1000 * cpu / cycles, "client_cpu_ms": 1000 * me / cycles}
+
+
+def bench_in_process(n: int, cycles: int, warmup: int) -> dict[str, float]:
+    import random
+
+    from server.world import World
+
+    world = World(seed=0)
+    game = GameState(random.Random(0), robot_type_limits=False)
+    ids = []
+    for i in range(n):
+        u = game.request_uniform("Bench", 0, i % 5)
+        ids.append(world.add_robot(i % 5, torso_pos_m=u.torso_pos_m, model_yaw_deg=u.model_yaw_deg))
+    for _ in range(warmup):
+        world.step()
+    t0 = time.process_time()
+    for _ in range(cycles):
+        world.step()
+    step_only = time.process_time() - t0
+    t0 = time.process_time()
+    for _ in range(cycles):
+        world.step()
+        for rid in ids:
+            world.sense(rid)
+    with_sense = time.process_time() - t0
+    world.close()
+    return {"step_ms": 1000 * step_only / cycles, "step_sense_ms": 1000 * with_sense / cycles}
+
+
+def median_of(repeat: int, run: Callable[[], dict[str, float]]) -> dict[str, float]:
+    """Run ``repeat`` times; the median of every measured value."""
+    results = [run() for _ in range(max(1, repeat))]
+    return {key: statistics.median(r[key] for r in results) for key in results[0]}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--agents", type=int, nargs="+", default=[1, 4, 11])
+    ap.add_argument("--cycles", type=int, default=400, help="measured cycles per agent count")
+    ap.add_argument("--warmup", type=int, default=50)
+    ap.add_argument("--repeat", type=int, default=1, help="runs per measurement; the table shows medians")
+    ap.add_argument("--serve-null-world", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.serve_null_world:
+        serve_null_world()
+        return
+    print("sync mode, no real time; CPU = utime+stime of the server process; ms per cycle")
+    print(f"{'agents':>6} | {'server cyc/s':>12} | {'server CPU':>10} | {'in-proc step':>12} | "
+          f"{'in-proc step+sense':>18} | {'null-world server cyc/s':>23} | {'null-world server CPU':>21} | "
+          f"{'bench client CPU':>16}")
+    print("-" * 140)
+    for n in args.agents:
+        srv = median_of(args.repeat, lambda: bench_server(n, args.cycles, args.warmup))
+        inp = median_of(args.repeat, lambda: bench_in_process(n, args.cycles, args.warmup))
+        null = median_of(args.repeat, lambda: bench_server(n, 4 * args.cycles, args.warmup, null_world=True))
+        print(f"{n:>6} | {srv['cycles_per_s']:>12.0f} | {srv['server_cpu_ms']:>10.2f} | {inp['step_ms']:>12.2f} | "
+              f"{inp['step_sense_ms']:>18.2f} | {null['cycles_per_s']:>23.0f} | {null['server_cpu_ms']:>21.3f} | "
+              f"{srv['client_cpu_ms']:>16.2f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()

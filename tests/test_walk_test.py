@@ -1,0 +1,154 @@
+"""agent_client.walk_test: end to end against its own server, plus the summary and pose maths."""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agent_client.perception import parse_perception
+from agent_client.position import GroundTruthSource, LegOdometrySource, quat_to_matrix
+from agent_client.walk_test import TrialResult, WalkTestConfig, format_table, summarize
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_one_metre_trial_end_to_end_writes_valid_json(tmp_path):
+    out = tmp_path / "walk.json"
+    trace = tmp_path / "trace.csv"
+    proc = subprocess.run(
+        [sys.executable, "-m", "agent_client.walk_test", "--type", "0", "--distance", "1", "--trials", "1",
+         "--timeout-s", "60", "--json", str(out), "--trace", str(trace)],
+        capture_output=True, text=True, timeout=240, cwd=REPO,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    doc = json.loads(out.read_text())
+    assert set(doc) >= {"trials", "summary"}
+    (trial,) = doc["trials"]
+    assert set(trial) >= {"time_s", "speed_mps", "max_drift_m", "fell"}
+    assert trial["estimated"] is False  # the local server sends ground truth
+    summary = doc["summary"]
+    for key in ("time_s", "speed_mps"):
+        assert set(summary[key]) == {"avg", "max", "min"}
+    # How well the robot walks is the walk engine's business; the record must be consistent either way.
+    if trial["reached"]:
+        assert trial["fell"] is False and trial["distance_m"] >= 1.0
+        assert trial["speed_mps"] * trial["time_s"] == pytest.approx(trial["distance_m"], rel=1e-6)
+        assert summary["time_s"]["avg"] == pytest.approx(trial["time_s"])
+        assert summary["falls"] == 0
+    else:
+        assert trial["time_s"] is None and trial["speed_mps"] is None
+        assert trial["fell"] or trial["elapsed_s"] >= 60.0
+        assert summary["time_s"]["avg"] is None and summary["falls"] == int(trial["fell"])
+    assert summary["reached"] == int(trial["reached"])
+    assert "speed_mps" in proc.stdout and f"falls: {summary['falls']}/1" in proc.stdout
+    rows = trace.read_text().splitlines()
+    assert rows[0].startswith("trial,time_s,x_m") and len(rows) > 10
+
+
+def test_interrupt_stops_its_server():
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "agent_client.walk_test", "--distance", "15", "--trials", "3"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO,
+    )
+    server_pid = None
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and server_pid is None:
+            time.sleep(0.2)
+            for entry in Path("/proc").iterdir():
+                if entry.name.isdigit():
+                    try:
+                        stat = (entry / "stat").read_text()
+                        cmdline = (entry / "cmdline").read_bytes()
+                    except OSError:
+                        continue
+                    if int(stat.rsplit(")", 1)[1].split()[1]) == proc.pid and b"server" in cmdline:
+                        server_pid = int(entry.name)
+        assert server_pid is not None
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30) == 130
+        assert not Path(f"/proc/{server_pid}").exists(), "the walk test left its server running"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        proc.stdout.close()
+        proc.stderr.close()
+
+
+def _trial(time_s, fell=False, drift=0.1):
+    reached = time_s is not None
+    return TrialResult(time_s=time_s, speed_mps=15.0 / time_s if reached else None, max_drift_m=drift, fell=fell,
+                       reached=reached, distance_m=15.0 if reached else 3.0, elapsed_s=time_s or 9.0,
+                       start_heading_deg=0.0, position_source="ground truth (GT perceptor)", estimated=False)
+
+
+def test_summary_is_over_trials_that_reached():
+    trials = [_trial(20.0), _trial(30.0), _trial(None, fell=True, drift=0.7)]
+    s = summarize(trials)
+    assert s["time_s"] == {"avg": 25.0, "max": 30.0, "min": 20.0}
+    assert s["speed_mps"]["max"] == pytest.approx(0.75) and s["speed_mps"]["min"] == pytest.approx(0.5)
+    assert (s["falls"], s["reached"], s["trials"], s["max_drift_m"]) == (1, 2, 3, 0.7)
+    table = format_table(trials, s, WalkTestConfig())
+    assert "fell" in table and "falls: 1/3" in table and "25.00" in table
+
+
+def test_summary_with_no_successful_trial_has_nulls():
+    s = summarize([_trial(None, fell=True)])
+    assert s["time_s"] == {"avg": None, "max": None, "min": None} and s["falls"] == 1
+
+
+def test_ground_truth_pose_heading_and_tilt():
+    # model yaw -90 deg about z (facing +x): q = (0, 0, sin(-45), cos(-45))
+    s = math.sin(math.radians(-45))
+    c = math.cos(math.radians(-45))
+    p = parse_perception(f"(GT (pos -3.0 1.0 0.35) (rot 0 0 {s:.6f} {c:.6f}) (vel 0 0 0))")
+    pose = GroundTruthSource("left").update(p)
+    assert pose.heading_deg == pytest.approx(0.0, abs=1e-3)
+    assert pose.tilt_deg == pytest.approx(0.0, abs=1e-3)
+    np.testing.assert_allclose(pose.pos_m, [-3.0, 1.0, 0.35])
+    right = GroundTruthSource("right").update(p)
+    np.testing.assert_allclose(right.pos_m, [3.0, -1.0, 0.35])
+    assert abs(right.heading_deg) == pytest.approx(180.0, abs=1e-3)
+    # lying on its face: rotated 90 deg about x
+    q = np.array([math.sin(math.pi / 4), 0.0, 0.0, math.cos(math.pi / 4)])
+    assert np.allclose(quat_to_matrix(q) @ [0, 0, 1], [0, -1, 0], atol=1e-9)
+    lying = GroundTruthSource().update(parse_perception(f"(GT (pos 0 0 0.05) (rot {q[0]} 0 0 {q[3]}))"))
+    assert lying.tilt_deg == pytest.approx(90.0)
+
+
+def test_leg_odometry_accumulates_steps():
+    """A fake gait: each support foot slides from 5 cm ahead of the torso to 5 cm behind over 10 cycles."""
+    state = {"k": 0}
+
+    def foot_pose(joint_deg, side):
+        k = state["k"]
+        supporting = "left" if (k // 10) % 2 == 0 else "right"
+        i = k % 10
+        fwd = 0.05 - 0.1 * i / 9 if side == supporting else -0.05 + 0.1 * i / 9
+        return np.array([-0.05 if side == "left" else 0.05, fwd, -0.3]), np.eye(3)
+
+    src = LegOdometrySource(foot_pose, sole_below_ankle_m=0.04, start_xy_m=(-5.0, 1.0), start_heading_deg=0.0)
+    poses = []
+    for k in range(40):
+        state["k"] = k
+        lf, rf = (30.0, 0.0) if (k // 10) % 2 == 0 else (0.0, 30.0)
+        text = (f"(GYR (n torso) (rt 0 0 0))(ACC (n torso) (a 0 0 9.81))(FRP (n lf) (c 0 0 0) (f 0 0 {lf}))"
+                f"(FRP (n rf) (c 0 0 0) (f 0 0 {rf}))")
+        poses.append(src.update(parse_perception(text)))
+    assert src.estimated
+    assert poses[0].pos_m[2] == pytest.approx(0.34)  # torso height above the sole
+    np.testing.assert_allclose(poses[0].pos_m[:2], [-5.0, 1.0], atol=0.06)
+    # four support phases of 0.1 m each; heading 0 means the robot's forward is +x
+    assert poses[-1].pos_m[0] - poses[0].pos_m[0] == pytest.approx(0.4, abs=1e-6)
+    assert poses[-1].pos_m[1] == pytest.approx(poses[0].pos_m[1], abs=1e-9)
+    assert poses[-1].heading_deg == pytest.approx(0.0, abs=1e-6)
