@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: test install clean bench server
+.PHONY: test install clean bench server demo
 
 # Create the virtual environment when missing and (re)install the project when
 # pyproject.toml changed since the last install.
@@ -24,6 +24,11 @@ bench: $(STAMP)
 
 server: $(STAMP)
 	$(PY) -m server
+
+# Optimize the walk with CMA-ES (~10 min on 2 cores), then the 15 m test of best vs default.
+# More options: make demo DEMO_ARGS="--budget 300 --trials 20"
+demo: $(STAMP)
+	$(PY) scripts/demo.py $(DEMO_ARGS)
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -110,6 +110,14 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--recv-timeout", type=float, default=30.0, metavar="S",
                     help="give up when the server sends nothing for S seconds (default %(default)s)")
     ap.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    # Trainer control (issue #5, agent_client/worker.py): serve Connect/Reset/Step/... instead of walking.
+    ap.add_argument("--control", metavar="ADDR", default=None,
+                    help="serve the control protocol on a zmq address, e.g. tcp://127.0.0.1:0 (0: a free port)")
+    ap.add_argument("--monitor-port", type=_port, default=None, metavar="PORT",
+                    help="with --control: the server's monitor port, for one-cycle gfReset resets")
+    ap.add_argument("--reset-mode", choices=("auto", "trainer", "reconnect"), default="auto",
+                    help="with --control: how Reset puts the robot back (default %(default)s)")
+    ap.add_argument("--connect-now", action="store_true", help="with --control: connect to the server at start")
     return ap
 
 
@@ -214,6 +222,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         format=f"%(asctime)s agent[{args.team}:{unum_label}] %(levelname)s %(message)s",
         stream=sys.stderr,
     )
+    if args.control is not None:
+        from agent_client.worker import run_worker
+
+        config = AgentConfig(host=args.host, port=args.port, team=args.team, unum=args.unum or 0,
+                             robot_type=args.robot_type, params_path=args.params, beam=args.beam,
+                             recv_timeout_s=args.recv_timeout, servo_gain=args.servo_gain,
+                             servo_predict=args.servo_predict)
+        return run_worker(config, args.control, monitor_port=args.monitor_port, reset_mode=args.reset_mode,
+                          connect_now=args.connect_now)
     if args.count > 1:
         from agent_client.launcher import launch
 

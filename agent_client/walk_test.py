@@ -16,11 +16,11 @@ averages time and speed over the trials that reached the distance, like Table 2.
 With no ``--host`` it starts its own server (``python -m server --sync
 --no-real-time --ground-truth --seed S`` on free ports) and stops it afterwards,
 also on Ctrl-C. SimSpark's beam noise (seeded: the run is reproducible) makes
-the trials differ; ``--no-beam-noise`` makes them identical. The agent code is the real one, over TCP. The
-torso position comes from the server's ``GT`` ground-truth perceptor; against a
-server without it (``--host`` to another server) it falls back to See's
-``mypos`` training switch, and then to leg odometry, which is an estimate and
-is labelled as such in the output.
+the trials differ; ``--no-beam-noise`` makes them identical. The agent code is
+the real one, over TCP. The torso position comes from the server's ``GT``
+ground-truth perceptor; against a server without it (``--host`` to another
+server) it falls back to See's ``mypos`` training switch, and then to leg
+odometry, which is an estimate and is labelled as such in the output.
 """
 
 from __future__ import annotations
@@ -103,11 +103,23 @@ class _Stop(Exception):
     pass
 
 
-def _choose_source(perception: Perception, robot_type: int, side: str) -> PositionSource:
+#: Perceptions looked at before choosing a position source: See (with mypos) comes every 3rd.
+_SOURCE_PROBE_CYCLES = 3
+
+
+def _has_gt(p: Perception) -> bool:
+    return p.ground_truth is not None and p.ground_truth.torso_pos_m is not None
+
+
+def _has_mypos(p: Perception) -> bool:
+    return p.vision is not None and p.vision.mypos_m is not None
+
+
+def _choose_source(seen: list[Perception], robot_type: int, side: str) -> PositionSource:
     """Ground truth when the stream carries it, else an estimate (labelled)."""
-    if perception.ground_truth is not None and perception.ground_truth.torso_pos_m is not None:
+    if any(_has_gt(p) for p in seen):
         return GroundTruthSource(side)
-    if perception.vision is not None and perception.vision.mypos_m is not None:
+    if any(_has_mypos(p) for p in seen):
         return VisionTruthSource(CAMERA_REL_TORSO_M[2])
     from walk_engine.kinematics import kinematics
 
@@ -143,19 +155,23 @@ def run_trial(cfg: WalkTestConfig, host: str, port: int, trial: int, trace: Text
         source: PositionSource | None = None
         pose: TorsoPose | None = None
         # Settle: stand for settle_s; the first cycles after the beam still show the old pose.
-        for _ in range(max(3, round(cfg.settle_s / CYCLE_S))):
+        seen: list[Perception] = []
+        for _ in range(max(2 * _SOURCE_PROBE_CYCLES, round(cfg.settle_s / CYCLE_S))):
             perception = agent.receive()
             if source is None:
-                source = _choose_source(perception, cfg.robot_type, agent.side or "left")
-                if isinstance(source, LegOdometrySource):
-                    source.reset(start_xy_m=cfg.start_xy_m, start_heading_deg=0.0)
-            pose = source.update(perception) or pose
+                seen.append(perception)
+                if _has_gt(perception) or len(seen) >= _SOURCE_PROBE_CYCLES:
+                    source = _choose_source(seen, cfg.robot_type, agent.side or "left")
+                    if isinstance(source, LegOdometrySource):
+                        source.reset(start_xy_m=cfg.start_xy_m, start_heading_deg=0.0)
+            if source is not None:
+                pose = source.update(perception) or pose
             agent.act(perception)
         assert source is not None
         if pose is None:
             raise RuntimeError(f"{source.name}: no torso pose during the settle phase")
-        start = pose
-        start_time_s = perception.time_s
+        start: TorsoPose = pose
+        start_time_s: float | None = None
         agent.set_command(*cfg.command)
         turn = cfg.command[2]
         fell = reached = False
@@ -170,7 +186,9 @@ def run_trial(cfg: WalkTestConfig, host: str, port: int, trial: int, trace: Text
             if new_pose is not None:
                 pose = new_pose
             t = perception.time_s
-            elapsed_s = (t - start_time_s) if (t is not None and start_time_s is not None) else cycles * CYCLE_S
+            if cycles == 1:  # the clock and the start line: the first perception answered with the walk command
+                start, start_time_s = pose, t
+            elapsed_s = (t - start_time_s) if (t is not None and start_time_s is not None) else (cycles - 1) * CYCLE_S
             progress_m = float(pose.pos_m[0] - start.pos_m[0])
             max_drift_m = max(max_drift_m, abs(float(pose.pos_m[1] - start.pos_m[1])))
             if pose.pos_m[2] < cfg.fall_height_m or pose.tilt_deg > cfg.fall_tilt_deg:

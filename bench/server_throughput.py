@@ -81,6 +81,16 @@ class NullWorld:
     def teleport(self, robot_id: int, torso_pos_m, model_yaw_deg: float) -> None:
         pass
 
+    # Poses for vision, hearing and the monitor: every body of a robot at one fixed spot.
+    def body_pose(self, robot_id: int, body_name: str):
+        return (-5.0 + robot_id, 0.0, 0.5), (0.0, 0.0, 0.0, 1.0)
+
+    def torso_pose(self, robot_id: int):
+        return self.body_pose(robot_id, "torso")
+
+    def ball_state(self):
+        return (0.0, 0.0, 0.042), (0.0, 0.0, 0.0)
+
     def step(self) -> None:
         pass
 
@@ -105,9 +115,9 @@ def serve_null_world() -> None:
     server.serve_forever()
 
 
-def start_server(null_world: bool = False) -> tuple[subprocess.Popen, int]:
+def start_server(null_world: bool = False, extra_args: tuple[str, ...] = ()) -> tuple[subprocess.Popen, int]:
     cmd = [sys.executable, __file__, "--serve-null-world"] if null_world else \
-        [sys.executable, "-m", "server", *SERVER_ARGS]
+        [sys.executable, "-m", "server", *SERVER_ARGS, *extra_args]
     proc = subprocess.Popen(cmd, cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     assert proc.stdout is not None
     line = proc.stdout.readline()
@@ -212,6 +222,67 @@ def median_of(repeat: int, run: Callable[[], dict[str, float]]) -> dict[str, flo
     return {key: statistics.median(r[key] for r in results) for key in results[0]}
 
 
+def run_agents_total(socks: list[socket.socket], robot_cycles: int) -> float:
+    """Every agent answers each of its perceptions at once until all agents together saw ``robot_cycles``.
+
+    Unlike :func:`run_agents` nobody waits for agent 0: with ``--world per-agent`` each agent runs at
+    its own pace. Returns the wall time in s.
+    """
+    sel = selectors.DefaultSelector()
+    decoders = {}
+    for s in socks:
+        s.setblocking(False)
+        sel.register(s, selectors.EVENT_READ)
+        decoders[s] = FrameDecoder()
+    seen = 0
+    t0 = time.perf_counter()
+    for s in socks:
+        s.sendall(SYN)
+    while seen < robot_cycles:
+        for key, _ in sel.select(10.0):
+            s = key.fileobj
+            frames = decoders[s].feed(s.recv(1 << 16))
+            for _ in frames:
+                s.sendall(SYN)
+            seen += len(frames)
+    wall = time.perf_counter() - t0
+    sel.close()
+    for s in socks:
+        s.setblocking(True)
+    return wall
+
+
+def bench_world_mode(n: int, cycles: int, warmup: int, world_mode: str) -> dict[str, float]:
+    """Robot-cycles/s (all agents together) and server CPU per robot-cycle, ``--world world_mode``, sync mode."""
+    proc, port = start_server(extra_args=("--world", world_mode))
+    try:
+        socks = connect_agents(port, n)
+        run_agents_total(socks, warmup * n)
+        cpu0 = process_cpu_s(proc.pid)
+        wall = run_agents_total(socks, cycles * n)
+        cpu = process_cpu_s(proc.pid) - cpu0
+        for s in socks:
+            s.close()
+    finally:
+        proc.terminate()
+        proc.wait(10)
+    return {"robot_cycles_per_s": cycles * n / wall, "cpu_ms_per_robot_cycle": 1000 * cpu / (cycles * n)}
+
+
+def print_world_modes(agent_counts: list[int], cycles: int, warmup: int) -> None:
+    """Table: --world shared versus per-agent, robot-cycles/s and server CPU per robot-cycle."""
+    print("\n--world shared vs per-agent (sync mode, no real time, vision and hearing on)")
+    print(f"{'agents':>6} | {'shared robot-cyc/s':>18} | {'per-agent robot-cyc/s':>21} | "
+          f"{'shared CPU ms/robot-cyc':>23} | {'per-agent CPU ms/robot-cyc':>26}")
+    print("-" * 108)
+    for n in agent_counts:
+        shared = bench_world_mode(n, cycles, warmup, "shared")
+        isolated = bench_world_mode(n, cycles, warmup, "per-agent")
+        print(f"{n:>6} | {shared['robot_cycles_per_s']:>18.0f} | {isolated['robot_cycles_per_s']:>21.0f} | "
+              f"{shared['cpu_ms_per_robot_cycle']:>23.2f} | {isolated['cpu_ms_per_robot_cycle']:>26.2f}",
+              flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--agents", type=int, nargs="+", default=[1, 4, 11])
@@ -219,9 +290,13 @@ def main() -> None:
     ap.add_argument("--warmup", type=int, default=50)
     ap.add_argument("--repeat", type=int, default=1, help="runs per measurement; the table shows medians")
     ap.add_argument("--serve-null-world", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--world-modes-only", action="store_true", help="only the shared vs per-agent table")
     args = ap.parse_args()
     if args.serve_null_world:
         serve_null_world()
+        return
+    if args.world_modes_only:
+        print_world_modes(args.agents, args.cycles, args.warmup)
         return
     print("sync mode, no real time; CPU = utime+stime of the server process; ms per cycle")
     print(f"{'agents':>6} | {'server cyc/s':>12} | {'server CPU':>10} | {'in-proc step':>12} | "
@@ -235,6 +310,7 @@ def main() -> None:
         print(f"{n:>6} | {srv['cycles_per_s']:>12.0f} | {srv['server_cpu_ms']:>10.2f} | {inp['step_ms']:>12.2f} | "
               f"{inp['step_sense_ms']:>18.2f} | {null['cycles_per_s']:>23.0f} | {null['server_cpu_ms']:>21.3f} | "
               f"{srv['client_cpu_ms']:>16.2f}", flush=True)
+    print_world_modes(args.agents, args.cycles, args.warmup)
 
 
 if __name__ == "__main__":

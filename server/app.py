@@ -35,6 +35,9 @@ from server.effectors import (
     parse_agent_message,
 )
 from server.game_state import BeamRejected, GameState, InitRejected
+from server.monitor_port import MonitorPort
+from server.referee import BasicReferee
+from server.senses import AgentSenses, vision_config
 from server.perception import GroundTruth, PerceptionFormatter, format_ground_truth, format_gs, format_time
 from simwire import FrameTooLarge, encode_frame, format_sexp, parse_sexp_tolerant
 from walk_engine.nao_model import nao_model
@@ -96,6 +99,13 @@ class SimServer:
         self._formatters: dict[int, PerceptionFormatter] = {}
         self._next_cycle_at: float | None = None
         self._cpu_start_s = time.process_time()
+        #: Vision and hearing (issue #3): one vision perceptor per robot, one hearing hub per world.
+        self.senses = AgentSenses(vision_config(settings.vision_noise, settings.view_cone_deg, settings.ground_truth),
+                                  settings.seed)
+        #: Monitor views and trainer commands (issue #3).
+        self.monitor_service = MonitorPort(self, self.send, self.drop_agent, seed=settings.seed)
+        #: Goals and kick-offs in the shared world (no full referee).
+        self.referee = BasicReferee()
 
     # -- lifecycle -----------------------------------------------------------------------------
 
@@ -190,6 +200,9 @@ class SimServer:
 
     def run_cycle(self) -> None:
         """One full server cycle (see the module docstring)."""
+        if self.settings.sync and self.settings.world_mode == "per-agent":
+            self._run_isolated_sync_cycle()
+            return
         self._start_cycle()
         if self._stop:
             return
@@ -248,10 +261,10 @@ class SimServer:
             if a.synced_once and a.awaiting_syn_since is not None and now - a.awaiting_syn_since > timeout:
                 self._drop(a, f"no (syn) for {timeout:g} s in sync mode (--sync-timeout)", logging.WARNING)
 
-    def _sense_agents(self) -> None:
+    def _sense_agents(self, agents: Iterable[AgentSession] | None = None) -> None:
         sync = self.settings.sync
         now = time.monotonic()
-        for a in list(self.agents.values()):
+        for a in list(self.agents.values() if agents is None else agents):
             frame = a.perception
             if frame is None or a.closed:
                 continue
@@ -274,7 +287,50 @@ class SimServer:
         for world in self._worlds():
             world.step()
         self.game.advance(self.cycle_s)
+        if self._shared_world is not None:
+            self.referee.update(self.game, self._shared_world, self.cycle_s)
         self.cycle += 1
+
+    def _agent_sync_ready(self, a: AgentSession) -> bool:
+        """Per-agent worlds in sync mode: may ``a``'s world step now? (:meth:`_sync_ready` for one agent)."""
+        if a.closed or (a.synced_once and a.awaiting_syn_since is not None):
+            return False
+        return bool(a.queued) or (a.robot_id is not None and (a.synced_once or a.unanswered > 0))
+
+    def _run_isolated_sync_cycle(self) -> None:
+        """``--world per-agent --sync``: step every world whose own agent is ready; wait only if none is.
+
+        The same cycle as :meth:`run_cycle` (sense, queued effectors, step, perception) for
+        just the ready agents, so each world keeps its own clock and a slow agent never holds
+        up the others. The game clock and the monitor cycle count these loop passes.
+        """
+        ready: list[AgentSession] = []
+        self._poll(0.0)  # take in every frame already there: more worlds per pass, fewer passes
+        while not self._stop:
+            self._process_all_agent_frames()
+            ready = [a for a in self.agents.values() if self._agent_sync_ready(a)]
+            if ready:
+                break
+            self._poll(self._sync_wait_s())
+            self._drop_silent_agents()
+        if self._stop:
+            return
+        self._sense_agents(ready)
+        for a in ready:
+            if a.queued and not a.closed:
+                self._guarded(a, self._run_queued, a)
+            if a.robot_id is not None and not a.closed:
+                a.world.step()
+        self.game.advance(self.cycle_s)
+        self.cycle += 1
+        self._pace()
+        for a in ready:
+            a.perceptor_cycle += 1
+            a.said = None
+            if a.robot_id is not None and not a.closed:
+                self._guarded(a, self._build_perception, a)
+        if self.cycle % MONITOR_INTERVAL_CYCLES == 0:
+            self._send_monitor_updates()
 
     def _pace(self) -> None:
         """Real-time mode: serve I/O until this cycle's 20 ms of wall time are over."""
@@ -499,6 +555,7 @@ class SimServer:
         if fmt is None:
             fmt = self._formatters[robot_type] = PerceptionFormatter(model)
         a.formatter = fmt
+        self.senses.robot_created(a)
         log.info("%s: robot type %d created", a.label(), robot_type)
 
     @staticmethod
@@ -513,7 +570,8 @@ class SimServer:
         sense = a.world.sense(a.robot_id)
         tail = self.game.gs_tail()
         a.perception_has_uniform = a.announce_uniform
-        parts = [format_time(self.time_s),
+        now_s = a.world.time_s if self.settings.world_mode == "per-agent" else self.time_s  # own clock per world
+        parts = [format_time(now_s),
                  format_gs(tail, a.unum, a.side) if a.announce_uniform else format_gs(tail)]
         if self.settings.ground_truth:
             parts.append(self._ground_truth_text(a))
@@ -555,22 +613,33 @@ class SimServer:
 
     # -- HOOKS for issue #3 (vision, hearing, monitor); today they do the minimum --------------
 
+    def _world_agents(self, world: Any) -> list[AgentSession]:
+        """The agents whose robot lives in ``world``."""
+        return [o for o in self.agents.values() if o.robot_id is not None and o.world is world and not o.closed]
+
     def _vision_text(self, a: AgentSession) -> str:
-        """HOOK: the ``(See ...)`` predicate on vision cycles; empty until vision exists."""
-        return ""
+        """HOOK: the ``(See ...)`` predicate on vision cycles (server/senses.py)."""
+        return self.senses.see_text(a, self._world_agents(a.world), self.cycle)
 
     def _on_say(self, a: AgentSession, message: str) -> None:
         """HOOK: a valid ``(say MSG)`` was parsed (SimSpark broadcasts it at parse time)."""
+        problem = self.senses.say(a, message, self.game.game_time_s, self._world_agents(a.world))
+        if problem is not None:
+            a.report(Problem("say", f"(say {message}) dropped: {problem}"))
 
     def _hear_text(self, a: AgentSession) -> str:
         """HOOK: the ``(hear ...)`` predicates for this agent's next perception."""
-        return ""
+        return self.senses.hear_text(a)
 
     def _on_uniform(self, a: AgentSession) -> None:
         """HOOK: the agent got its team and unum (e.g. to register it as a listener)."""
+        self.senses.uniform_granted(a)
 
     def _on_robot_removed(self, a: AgentSession) -> None:
         """HOOK: the agent's robot is about to be removed."""
+        self.senses.robot_removed(a)
+        if self.monitor_service.selected == a.id:
+            self.monitor_service.selected = None
 
     def _on_pass(self, a: AgentSession) -> None:
         """HOOK: ``(pass)``; pass mode is not implemented."""
@@ -584,17 +653,19 @@ class SimServer:
             self._handle_monitor_command(m, expr)
 
     def _handle_monitor_command(self, m: MonitorSession, expr: Any) -> None:
-        """HOOK: one trainer command; today they are logged and ignored."""
+        """HOOK: one trainer command, applied at once (server/monitor_port.py)."""
         m.commands_seen += 1
-        name = expr[0] if isinstance(expr, list) and expr and isinstance(expr[0], str) else "?"
-        m.report(Problem(f"cmd:{name}", f"trainer command {format_sexp(expr)[:80]} ignored (not implemented yet)"))
+        self.monitor_service.handle_command(m, expr)
 
     def _send_monitor_updates(self) -> None:
-        """HOOK: monitor state every MONITOR_INTERVAL_CYCLES cycles; nothing is sent yet."""
+        """HOOK: monitor state every MONITOR_INTERVAL_CYCLES cycles (server/monitor_port.py)."""
+        self.monitor_service.send_updates()
 
     def _on_monitor_connected(self, m: MonitorSession) -> None:
         """HOOK: a monitor connected (SimSpark sends it a full state at once)."""
+        self.monitor_service.connected(m)
 
     def _on_monitor_disconnected(self, m: MonitorSession) -> None:
         """HOOK: a monitor is gone."""
+        self.monitor_service.disconnected(m)
 

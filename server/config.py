@@ -64,8 +64,13 @@ class ServerSettings:
     seed: int = 0
     #: ``shared``: all robots in one world; ``per-agent``: every robot in a world of its own.
     world_mode: str = "shared"
-    #: Send the gaitforge ``(GT ...)`` ground-truth perceptor (see protocol.md).
+    #: Send the gaitforge ``(GT ...)`` ground-truth perceptor and the See training fields
+    #: mypos/myorien/ballpos (see protocol.md).
     ground_truth: bool = False
+    #: SimSpark's vision noise (calibration offset + per-measure noise); off: exact geometry.
+    vision_noise: bool = True
+    #: Full opening of the vision cone, degrees, horizontally and vertically (SimSpark: 120; max 360).
+    view_cone_deg: float = 120.0
     #: Add SimSpark's beam noise (x, y +-0.05 m, rot +-10 deg).
     beam_noise: bool = True
     #: Enforce SimSpark's per-team robot-type limits on init (max 7 per type, ...).
@@ -86,6 +91,8 @@ class ServerSettings:
                 raise ConfigError(f"{name} must be in 0..65535, got {port}")
         if not (math.isfinite(self.sync_timeout_s) and self.sync_timeout_s >= 0):
             raise ConfigError(f"sync_timeout_s must be a finite number >= 0, got {self.sync_timeout_s}")
+        if not (math.isfinite(self.view_cone_deg) and 0 < self.view_cone_deg <= 360):
+            raise ConfigError(f"view_cone_deg must be in (0, 360], got {self.view_cone_deg}")
         if self.world_mode not in WORLD_MODES:
             raise ConfigError(f"world must be one of {WORLD_MODES}, got {self.world_mode!r}")
         if self.profile not in PROFILES:
@@ -117,6 +124,8 @@ ENV_VARS: dict[str, str] = {
     "GAITFORGE_SERVER_SEED": "seed",
     "GAITFORGE_SERVER_WORLD": "world_mode",
     "GAITFORGE_SERVER_GROUND_TRUTH": "ground_truth",
+    "GAITFORGE_SERVER_VISION_NOISE": "vision_noise",
+    "GAITFORGE_SERVER_VIEW_CONE": "view_cone_deg",
     "GAITFORGE_SERVER_BEAM_NOISE": "beam_noise",
     "GAITFORGE_SERVER_ROBOT_TYPE_LIMITS": "robot_type_limits",
     "GAITFORGE_SERVER_MAX_FRAME_BYTES": "max_frame_bytes",
@@ -230,7 +239,11 @@ def build_parser(prog: str = "gaitforge-server") -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, help="seed for beam noise and the worlds (default 0)")
     p.add_argument("--world", dest="world_mode", choices=WORLD_MODES,
                    help="one world for all robots (shared, default) or one per agent")
-    p.add_argument("--ground-truth", action=bo, help="send the (GT ...) ground-truth perceptor (default off)")
+    p.add_argument("--ground-truth", action=bo,
+                   help="send the (GT ...) ground-truth perceptor and See's mypos/myorien/ballpos (default off)")
+    p.add_argument("--vision-noise", action=bo, help="SimSpark's vision noise (default on)")
+    p.add_argument("--view-cone", dest="view_cone_deg", type=float, metavar="DEG",
+                   help="full vision cone opening in degrees, up to 360 (default 120)")
     p.add_argument("--beam-noise", action=bo, help="SimSpark's beam noise (default on)")
     p.add_argument("--robot-type-limits", action=bo, help="SimSpark's per-team robot-type limits (default on)")
     p.add_argument("--max-frame-bytes", type=int, metavar="N", help="largest accepted frame payload")

@@ -135,6 +135,17 @@ class MonitorClient:
 
         self.sock.sendall(encode_frame(text))
 
+    def command(self, text: str, timeout_s: float = 10.0) -> None:
+        """Send trainer commands and wait until the server has carried them out.
+
+        ``(reqfullstate)`` is appended: the server answers it at once, after the commands
+        before it in the same frame, so the full state it sends back is the barrier.
+        """
+        fulls = self.model.full_states
+        self.send(text + "(reqfullstate)")
+        while self.model.full_states == fulls:
+            self.read_one(timeout_s)
+
     def read_one(self, timeout_s: float = 10.0) -> str:
         """Block for the next monitor message and apply it to the model."""
         from simwire import read_frame

@@ -114,7 +114,8 @@ def test_count_two_runs_two_robots_to_completion(server):
     assert proc.stderr.count("done after 30 cycles") == 2
 
 
-def test_count_two_stops_both_on_sigterm(server):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_count_two_stops_both_on_signal(server, sig):
     proc = subprocess.Popen(_agent_cmd(server.agent_port, "--count", "2"), stderr=subprocess.PIPE, text=True,
                             cwd=REPO)
     try:
@@ -125,8 +126,10 @@ def test_count_two_stops_both_on_sigterm(server):
             kids = _children_of(proc.pid)
         assert len(kids) == 2
         time.sleep(2.0)  # let both get through the handshake
-        proc.send_signal(signal.SIGINT)
+        assert proc.poll() is None, "the launcher ended by itself"
+        proc.send_signal(sig)
         assert proc.wait(timeout=30) == 0
+        assert proc.stderr.read().count("stopped after") == 2  # both agents shut down on their own
         for kid in kids:
             assert not Path(f"/proc/{kid}").exists(), f"agent pid {kid} still running"
     finally:

@@ -202,8 +202,8 @@ def test_non_ascii_bytes_are_replaced_and_logged(server, good):
 
 def test_monitor_port_accepts_and_ignores_commands(server, good):
     with server.monitor_socket() as m:
-        m.sendall(encode_frame("(playMode PlayOn)"))
-        assert server.wait_for_log(r"monitor #\d+ .*trainer command \(playMode PlayOn\) ignored")
+        m.sendall(encode_frame("(playMode NoSuchMode)"))
+        assert server.wait_for_log(r"monitor #\d+ .*trainer command \(playMode NoSuchMode\) ignored")
         m.sendall(struct.pack(">I", 1 << 30))
         assert server.wait_for_log(r"monitor #\d+ .*disconnected: frame of 1073741824 bytes exceeds")
     assert_good_still_served(good)

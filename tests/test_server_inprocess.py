@@ -13,7 +13,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from helpers_agent import RawAgent, drive_until_answered
+from helpers_agent import RawAgent, drive_until_answered, wait_until
 from server.app import SimServer
 from server.config import load_settings
 from walk_engine.nao_model import nao_model
@@ -57,6 +57,16 @@ class FakeWorld:
         foot = ((0.0, 0.0, -0.01), (0.0, 0.0, 22.6))
         return SimpleNamespace(gyro_dps=(0, 0, 0), acc_mps2=(0, 0, 9.81), joint_deg=dict(r["deg"]),
                                frp={n: foot for n in r["model"].frp_bodies})
+
+    # Poses for vision, hearing and the monitor (issue #3): every body at one fixed spot, ball at the centre.
+    def body_pose(self, rid, body_name):
+        return (-5.0 + rid, 0.0, 0.5), (0.0, 0.0, 0.0, 1.0)
+
+    def torso_pose(self, rid):
+        return self.body_pose(rid, "torso")
+
+    def ball_state(self):
+        return (0.0, 0.0, 0.042), (0.0, 0.0, 0.0)
 
     def close(self) -> None:
         pass
@@ -106,6 +116,8 @@ def test_init_and_beam_teleports_in_team_frame(inproc):
         drive_until_answered(a, b, "(init (unum 4)(teamname R))")
         drive_until_answered(a, b, "(beam -3 2 45)")
         drive_until_answered(a, b, "(beam 5 20 0)")  # clamped to own half and the field, then flipped
+    # b's answer is sent just before the step that runs its beam: the server thread may still be on it.
+    assert wait_until(lambda: len(world.teleports) >= 5, 5.0)
     assert world.teleports[0] == (0, (-14.2, 9.2, 0.4), -90.0)
     assert world.teleports[1] == (0, (-3.0, 2.0, 0.4), -45.0)
     assert world.teleports[2] == (1, (14.2, 9.2, 0.4), 90.0)

@@ -78,12 +78,12 @@ def test_he1_turns_hj1_by_0573_deg_per_cycle_after_one_cycle_delay(sync_server):
         base = p0.joint_deg["hj1"]
         assert p1.joint_deg["hj1"] == pytest.approx(base, abs=0.05)
         # The reply to perception k acts in step k+2: p2 is the first to show the motion.
-        assert p2.joint_deg["hj1"] - base == pytest.approx(HE1_STEP_DEG, abs=0.1)
+        assert p2.joint_deg["hj1"] - base == pytest.approx(HE1_STEP_DEG, abs=0.02)
         seq = [p2] + later
         for prev, cur in zip(seq, seq[1:]):
-            assert cur.joint_deg["hj1"] - prev.joint_deg["hj1"] == pytest.approx(HE1_STEP_DEG, abs=0.08)
+            assert cur.joint_deg["hj1"] - prev.joint_deg["hj1"] == pytest.approx(HE1_STEP_DEG, abs=0.02)  # HJ has 2 decimals
         total = later[-1].joint_deg["hj1"] - base
-        assert total == pytest.approx(6 * HE1_STEP_DEG, rel=0.08)
+        assert total == pytest.approx(6 * HE1_STEP_DEG, abs=0.03)
 
 
 def test_standing_type0_feet_carry_half_the_weight_each(sync_server):
@@ -96,7 +96,7 @@ def test_standing_type0_feet_carry_half_the_weight_each(sync_server):
         fz = {name: f[2] for name, (_, f) in p.frp.items()}
         assert fz["lf"] + fz["rf"] == pytest.approx(weight_n, rel=0.05)
         for name in ("lf", "rf"):
-            assert fz[name] == pytest.approx(weight_n / 2, abs=5.0), f"{name} carries {fz[name]} N"
+            assert fz[name] == pytest.approx(weight_n / 2, abs=2.5), f"{name} carries {fz[name]} N"
             c, _ = p.frp[name]
             assert c[2] == pytest.approx(-0.01, abs=0.006), "centre of pressure at the sole (half foot thickness)"
 

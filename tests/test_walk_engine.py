@@ -187,3 +187,13 @@ def test_engine_servo_uses_the_set_gain_and_remembers_the_pending_command():
     second = engine.servo(targets, meas)  # the first command (3 rad/s) is still pending
     assert second["rle3"] == pytest.approx(0.3 * (10.0 - math.degrees(3.0) * 0.02))
     assert set(first) == set(nao_model(0).effector_names)
+
+
+def test_non_finite_sensors_do_not_poison_the_targets():
+    engine = WalkEngine(0, UT_DEFAULT)
+    meas = {j.perceptor: 0.0 for j in nao_model(0).joints}
+    _run(engine, [WalkCommand(0.5, 0.0, 0.0)] * 5)
+    bad = dict(meas)
+    bad["rlj3"] = math.nan
+    out = engine.step(WalkCommand(0.5, 0.0, 0.0), SensorInput(bad, torso_pitch_rad=math.nan))
+    assert all(math.isfinite(v) for v in out.values())

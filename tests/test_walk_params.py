@@ -123,3 +123,23 @@ def test_vectors_and_bounds():
         param_bounds(["nope"])
     with pytest.raises(ValueError):
         WalkParams(phase_length=math.nan)
+
+
+def test_type_overrides_round_trip_and_apply(tmp_path):
+    from walk_engine import WalkEngine
+
+    p = WalkParams(name="o", type_overrides={3: {"phase_length": 0.2}, 4: {"step_height": 33.0}})
+    path = tmp_path / "o.toml"
+    save_params(p, path)
+    assert "[walk.type3]" in path.read_text()
+    q = load_params(path)
+    assert q == p
+    assert q.for_type(3).phase_length == 0.2 and q.for_type(3).type_overrides == {}
+    assert q.for_type(0).phase_length == p.phase_length
+    assert WalkEngine(4, q).params.step_height == 33.0
+    with pytest.raises(ValueError, match="unknown walk parameters"):
+        WalkParams(type_overrides={1: {"nope": 1.0}})
+    with pytest.raises(ValueError, match="unknown robot type"):
+        WalkParams(type_overrides={7: {}})
+    with pytest.raises(ValueError, match="must be a table"):
+        params_from_toml("[walk]\ntype3 = 1.0\n")

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from agent_client.local_server import LocalServer
 from agent_client.perception import parse_perception
 from agent_client.position import GroundTruthSource, LegOdometrySource, quat_to_matrix
 from agent_client.walk_test import TrialResult, WalkTestConfig, format_table, summarize
@@ -51,6 +52,25 @@ def test_one_metre_trial_end_to_end_writes_valid_json(tmp_path):
     assert "speed_mps" in proc.stdout and f"falls: {summary['falls']}/1" in proc.stdout
     rows = trace.read_text().splitlines()
     assert rows[0].startswith("trial,time_s,x_m") and len(rows) > 10
+
+
+def test_external_server_without_ground_truth_falls_back_to_labelled_estimate(tmp_path):
+    out = tmp_path / "walk.json"
+    srv = LocalServer(sync=True, real_time=False)  # no --ground-truth
+    try:
+        srv.start()
+        proc = subprocess.run(
+            [sys.executable, "-m", "agent_client.walk_test", "--host", "127.0.0.1", "--port", str(srv.agent_port),
+             "--distance", "0.5", "--trials", "1", "--timeout-s", "30", "--json", str(out)],
+            capture_output=True, text=True, timeout=240, cwd=REPO,
+        )
+    finally:
+        srv.stop()
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    (trial,) = json.loads(out.read_text())["trials"]
+    assert trial["estimated"] is True and "ESTIMATED" in trial["position_source"]
+    assert "positions are ESTIMATED" in proc.stdout
+    assert trial["distance_m"] > 0.1 or trial["fell"]  # the odometry saw the robot move (or fall)
 
 
 def test_interrupt_stops_its_server():
@@ -152,3 +172,17 @@ def test_leg_odometry_accumulates_steps():
     assert poses[-1].pos_m[0] - poses[0].pos_m[0] == pytest.approx(0.4, abs=1e-6)
     assert poses[-1].pos_m[1] == pytest.approx(poses[0].pos_m[1], abs=1e-9)
     assert poses[-1].heading_deg == pytest.approx(0.0, abs=1e-6)
+
+
+def test_position_source_choice_prefers_truth_and_labels_estimates():
+    from agent_client.position import VisionTruthSource
+    from agent_client.walk_test import _choose_source
+
+    plain = parse_perception("(time (now 1.00))(HJ (n hj1) (ax 0))")
+    gt = parse_perception("(GT (pos 0 0 0.35) (rot 0 0 0 1))")
+    see = parse_perception("(See (mypos -1 0 0.5) (myorien 0))")
+    assert isinstance(_choose_source([plain, gt], 0, "left"), GroundTruthSource)
+    vision = _choose_source([plain, plain, see], 0, "left")
+    assert isinstance(vision, VisionTruthSource) and not vision.estimated
+    odometry = _choose_source([plain, plain, plain], 0, "left")
+    assert isinstance(odometry, LegOdometrySource) and odometry.estimated

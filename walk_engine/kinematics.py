@@ -85,7 +85,6 @@ class Kinematics:
         depth = [0] * len(joints)
         for k, j in enumerate(joints):  # parents come first (the model guarantees it)
             depth[k] = 0 if self._parent[k] < 0 else depth[self._parent[k]] + 1
-        self._levels = [np.array([k for k in range(len(joints)) if depth[k] == d]) for d in range(max(depth) + 1)]
         axes = np.array([_unit(j.axis) for j in joints])  # (n, 3)
         self._anchor = np.array([j.anchor_m for j in joints], dtype=float)  # (n, 3)
         kx = np.zeros((len(joints), 3, 3))
@@ -93,8 +92,17 @@ class Kinematics:
         kx[:, 1, 0], kx[:, 2, 0], kx[:, 2, 1] = axes[:, 2], -axes[:, 1], axes[:, 0]
         self._k = kx  # cross-product matrices of the axes
         self._k2 = kx @ kx
-        self._eye_n = np.broadcast_to(np.eye(3), kx.shape).copy()
-        self._level_parents = [(lvl, self._parent[lvl]) for lvl in self._levels[1:]]
+        self._local_template = np.broadcast_to(np.eye(4), (len(joints), 4, 4)).copy()
+        roots = [k for k in range(len(joints)) if self._parent[k] < 0]
+        limb = [0] * len(joints)
+        for k in range(len(joints)):
+            limb[k] = roots.index(k) if self._parent[k] < 0 else limb[self._parent[k]]
+        children = [int(np.sum(self._parent == k)) for k in range(len(joints))]
+        if max(children) > 1:
+            raise ValueError("every limb must be a chain (one child joint per joint)")
+        self._limb = np.array(limb)
+        self._depth = np.array(depth)
+        self._grid_template = np.broadcast_to(np.eye(4), (len(roots), max(depth) + 1, 4, 4)).copy()
         bodies = {b.name: b for b in self.model.bodies}
         self._child_names = tuple(j.child for j in joints)
         self._child_pos = np.array([bodies[j.child].pos_m for j in joints], dtype=float)  # (n, 3)
@@ -119,16 +127,18 @@ class Kinematics:
         """Per joint child body: rotations (n, 3, 3) and translations (n, 3), build pose -> torso frame."""
         q = np.radians(np.fromiter((joint_deg.get(n, 0.0) for n in self._names), float, len(self._names)))
         s, c = np.sin(q)[:, None, None], np.cos(q)[:, None, None]
-        r_local = self._eye_n + s * self._k + (1.0 - c) * self._k2  # Rodrigues, (n, 3, 3)
+        local = self._local_template.copy()  # (n, 4, 4) homogeneous
+        r_local = local[:, :3, :3]
+        r_local += s * self._k + (1.0 - c) * self._k2  # Rodrigues on top of the identity
         # child maps p -> a + R (p - a): translation a - R a
-        t_local = self._anchor - (r_local @ self._anchor[:, :, None])[:, :, 0]
-        r_w = r_local.copy()
-        t_w = t_local.copy()
-        for lvl, par in self._level_parents:
-            r_p = r_w[par]
-            r_w[lvl] = r_p @ r_local[lvl]
-            t_w[lvl] = (r_p @ t_local[lvl][:, :, None])[:, :, 0] + t_w[par]
-        return r_w, t_w
+        local[:, :3, 3] = self._anchor - (r_local @ self._anchor[:, :, None])[:, :, 0]
+        # Limbs are plain chains: compose along the depth axis of a padded (limbs, depth) grid.
+        grid = self._grid_template.copy()
+        grid[self._limb, self._depth] = local
+        for d in range(1, grid.shape[1]):
+            grid[:, d] = grid[:, d - 1] @ grid[:, d]
+        world = grid[self._limb, self._depth]
+        return world[:, :3, :3], world[:, :3, 3]
 
     def body_transforms(self, joint_deg: Mapping[str, float]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """Body name -> (R (3, 3), t (3,)) mapping build-pose points to the torso frame.

@@ -26,7 +26,7 @@ import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -167,6 +167,9 @@ class WalkParams:
     swing_profile: str = "ut"
     #: Free-text name of the set (kept through save/load).
     name: str = field(default="", compare=False)
+    #: Per-robot-type overrides, robot type -> {parameter: value}; applied by :meth:`for_type`
+    #: (WalkEngine does so for its type). TOML: ``[walk.type3]`` tables.
+    type_overrides: Mapping[int, Mapping[str, float]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for spec in PARAM_SPECS:
@@ -180,6 +183,24 @@ class WalkParams:
             raise ValueError(f"phase_length must be > 0 s, got {self.phase_length}")
         if self.walk_height <= 0.0:
             raise ValueError(f"walk_height must be > 0 mm, got {self.walk_height}")
+        clean: dict[int, dict[str, float]] = {}
+        for t, changes in dict(self.type_overrides).items():
+            if t not in range(5):
+                raise ValueError(f"type_overrides: unknown robot type {t!r}")
+            bad = sorted(set(changes) - set(_SPEC_BY_NAME))
+            if bad:
+                raise ValueError(f"type_overrides[{t}]: unknown walk parameters {bad}")
+            for k, v in changes.items():
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                    raise ValueError(f"type_overrides[{t}][{k!r}] must be a finite number, got {v!r}")
+            clean[int(t)] = {k: float(v) for k, v in changes.items()}
+        object.__setattr__(self, "type_overrides", clean)
+
+    def for_type(self, robot_type: int) -> "WalkParams":
+        """The set with ``robot_type``'s overrides applied (and no overrides left)."""
+        changes = self.type_overrides.get(robot_type, {})
+        name = f"{self.name} [type {robot_type}]" if changes else self.name
+        return dataclasses.replace(self, name=name, type_overrides={}, **changes)
 
     def replace(self, **changes: float | str) -> "WalkParams":
         """A copy with some parameters changed."""
@@ -226,6 +247,9 @@ def params_to_toml(params: WalkParams, description: str = "") -> str:
     for s in PARAM_SPECS:
         lines.append(f"# {s.unit}, [{s.lo:g}, {s.hi:g}]: {s.doc}")
         lines.append(f"{s.name} = {repr(float(getattr(params, s.name)))}")
+    for t, changes in sorted(params.type_overrides.items()):
+        lines += ["", f"# robot type {t}: these replace the values above", f"[walk.type{t}]"]
+        lines += [f"{k} = {repr(float(v))}" for k, v in changes.items()]
     return "\n".join(lines) + "\n"
 
 
@@ -249,12 +273,19 @@ def params_from_toml(text: str, source: str = "<string>") -> WalkParams:
     walk = doc.get("walk", {})
     if not isinstance(walk, dict):
         raise ValueError(f"{source}: [walk] must be a table")
+    walk = dict(walk)
+    overrides = {}
+    for key in [k for k in walk if re.fullmatch(r"type[0-9]+", k)]:
+        table = walk.pop(key)
+        if not isinstance(table, dict):
+            raise ValueError(f"{source}: [walk.{key}] must be a table")
+        overrides[int(key[4:])] = table
     allowed = set(_SPEC_BY_NAME) | {"swing_profile"}
     unknown = sorted(set(walk) - allowed)
     if unknown:
         raise ValueError(f"{source}: unknown walk parameters {unknown}")
     try:
-        return WalkParams(name=str(doc.get("name", "")), **walk)
+        return WalkParams(name=str(doc.get("name", "")), type_overrides=overrides, **walk)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{source}: {exc}") from exc
 

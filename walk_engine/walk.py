@@ -24,7 +24,8 @@ from typing import Literal, Mapping
 
 import numpy as np
 
-from walk_engine.gait import FootTarget, StepSize, cycle_phase, foot_targets, next_phase_start, lipm_k, stand_targets
+from walk_engine.gait import (FootTarget, StepSize, cycle_phase, foot_targets, lipm_k, next_phase_start,
+                              stand_targets)
 from walk_engine.kinematics import kinematics, leg_ik, rot_x, rot_y, rot_z
 from walk_engine.params import WalkParams, load_params
 from walk_engine.servo import servo_velocities
@@ -69,7 +70,10 @@ class SensorInput:
     ``joint_deg``: perceptor name -> measured angle (deg); ``gyro_dps`` (3,)
     and ``acc_mps2`` (3,) in the torso frame; ``torso_roll_rad`` (> 0 leaning
     right) and ``torso_pitch_rad`` (> 0 leaning forward) from the agent's tilt
-    estimate (walk_engine.tilt); FRP force z per foot in N (0 off the ground).
+    estimate (walk_engine.tilt); FRP force z per foot in N (0 off the ground;
+    carried for tasks, the walk itself does not use it, as in UT's). Joints
+    missing from ``joint_deg`` count as 0 deg; non-finite angles or tilt only
+    switch the CoM / tilt feedback off for that cycle.
     """
 
     joint_deg: Mapping[str, float]
@@ -106,7 +110,8 @@ class WalkEngine:
 
     def __init__(self, robot_type: int = 0, params: WalkParams | None = None) -> None:
         self.robot_type = robot_type
-        self.params = params if params is not None else load_params()
+        #: The set in use, with this type's overrides applied (WalkParams.for_type).
+        self.params = (params if params is not None else load_params()).for_type(robot_type)
         self._kin = kinematics(robot_type)
         self._model = self._kin.model
         self._legs = {"left": leg_ik(robot_type, "left"), "right": leg_ik(robot_type, "right")}
@@ -170,10 +175,15 @@ class WalkEngine:
         """Advance one 20 ms cycle; returns perceptor name -> target angle (deg) for every joint."""
         p = self.params
         self.time_s += CYCLE_S
-        lean = lean_matrix(sensors.torso_pitch_rad, sensors.torso_roll_rad)
+        # Non-finite sensor values (a bad perception) disable that feedback for this cycle.
+        pitch = sensors.torso_pitch_rad if math.isfinite(sensors.torso_pitch_rad) else 0.0
+        roll = sensors.torso_roll_rad if math.isfinite(sensors.torso_roll_rad) else 0.0
+        lean = lean_matrix(pitch, roll)
 
         # 1. sensed and desired CoM in the level walk frame (mm)
         sensed = self._level_com_mm(sensors.joint_deg, lean)
+        if not np.all(np.isfinite(sensed)):
+            sensed = self.com_desired_mm.copy() if self._last_out is not None else np.zeros(3)
         desired = self._level_com_mm(self._last_out, None) if self._last_out is not None else sensed.copy()
         desired[0] += p.default_com_pos_x
         self.com_sensed_mm, self.com_desired_mm = sensed, desired
@@ -211,11 +221,10 @@ class WalkEngine:
 
         # 3. feedback: CoM offset (mm, walk frame) and tilt rotation
         com_offset = np.array([-p.pid_com_x * sensed[0], -p.pid_com_y * sensed[1], -p.pid_com_z * sensed[2]])
-        tilt_fb = lean_matrix(p.pid_tilt * sensors.torso_pitch_rad, p.pid_roll * sensors.torso_roll_rad).T
+        tilt_fb = lean_matrix(p.pid_tilt * pitch, p.pid_roll * roll).T
         out = self._legs_deg(left, right, groin, com_offset, tilt_fb)
 
         # 4. joint-level extras
-        pitch, roll = sensors.torso_pitch_rad, sensors.torso_roll_rad
         if p.balance_hip_pitch or p.balance_knee_pitch or p.balance_hip_roll or p.balance_ankle_roll:
             for s in ("l", "r"):
                 out[f"{s}lj3"] += math.degrees(p.balance_hip_pitch * pitch)
@@ -332,11 +341,13 @@ class WalkEngine:
         if not self._walking:
             out["llj7"] = out["rlj7"] = 0.0
             return
-        out["llj7"] = math.degrees(p.toe_const_offset + p.toe_amplitude * math.cos(math.pi * (t_prime + p.toe_phase_offset)))
-        out["rlj7"] = math.degrees(p.toe_const_offset + p.toe_amplitude * math.cos(math.pi * (t_prime + 1.0 + p.toe_phase_offset)))
+        def cosine(const: float, amp: float, phase_offset: float, t_steps: float) -> float:
+            return math.degrees(const + amp * math.cos(math.pi * (t_steps + phase_offset)))
+
         for s, tp in (("l", t_prime), ("r", t_prime + 1.0)):
+            out[f"{s}lj7"] = cosine(p.toe_const_offset, p.toe_amplitude, p.toe_phase_offset, tp)
             # UT's ankle pitch sign is opposite to SimSpark's lj5 (toe up = + lj5 here).
-            out[f"{s}lj5"] -= math.degrees(p.ankle_const_offset + p.ankle_amplitude * math.cos(math.pi * (tp + p.ankle_phase_offset)))
+            out[f"{s}lj5"] -= cosine(p.ankle_const_offset, p.ankle_amplitude, p.ankle_phase_offset, tp)
 
     def _arms(self, out: dict[str, float], com_err_mm: np.ndarray) -> None:
         """Fixed arm pose plus CoM-error offsets (deg per mm of desired - sensed)."""

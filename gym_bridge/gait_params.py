@@ -1,0 +1,119 @@
+"""The gait-parameter task (episodic, the UT / CMA-ES setting): one step = one walk.
+
+Action: (n,) float32 in [-1, 1], the walk parameters ``param_names`` normalised to their
+optimisation bounds (:data:`walk_engine.PARAM_SPECS`): -1 = lower bound, +1 = upper.
+Observation: (n,) float32, the normalised start parameters (``base_params`` over the
+engine defaults), the same every episode: a starting point for optimisers.
+One ``step``: the robot is reset with those parameters, stands ``settle_s``, then walks
+forward (``walk_command``) for ``walk_time_s``. Reward: forward distance along the start
+heading, m, plus ``fall_penalty`` if it fell (the walk stops at the fall). The episode
+always ends after that step (terminated).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from gym_bridge.config import CYCLE_S, RobotConfig
+from gym_bridge.driver import Calls
+from gym_bridge.state import has_fallen, team_heading_rad
+from walk_engine import load_params
+from walk_engine.params import param_bounds
+
+#: The walk parameters UT Austin Villa optimised for walking (ut-walk.md 2.2; toe/ankle and balance left out).
+UT_OPTIMIZED_PARAMS = (
+    "max_step_size_angle", "max_step_size_x", "max_step_size_y", "shift_amount", "walk_height", "step_height",
+    "fraction_still", "fraction_on_ground", "fraction_moving", "fraction_in_air", "phase_length",
+    "default_com_pos_x", "pid_step_size_x", "pid_step_size_y", "pid_step_size_rot", "max_normal_com_error",
+    "max_acceptable_com_error", "fwd_offset", "fwd_offset_factor", "swing_ankle_offset", "pid_tilt", "pid_roll",
+    "pid_com_x", "pid_com_y", "pid_com_z", "pid_arm_x", "pid_arm_y",
+)
+
+
+@dataclass(frozen=True)
+class GaitParamsConfig(RobotConfig):
+    """Settings of ``gaitforge/GaitParams-v0``."""
+
+    #: The optimised parameters (the action's entries, in order).
+    param_names: tuple[str, ...] = UT_OPTIMIZED_PARAMS
+    #: Parameter overrides of the engine's default set (the observation's start point; also
+    #: sent with every walk for parameters not in ``param_names``).
+    base_params: dict[str, float] = field(default_factory=dict)
+    #: Walking time after settling, s (UT: 10 s).
+    walk_time_s: float = 10.0
+    #: Walk command as fractions of the maximum step sizes (vx, vy, turn).
+    walk_command: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    #: Added to the reward when the robot fell.
+    fall_penalty: float = -5.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        param_bounds(self.param_names)  # raises KeyError for unknown names
+        if not self.walk_time_s > 0:
+            raise ValueError(f"walk_time_s must be > 0, got {self.walk_time_s}")
+
+
+class GaitParamsTask:
+    """Spaces, calls and reward of the gait-parameter task for one robot (no I/O of its own)."""
+
+    def __init__(self, config: GaitParamsConfig) -> None:
+        self.config = config
+        n = len(config.param_names)
+        self.lo, self.hi = param_bounds(config.param_names)
+        self.action_space = spaces.Box(-1.0, 1.0, (n,), np.float32)
+        self.observation_space = spaces.Box(-1.0, 1.0, (n,), np.float32)
+        base = load_params().replace(**config.base_params) if config.base_params else load_params()
+        self.base_params = {name: float(getattr(base, name)) for name in config.param_names}
+        self.start_obs = self.normalize(np.array([self.base_params[k] for k in config.param_names]))
+        self.side: str | None = None
+        self.last_reward: dict[str, Any] = {}
+
+    def normalize(self, values: np.ndarray) -> np.ndarray:
+        """Parameter values (n,) in their units -> [-1, 1] (clipped), float32."""
+        x = 2.0 * (np.asarray(values, float) - self.lo) / (self.hi - self.lo) - 1.0
+        return np.clip(x, -1.0, 1.0).astype(np.float32)
+
+    def denormalize(self, action: np.ndarray) -> dict[str, float]:
+        """Action (n,) in [-1, 1] (clipped) -> {parameter name: value in its unit}."""
+        a = np.clip(np.asarray(action, float).reshape(-1), -1.0, 1.0)
+        if a.shape != self.lo.shape:
+            raise ValueError(f"action must have shape {self.lo.shape}, got {np.shape(action)}")
+        values = self.lo + 0.5 * (a + 1.0) * (self.hi - self.lo)
+        return dict(zip(self.config.param_names, values.tolist()))
+
+    def connect_params(self) -> dict[str, Any]:
+        return {"robot_type": self.config.robot_type}
+
+    def on_connect(self, info: dict[str, Any]) -> None:
+        self.side = info.get("side")
+
+    def reset_calls(self, rng: np.random.Generator, options: dict[str, Any] | None) -> Calls[tuple[np.ndarray, dict]]:
+        """No worker call: every step resets the robot itself."""
+        yield from ()
+        return self.start_obs.copy(), {"params": dict(self.base_params)}
+
+    def step_calls(self, action: np.ndarray) -> Calls[tuple[np.ndarray, float, bool, bool, dict]]:
+        cfg = self.config
+        params = {**cfg.base_params, **self.denormalize(action)}
+        start = yield ("Reset", {"beam": list(cfg.beam), "walk_params": params, "base": "walk",
+                                 "command": [0.0, 0.0, 0.0], "settle_cycles": cfg.settle_cycles,
+                                 "reset_mode": cfg.reset_mode})
+        cycles = max(1, int(round(cfg.walk_time_s / CYCLE_S)))
+        end = yield ("Step", {"cycles": cycles, "command": list(cfg.walk_command),
+                              "stop_below_torso_z_m": cfg.fall_torso_z_m})
+        heading = team_heading_rad(self.side, cfg.beam[2])
+        delta = np.asarray(end["torso_pos_m"], float) - np.asarray(start["torso_pos_m"], float)
+        distance_m = float(delta[0] * math.cos(heading) + delta[1] * math.sin(heading))
+        fell = int(end["cycles_run"]) < cycles or has_fallen(end, cfg.fall_torso_z_m, cfg.fall_tilt_deg)
+        if not math.isfinite(distance_m):
+            raise RuntimeError("the worker sends no ground truth: start its server with --ground-truth")
+        reward = distance_m + (cfg.fall_penalty if fell else 0.0)
+        info = {"distance_m": distance_m, "fell": fell, "walked_s": int(end["cycles_run"]) * CYCLE_S,
+                "params": params}
+        self.last_reward = {"reward": reward, "distance_m": distance_m, "fell": fell}
+        return self.normalize(np.array([params[k] for k in cfg.param_names])), reward, True, False, info

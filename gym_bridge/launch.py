@@ -1,0 +1,150 @@
+"""Start what the environments need on localhost: one server and one agent worker per robot.
+
+Servers are ``python -m server`` (agent sync, no real time, ground truth, per-agent worlds,
+no beam noise, no sync timeout) on free ports; every robot gets its own
+``python -m agent_client --control tcp://127.0.0.1:0``. By default each robot has a server
+of its own (the processes spread over the cores); ``robots_per_server`` > 1 shares servers:
+with per-agent worlds each robot has its own world and clock there, so robots never touch
+or wait for each other.
+
+Everything started is stopped by :meth:`LocalStack.close` (also on ``with``); children
+get SIGTERM if this process dies (Linux).
+"""
+
+from __future__ import annotations
+
+import logging
+import selectors
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from agent_client.control import READY_PREFIX
+from agent_client.launcher import _die_with_parent
+from agent_client.local_server import LocalServer
+
+log = logging.getLogger("gym_bridge.launch")
+
+#: Server flags for training (see protocol.md): deterministic, never waits for wall time.
+TRAINING_SERVER_ARGS = ("--ground-truth", "--world", "per-agent", "--no-beam-noise", "--sync-timeout", "0",
+                        "--log-level", "WARNING")
+
+
+class LaunchError(RuntimeError):
+    """A server or worker did not start; the message holds the tail of its log."""
+
+
+@dataclass
+class WorkerEndpoint:
+    """Where a worker listens, and (when started here) how to tell it is still alive."""
+
+    address: str
+    is_alive: Callable[[], bool] | None = None
+    pid: int | None = None
+
+
+class _WorkerProcess:
+    def __init__(self, server: LocalServer, robot_type: int, reset_mode: str, start_timeout_s: float) -> None:
+        self._log = tempfile.NamedTemporaryFile("w+", prefix="gaitforge-worker-", suffix=".log", delete=False)
+        self.log_path = Path(self._log.name)
+        cmd = [sys.executable, "-m", "agent_client", "--host", server.host, "--port", str(server.agent_port),
+               "--monitor-port", str(server.monitor_port), "--type", str(robot_type), "--reset-mode", reset_mode,
+               "--control", f"tcp://{server.host}:0"]
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._log, text=True,
+                                     preexec_fn=_die_with_parent)  # noqa: PLW1509
+        self.address = self._wait_ready(start_timeout_s)
+
+    def _wait_ready(self, timeout_s: float) -> str:
+        assert self.proc.stdout is not None
+        sel = selectors.DefaultSelector()
+        sel.register(self.proc.stdout, selectors.EVENT_READ)
+        deadline = time.monotonic() + timeout_s
+        try:
+            while time.monotonic() < deadline:
+                if sel.select(0.1):
+                    line = self.proc.stdout.readline()
+                    if line.startswith(READY_PREFIX):
+                        return line[len(READY_PREFIX):].strip()
+                    if not line and self.proc.poll() is not None:
+                        break
+        finally:
+            sel.close()
+        tail = self.log_tail()
+        self.stop()
+        raise LaunchError(f"agent worker did not start within {timeout_s} s (exit code {self.proc.returncode}):\n{tail}")
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def log_tail(self, lines: int = 20) -> str:
+        try:
+            return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])
+        except OSError:
+            return ""
+
+    def stop(self, grace_s: float = 5.0) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=grace_s)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        if self.proc.stdout is not None:
+            self.proc.stdout.close()
+        self._log.close()
+        self.log_path.unlink(missing_ok=True)
+
+
+class LocalStack:
+    """``num_robots`` servers and workers on localhost; :attr:`endpoints` lists the workers.
+
+    ``robot_types``: one type for all, or one per robot. ``seed`` seeds server ``i`` with
+    ``seed + i``. Robot ``i`` lives on server ``i // robots_per_server``.
+    """
+
+    def __init__(self, num_robots: int, *, robot_types: int | Sequence[int] = 0, seed: int = 0,
+                 reset_mode: str = "auto", server_args: Sequence[str] = (), start_timeout_s: float = 60.0,
+                 robots_per_server: int = 1) -> None:
+        if num_robots < 1:
+            raise ValueError(f"num_robots must be >= 1, got {num_robots}")
+        if not 1 <= robots_per_server <= 11:
+            raise ValueError(f"robots_per_server must be in 1..11 (one team), got {robots_per_server}")
+        types = [robot_types] * num_robots if isinstance(robot_types, int) else list(robot_types)
+        if len(types) != num_robots:
+            raise ValueError(f"robot_types needs {num_robots} entries, got {len(types)}")
+        self.servers: list[LocalServer] = []
+        self.workers: list[_WorkerProcess] = []
+        self.endpoints: list[WorkerEndpoint] = []
+        try:
+            for i, robot_type in enumerate(types):
+                if i % robots_per_server == 0:
+                    server = LocalServer(sync=True, real_time=False, seed=seed + len(self.servers),
+                                         extra_args=[*TRAINING_SERVER_ARGS, *server_args],
+                                         start_timeout_s=start_timeout_s)
+                    server.start()
+                    self.servers.append(server)
+                worker = _WorkerProcess(server, robot_type, reset_mode, start_timeout_s)
+                self.workers.append(worker)
+                self.endpoints.append(WorkerEndpoint(worker.address, worker.alive, worker.proc.pid))
+        except BaseException:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        """Stop every worker, then every server (safe to call twice)."""
+        for w in self.workers:
+            w.stop()
+        for s in self.servers:
+            s.stop()
+        self.workers, self.servers, self.endpoints = [], [], []
+
+    def __enter__(self) -> LocalStack:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,175 @@
+"""The per-cycle control task (the paper's MDP, section 4.3).
+
+Action: (8,) float32 in [-1, 1]: joint-position offsets for ``action_joints``, times
+``action_scale_deg``, added to the base pose (``base="walk"``: the walk engine's targets
+for ``walk_command``; ``"bias"``: the fixed semi-sitting stand pose), held for
+``cycles_per_step`` 20 ms cycles.
+
+Observation: (30,) float32 (:data:`OBS_LAYOUT`):
+
+====== ==================================================================================
+0:8    ``action_joints`` angles, rad
+8:16   their velocities, rad/s (finite difference over one cycle)
+16:19  CoM minus the midpoint of the two foot centres, m, in the start-heading frame
+       (x forward, y left, z up)
+19:22  torso gyro, rad/s (torso frame)
+22:25  torso accelerometer, m/s^2 (torso frame)
+25:27  vertical foot contact forces [left, right], N (toes included)
+27:29  phase vector [sin(2 pi phase), cos(2 pi phase)]
+29     velocity command v_x, m/s
+====== ==================================================================================
+
+Reward: eq. 22 (:mod:`gym_bridge.rewards`), every term in ``info``. Terminated on a fall,
+truncated after ``max_episode_steps`` steps.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from agent_client.worker import DEFAULT_ACTION_JOINTS
+from gym_bridge.config import CYCLE_S, RobotConfig
+from gym_bridge.driver import Calls
+from gym_bridge.rewards import RewardConfig, compute_reward
+from gym_bridge.state import has_fallen, reward_inputs, team_heading_rad
+from walk_engine import load_params
+from walk_engine.nao_model import nao_model
+
+OBS_LAYOUT = {
+    "joint_rad": slice(0, 8), "joint_vel_rps": slice(8, 16), "com_rel_m": slice(16, 19),
+    "gyro_rps": slice(19, 22), "acc_mps2": slice(22, 25), "foot_force_n": slice(25, 27),
+    "phase": slice(27, 29), "command_mps": slice(29, 30),
+}
+OBS_SIZE = 30
+PHASE_SOURCES = ("auto", "engine", "clock")
+
+
+@dataclass(frozen=True)
+class WalkControlConfig(RobotConfig):
+    """Settings of ``gaitforge/WalkControl-v0``."""
+
+    #: "walk": offsets on the walk engine's output; "bias": on the fixed semi-sitting pose.
+    base: str = "walk"
+    #: The 8 joints the action moves (perceptor or effector names).
+    action_joints: tuple[str, ...] = DEFAULT_ACTION_JOINTS
+    #: Offset at action +-1, deg.
+    action_scale_deg: float = 10.0
+    #: 20 ms cycles per env step.
+    cycles_per_step: int = 1
+    #: Time limit in env steps (truncated after it): 500 = 10 s at one cycle per step.
+    max_episode_steps: int = 500
+    #: The velocity command v_c of the state and of eq. 20, m/s, along the start heading.
+    command_speed_mps: float = 0.4
+    #: Walk engine command (fractions of the maximum step sizes) when ``base="walk"``.
+    walk_command: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    #: Phase of eq. 11-12 and of the state: "engine" (the walk engine's), "clock" (t / gait_period_s),
+    #: "auto" (engine for base "walk", clock for "bias").
+    phase_source: str = "auto"
+    #: Gait period of the clock phase, s; None: two steps of the engine's default phase_length.
+    gait_period_s: float | None = None
+    reward: RewardConfig = field(default_factory=RewardConfig)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.base not in ("walk", "bias"):
+            raise ValueError(f"base must be 'walk' or 'bias', got {self.base!r}")
+        if len(self.action_joints) != 8:
+            raise ValueError(f"action_joints must name 8 joints, got {len(self.action_joints)}")
+        model = nao_model(self.robot_type)
+        for name in self.action_joints:
+            model.joint(name)  # KeyError for an unknown joint
+        if self.phase_source not in PHASE_SOURCES:
+            raise ValueError(f"phase_source must be one of {PHASE_SOURCES}, got {self.phase_source!r}")
+        if self.cycles_per_step < 1 or self.max_episode_steps < 1:
+            raise ValueError("cycles_per_step and max_episode_steps must be >= 1")
+
+
+class WalkControlTask:
+    """Spaces, calls, observation and reward of the per-cycle task for one robot (no I/O of its own)."""
+
+    def __init__(self, config: WalkControlConfig) -> None:
+        self.config = config
+        self.action_space = spaces.Box(-1.0, 1.0, (8,), np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float32)
+        model = nao_model(config.robot_type)
+        self._joints = tuple(model.joint(j).perceptor for j in config.action_joints)
+        self._joint_index = [model.joint_names.index(j) for j in self._joints]
+        period = config.gait_period_s or 2.0 * load_params().phase_length
+        self._period_s = float(period)
+        source = config.phase_source
+        self._clock_phase = source == "clock" or (source == "auto" and config.base == "bias")
+        self.side: str | None = None
+        self._steps = 0
+        self._heading = 0.0
+        self.last_reward: dict[str, Any] = {}
+
+    def connect_params(self) -> dict[str, Any]:
+        return {"robot_type": self.config.robot_type}
+
+    def on_connect(self, info: dict[str, Any]) -> None:
+        self.side = info.get("side")
+
+    def phase(self, state: dict[str, Any]) -> float:
+        """Gait-cycle fraction in [0, 1) for eq. 11-12 and the phase vector."""
+        if self._clock_phase:
+            return (int(state["cycle"]) * CYCLE_S / self._period_s) % 1.0
+        return float(state["phase"])
+
+    def observe(self, state: dict[str, Any]) -> np.ndarray:
+        """The (30,) float32 observation of a worker state (see the module docstring)."""
+        cfg = self.config
+        q = np.radians(np.asarray(state["joint_deg"], float)[self._joint_index])
+        qd = np.radians(np.asarray(state["joint_vel_dps"], float)[self._joint_index])
+        mid = 0.5 * (np.asarray(state["left_foot_m"], float) + np.asarray(state["right_foot_m"], float))
+        rel = np.asarray(state["com_m"], float) - mid
+        c, s = math.cos(self._heading), math.sin(self._heading)
+        com_rel = np.array([c * rel[0] + s * rel[1], -s * rel[0] + c * rel[1], rel[2]])
+        frp = np.asarray(state["frp_force_n"], float)
+        names = self._frp_names
+        forces = np.array([sum(frp[k, 2] for k, n in enumerate(names) if n.startswith(side)) for side in "lr"])
+        a = 2.0 * math.pi * self.phase(state)
+        obs = np.concatenate([q, qd, com_rel, np.radians(np.asarray(state["gyro_dps"], float)),
+                              np.asarray(state["acc_mps2"], float), forces, [math.sin(a), math.cos(a)],
+                              [cfg.command_speed_mps]])
+        return np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
+
+    @property
+    def _frp_names(self) -> list[str]:
+        return list(nao_model(self.config.robot_type).frp_bodies)
+
+    def reset_calls(self, rng: np.random.Generator, options: dict[str, Any] | None) -> Calls[tuple[np.ndarray, dict]]:
+        cfg = self.config
+        state = yield ("Reset", {"beam": list(cfg.beam), "base": cfg.base, "action_joints": list(self._joints),
+                                 "command": list(cfg.walk_command) if cfg.base == "walk" else [0.0, 0.0, 0.0],
+                                 "settle_cycles": cfg.settle_cycles, "reset_mode": cfg.reset_mode})
+        self._steps = 0
+        self._heading = team_heading_rad(self.side, cfg.beam[2])
+        self.last_reward = {}
+        return self.observe(state), {"episode_s": 0.0}
+
+    def step_calls(self, action: np.ndarray) -> Calls[tuple[np.ndarray, float, bool, bool, dict]]:
+        cfg = self.config
+        a = np.clip(np.asarray(action, dtype=float).reshape(-1), -1.0, 1.0)
+        if a.shape != (8,):
+            raise ValueError(f"action must have shape (8,), got {np.shape(action)}")
+        state = yield ("Step", {"cycles": cfg.cycles_per_step, "offsets_deg": a * cfg.action_scale_deg,
+                                "stop_below_torso_z_m": cfg.fall_torso_z_m})
+        self._steps += 1
+        inputs = reward_inputs(state, robot_type=cfg.robot_type, phase=self.phase(state), cfg=cfg.reward,
+                               target_heading_rad=self._heading, command_speed_mps=cfg.command_speed_mps)
+        reward, terms = compute_reward(inputs, cfg.reward)
+        if not math.isfinite(reward):
+            raise RuntimeError("reward is not finite: does the server send ground truth (--ground-truth)?")
+        fell = has_fallen(state, cfg.fall_torso_z_m, cfg.fall_tilt_deg)
+        truncated = not fell and self._steps >= cfg.max_episode_steps
+        info = {**terms, "fell": fell, "episode_s": int(state["cycle"]) * CYCLE_S, "step": self._steps}
+        self.last_reward = {"reward": reward, **terms}
+        return self.observe(state), float(reward), fell, truncated, info
+
+
+__all__ = ["OBS_LAYOUT", "WalkControlConfig", "WalkControlTask"]

@@ -1,0 +1,112 @@
+"""``make demo`` / ``python scripts/demo.py``: optimize the walk, then compare it with the default on 15 m.
+
+1. Trains CMA-ES on the gait-parameter task (``configs/cmaes.toml``, starting at the default
+   walk parameters) with a short budget: local servers and agent workers, one per robot, are
+   started by the gym bridge and stopped at the end. About 10 minutes on a 2-core machine with
+   the defaults below.
+2. Runs the 15 m straight-walk test (``agent_client.walk_test``, a fresh robot per trial,
+   seeded beam noise) for the best parameter set found and for the default parameters, and
+   prints the two Table 2 rows.
+3. Leaves the run folder (default ``runs/demo-<UTC time>``): config, metrics, checkpoint,
+   ``best_params.toml``, ``learning_curve.png`` and ``eval/`` with the table and the gait
+   traces (``hip_angle.png``, ``com_sway.png``, ``zmp.png``).
+
+Ctrl-C stops at the next generation, every server and worker is stopped, and the run folder
+stays (continue the training with ``python -m algorithms.train --out RUN --resume``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+if str(REPO) not in sys.path:  # run as a script from a checkout
+    sys.path.insert(0, str(REPO))
+
+from algorithms.config import ConfigError, load_config  # noqa: E402
+from algorithms.evaluate import evaluate_run, format_table2, rows_to_json  # noqa: E402
+from algorithms.run_folder import default_run_dir  # noqa: E402
+from algorithms.train import train  # noqa: E402
+
+log = logging.getLogger("demo")
+
+#: Defaults sized for ~10 minutes on 2 cores: ~6 min of CMA-ES, ~3 min of 15 m walks.
+DEFAULT_BUDGET = 130  # evaluations: 10 generations of 13 candidates (27 parameters)
+DEFAULT_TRIALS = 5
+DEFAULT_ROBOTS = 2
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python scripts/demo.py", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--config", default=str(REPO / "configs" / "cmaes.toml"), help="run config (default CMA-ES)")
+    ap.add_argument("--budget", type=int, default=DEFAULT_BUDGET, help="evaluations (default %(default)s)")
+    ap.add_argument("--robots", type=int, default=DEFAULT_ROBOTS, help="robots evaluating in parallel "
+                    "(default %(default)s)")
+    ap.add_argument("--trials", type=int, default=DEFAULT_TRIALS, help="15 m trials per row (default %(default)s)")
+    ap.add_argument("--distance", type=float, default=15.0, help="straight-walk distance, m (default %(default)s)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="more config overrides (see python -m algorithms.train --help)")
+    ap.add_argument("--out", default=None, help="run folder (default runs/demo-<UTC time>)")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s",
+                        stream=sys.stderr)
+    for noisy in ("agent_client", "agent_client.walk_test"):
+        logging.getLogger(noisy).setLevel(logging.WARNING)
+    if args.budget < 1 or args.trials < 1 or args.robots < 1:
+        print("error: --budget, --trials and --robots must be >= 1", file=sys.stderr)
+        return 2
+    overrides = [f"train.budget={args.budget}", f"train.seed={args.seed}", f"env.robots={args.robots}",
+                 *args.overrides]
+    try:
+        cfg = load_config(args.config, overrides)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    run_dir = Path(args.out) if args.out else default_run_dir("demo", REPO / "runs")
+
+    def on_term(_signum: int, _frame: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, on_term)
+    started = time.monotonic()
+    print(f"gaitforge demo: {cfg.algorithm} on {cfg.env.id}, {cfg.env.robots} robots, {cfg.train.budget} "
+          f"evaluations -> {run_dir}", file=sys.stderr)
+    try:
+        result = train(cfg, run_dir)
+        if result.interrupted:
+            print(f"interrupted after {result.step} evaluations; run folder {run_dir} kept "
+                  f"(continue: python -m algorithms.train --out {run_dir} --resume)", file=sys.stderr)
+            return 130
+        train_s = time.monotonic() - started
+        print(f"training done in {train_s / 60:.1f} min: best 10 s walk {result.best_score:.2f} m; now "
+              f"{args.trials} x {args.distance:g} m for the best and the default parameters", file=sys.stderr)
+        rows, files = evaluate_run(run_dir, distance_m=args.distance, trials=args.trials, seed=args.seed,
+                                   baseline=True)
+    except KeyboardInterrupt:
+        print(f"interrupted; every server and worker stopped; run folder {run_dir} kept", file=sys.stderr)
+        return 130
+    (run_dir / "eval" / "table.json").write_text(
+        json.dumps({"rows": rows_to_json(rows), "files": [str(p) for p in files]}, indent=2, default=str) + "\n")
+    print()
+    print(f"Table 2 ({args.trials} trials, {args.distance:g} m straight walk; run {run_dir}):")
+    print(format_table2(rows))
+    print()
+    print(f"plots: {run_dir / 'learning_curve.png'}, " + ", ".join(str(p) for p in files if p.suffix == ".png"))
+    print(f"best parameters: {run_dir / 'best_params.toml'}   (total {(time.monotonic() - started) / 60:.1f} min)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,78 @@
+"""A toy algorithm for the runner tests: hill climbing on a linear policy (numpy only, fast, deterministic).
+
+It implements the shared ``algorithms.base.Algorithm`` interface exactly like the real ones
+(its own step counter, callback after each episode, exact save/load), so the train/evaluate CLIs
+can be tested on a stock Gymnasium env in seconds. Referenced from configs as
+``algorithm = "helpers_train:HillClimb"`` (tests/ on PYTHONPATH).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from algorithms.base import ActionScaler, Algorithm, VecStepper, env_spaces, rng_state, set_rng_state
+
+
+class HillClimb(Algorithm):
+    """Perturb a linear policy W (act_dim x obs_dim) with noise; keep it when the episode return improves."""
+
+    name = "toy_hill_climb"
+
+    @dataclass
+    class Config:
+        noise_std: float = 0.3
+        max_episode_steps: int = 50
+
+    def __init__(self, env: Any, config: Any, seed: int) -> None:
+        super().__init__(env, config, seed)
+        obs_space, act_space, self.num_envs = env_spaces(env)
+        self.scaler = ActionScaler(act_space)
+        self.rng = np.random.default_rng(seed)
+        self.weights = np.zeros((act_space.shape[0], obs_space.shape[0]))
+        self.best_weights = self.weights.copy()
+        self.best_return = -np.inf
+        self.steps = 0
+        self.episodes = 0
+        self.time_s = 0.0
+
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        return self.scaler.to_env(np.tanh(np.asarray(obs, dtype=float) @ self.best_weights.T))
+
+    def learn(self, budget: int, callback=None) -> None:
+        stepper = VecStepper(self.env)
+        stepper.reset(seed=int(self.rng.integers(2**31)))
+        while self.steps < budget:
+            candidate = self.best_weights + self.config.noise_std * self.rng.standard_normal(self.weights.shape)
+            total, n = 0.0, 0
+            while n < self.config.max_episode_steps and self.steps < budget:
+                act = self.scaler.to_env(np.tanh(stepper.obs @ candidate.T))
+                res = stepper.step(act)
+                total += float(res.reward[0])
+                n += 1
+                self.steps += self.num_envs
+                if res.done[0]:
+                    break
+            self.episodes += 1
+            self.time_s += 0.001 * n
+            if total > self.best_return:
+                self.best_return, self.best_weights = total, candidate
+            if callback is not None and callback({"step": self.steps, "episodes": self.episodes,
+                                                  "reward": total, "time_s": self.time_s}) is False:
+                return
+
+    def best(self) -> dict[str, Any]:
+        return {"score": float(self.best_return), "weights": torch.from_numpy(self.best_weights.copy())}
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"weights": torch.from_numpy(self.best_weights.copy()), "best_return": float(self.best_return),
+                "steps": self.steps, "episodes": self.episodes, "time_s": self.time_s, "rng": rng_state(self.rng)}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.best_weights = state["weights"].numpy().copy()
+        self.best_return = float(state["best_return"])
+        self.steps, self.episodes, self.time_s = int(state["steps"]), int(state["episodes"]), float(state["time_s"])
+        set_rng_state(self.rng, state["rng"])

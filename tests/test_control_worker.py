@@ -1,0 +1,125 @@
+"""A real agent worker (``python -m agent_client --control``) on a real server: Table 1 calls, raw state,
+bad params answered with errors while the worker keeps serving, Close with exit."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+
+from control_protocol import ControlClient, RemoteError
+from gym_bridge.launch import LocalStack
+from walk_engine.nao_model import nao_model
+
+
+@pytest.fixture(scope="module")
+def worker() -> Iterator[tuple[LocalStack, ControlClient]]:
+    stack = LocalStack(1, reset_mode="reconnect")
+    ep = stack.endpoints[0]
+    client = ControlClient(ep.address, timeout_s=60, is_alive=ep.is_alive)
+    try:
+        yield stack, client
+    finally:
+        client.close()
+        stack.close()
+
+
+def test_calls_before_connect_say_so(worker: tuple[LocalStack, ControlClient]) -> None:
+    _, client = worker
+    assert client.call("Ping") == {"connected": False}
+    with pytest.raises(RemoteError) as info:
+        client.call("Step", {"cycles": 1})
+    assert info.value.kind == "not_connected"
+
+
+def test_connect_reset_step_state_reward(worker: tuple[LocalStack, ControlClient]) -> None:
+    _, client = worker
+    info = client.call("Connect", {"robot_type": 0})
+    model = nao_model(0)
+    assert info["joint_names"] == list(model.joint_names) and info["side"] == "left" and info["unum"] >= 1
+    state = client.call("Reset", {"beam": [-12.0, 0.0, 0.0], "command": [1.0, 0.0, 0.0], "settle_cycles": 20})
+    assert state["cycle"] == 0 and state["has_ground_truth"]
+    assert abs(state["torso_pos_m"][0] + 12.0) < 0.1 and abs(state["torso_pos_m"][1]) < 0.1
+    assert state["joint_deg"].shape == (len(model.joint_names),) and state["frp_force_n"].shape == (2, 3)
+    assert state["frp_contact"].dtype == bool and state["frp_contact"].all()  # standing on both feet
+    assert state["phase_vector"].shape == (2,)
+    t0 = state["time_s"]
+    state = client.call("Step", {"cycles": 25, "offsets_deg": np.zeros(8)})
+    assert state["cycles_run"] == 25 and state["cycle"] == 25
+    assert state["time_s"] == pytest.approx(t0 + 0.5, abs=1e-6)
+    assert state["walking"]
+    again = client.call("GetState")
+    np.testing.assert_array_equal(again["joint_deg"], state["joint_deg"])
+    raw = client.call("GetReward")
+    assert raw["cycles"] == 25
+    np.testing.assert_allclose(raw["progress_m"], raw["torso_now_m"] - raw["torso_start_m"])
+    assert raw["progress_m"][0] > 0.0  # walked toward +x
+
+
+def test_offsets_move_the_joints(worker: tuple[LocalStack, ControlClient]) -> None:
+    _, client = worker
+    client.call("Connect")
+    joints = ["rle3", "rlj4", "rlj5", "rlj2", "llj2", "llj3", "llj4", "llj5"]  # effector names work too
+    client.call("Reset", {"base": "bias", "settle_cycles": 30, "action_joints": joints})
+    before = client.call("GetState")
+    k = nao_model(0).joint_names.index("rlj3")
+    offsets = np.zeros(8)
+    offsets[0] = 20.0
+    after = client.call("Step", {"cycles": 15, "offsets_deg": offsets})
+    assert after["targets_deg"][k] == pytest.approx(before["targets_deg"][k] + 20.0, abs=1e-6)
+    assert after["joint_deg"][k] > before["joint_deg"][k] + 5.0
+
+
+@pytest.mark.parametrize("method, params, kind", [
+    ("Step", {"offsets_deg": np.zeros(3)}, "bad_params"),
+    ("Step", {"offsets_deg": np.array([np.nan] * 8)}, "bad_params"),
+    ("Step", {"cycles": 0}, "bad_params"),
+    ("Step", {"cycles": "ten"}, "bad_params"),
+    ("Step", {"speed": 1}, "bad_params"),
+    ("Reset", {"walk_params": {"no_such_param": 1.0}}, "bad_params"),
+    ("Reset", {"walk_params": {"phase_length": -1.0}}, "bad_params"),
+    ("Reset", {"beam": [0, "x", 0]}, "bad_params"),
+    ("Reset", {"action_joints": ["rlj9"]}, "bad_params"),
+    ("Reset", {"action_joints": ["rlj3", "rle3"]}, "bad_params"),
+    ("Reset", {"base": "crawl"}, "bad_params"),
+    ("Connect", {"robot_type": 7}, "bad_params"),
+    ("Dance", {}, "bad_method"),
+])
+def test_bad_params_get_errors_and_the_worker_keeps_serving(worker: tuple[LocalStack, ControlClient], method: str,
+                                                            params: dict, kind: str) -> None:
+    _, client = worker
+    if client.call("Ping") == {"connected": False}:
+        client.call("Connect")
+    with pytest.raises(RemoteError) as info:
+        client.call(method, params)
+    assert info.value.kind == kind
+    assert client.call("GetState")["cycle"] >= 0  # still connected and serving
+
+
+def test_trainer_reset_is_exact_whatever_happened_before(worker: tuple[LocalStack, ControlClient]) -> None:
+    _, client = worker
+    client.call("Connect")
+    keys = ("joint_deg", "torso_pos_m", "torso_quat_xyzw", "gyro_dps", "acc_mps2", "frp_force_n", "com_m")
+
+    def episode(noise: float) -> list[dict]:
+        first = client.call("Reset", {"reset_mode": "trainer", "command": [1.0, 0.0, 0.0], "settle_cycles": 20})
+        states = [first] + [client.call("Step", {"cycles": 1}) for _ in range(10)]
+        rng = np.random.default_rng(1)
+        for _ in range(20):  # a different history before the next reset
+            client.call("Step", {"cycles": 2, "offsets_deg": noise * rng.standard_normal(8)})
+        return states
+
+    a, b = episode(0.0), episode(15.0)
+    c = episode(0.0)
+    for sa, sb, sc in zip(a, b, c):
+        for key in keys:
+            np.testing.assert_array_equal(sa[key], sb[key], err_msg=key)
+            np.testing.assert_array_equal(sa[key], sc[key], err_msg=key)
+
+
+def test_close_with_exit_ends_the_worker(worker: tuple[LocalStack, ControlClient]) -> None:
+    stack, client = worker
+    assert client.call("Close", {"exit": True}) == {"was_connected": True}
+    proc = stack.workers[0].proc
+    assert proc.wait(timeout=10) == 0

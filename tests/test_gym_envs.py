@@ -1,0 +1,147 @@
+"""The registered envs end to end (servers and workers started by the envs themselves):
+check_env on both tasks, determinism, the vector env with autoreset, a killed worker."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import gym_bridge
+from control_protocol import ControlError, WorkerDied
+
+# Short episodes keep the suite fast (the defaults are 1 s settling and 10 s walks / episodes).
+WALK = {"settle_s": 0.3, "max_episode_steps": 40}
+GAIT = {"settle_s": 0.3, "walk_time_s": 2.0, "param_names": ("max_step_size_x", "phase_length", "step_height")}
+
+pytestmark = pytest.mark.filterwarnings("ignore:.*infinity.*:UserWarning")
+
+
+@pytest.mark.parametrize("env_id, settings", [(gym_bridge.WALK_CONTROL_ID, WALK), (gym_bridge.GAIT_PARAMS_ID, GAIT)])
+def test_check_env(env_id: str, settings: dict) -> None:
+    env = gym.make(env_id, **settings)
+    try:
+        check_env(env.unwrapped, skip_render_check=True)
+        assert env.observation_space.dtype == np.float32 and env.action_space.dtype == np.float32
+    finally:
+        env.close()
+
+
+def _walk_rollout(seed: int, actions: np.ndarray) -> tuple[list[np.ndarray], list[float], list[dict]]:
+    env = gym.make(gym_bridge.WALK_CONTROL_ID, **WALK)
+    try:
+        obs, _ = env.reset(seed=seed)
+        observations, rewards, infos = [obs], [], []
+        for a in actions:
+            obs, r, term, trunc, info = env.step(a)
+            observations.append(obs)
+            rewards.append(r)
+            infos.append(info)
+            if term or trunc:
+                break
+        return observations, rewards, infos
+    finally:
+        env.close()
+
+
+def test_walk_control_is_deterministic_and_reports_every_term() -> None:
+    actions = np.random.default_rng(3).uniform(-0.3, 0.3, (25, 8)).astype(np.float32)
+    obs_a, rew_a, infos = _walk_rollout(7, actions)
+    obs_b, rew_b, _ = _walk_rollout(7, actions)
+    assert len(obs_a) == len(obs_b) == 26
+    for a, b in zip(obs_a, obs_b):
+        np.testing.assert_array_equal(a, b)
+    assert rew_a == rew_b
+    cfg = gym_bridge.RewardConfig()
+    for info, r in zip(infos, rew_a):
+        assert r == pytest.approx(cfg.w1 * info["R1"] + cfg.w2 * info["R2"] + cfg.w3 * info["R3"]
+                                  + cfg.w4 * info["R4"])
+    assert obs_a[-1][gym_bridge.OBS_LAYOUT["command_mps"]][0] == pytest.approx(0.4)
+
+
+def test_gait_params_walk_is_deterministic_and_paper_names_work() -> None:
+    results = []
+    for _ in range(2):
+        env = gym_bridge.GaitParamsEnv(**GAIT)
+        try:
+            info = env.Connect()
+            assert info["robot_type"] == 0
+            obs, _ = env.Reset(seed=5)
+            _, reward, terminated, truncated, step_info = env.Step(obs)
+            assert terminated and not truncated
+            assert env.GetReward()["reward"] == reward
+            assert env.GetReward(raw=True)["cycles"] == 100
+            assert env.GetState()["cycle"] == 100
+            results.append((reward, step_info["distance_m"], step_info["fell"]))
+        finally:
+            env.close()
+    assert results[0] == results[1]
+    assert results[0][1] > 0.1 and not results[0][2]  # the default parameters walk forward
+
+
+def test_vector_env_steps_robots_and_autoresets() -> None:
+    venv = gym_bridge.make_vector_env(gym_bridge.WALK_CONTROL_ID, 2, settle_s=0.3, max_episode_steps=3)
+    try:
+        assert venv.num_envs == 2 and venv.observation_space.shape == (2, 30)
+        obs, _ = venv.reset(seed=1)
+        assert obs.shape == (2, 30) and obs.dtype == np.float32
+        zeros = np.zeros((2, 8), np.float32)
+        for k in range(3):
+            obs, rew, term, trunc, info = venv.step(zeros)
+        assert trunc.all() and not term.any() and info["_R1"].all()
+        obs, rew, term, trunc, info = venv.step(zeros)  # NEXT_STEP: this step resets both
+        assert (rew == 0).all() and not (term | trunc).any() and "R1" not in info
+        obs, rew, term, trunc, info = venv.step(zeros)
+        assert info["step"].tolist() == [1, 1]
+    finally:
+        venv.close()
+
+
+def test_vector_env_same_step_autoreset_keeps_the_final_observation() -> None:
+    venv = gym_bridge.make_vector_env(gym_bridge.WALK_CONTROL_ID, 1, settle_s=0.2, max_episode_steps=2,
+                                      autoreset_mode="SameStep")
+    try:
+        venv.reset(seed=0)
+        venv.step(np.zeros((1, 8), np.float32))
+        obs, rew, term, trunc, info = venv.step(np.zeros((1, 8), np.float32))
+        assert trunc[0] and info["final_obs"][0].shape == (30,) and info["final_info"]["step"][0] == 2
+    finally:
+        venv.close()
+
+
+def test_killed_worker_gives_a_clear_error_not_a_hang() -> None:
+    venv = gym_bridge.make_vector_env(gym_bridge.WALK_CONTROL_ID, 2, settle_s=0.2, request_timeout_s=30.0)
+    try:
+        venv.reset(seed=0)
+        venv.step(np.zeros((2, 8), np.float32))
+        os.kill(venv._stack.endpoints[1].pid, signal.SIGKILL)  # mid-episode
+        start = time.monotonic()
+        with pytest.raises(ControlError) as info:
+            for _ in range(50):
+                venv.step(np.zeros((2, 8), np.float32))
+        assert time.monotonic() - start < 10.0
+        assert isinstance(info.value, WorkerDied) and info.value.robot_index == 1
+        assert "exited" in str(info.value)
+    finally:
+        venv.close()
+
+
+def test_robots_sharing_a_server_are_isolated_and_identical() -> None:
+    # Per-agent worlds: two robots on one server, same start and actions -> the same observations.
+    venv = gym_bridge.make_vector_env(gym_bridge.WALK_CONTROL_ID, 2, settle_s=0.3, robots_per_server=2)
+    try:
+        assert len(venv._stack.servers) == 1
+        obs, _ = venv.reset(seed=0)
+        np.testing.assert_array_equal(obs[0], obs[1])
+        actions = np.random.default_rng(0).uniform(-0.5, 0.5, (1, 8)).astype(np.float32).repeat(2, axis=0)
+        for _ in range(10):
+            obs, rew, *_ = venv.step(actions)
+        np.testing.assert_array_equal(obs[0], obs[1])
+        assert rew[0] == rew[1]
+    finally:
+        venv.close()

@@ -1,0 +1,90 @@
+"""server/senses.py: per-robot vision perceptors and per-world hearing, without a server."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from server.senses import AgentSenses, vision_config
+from server.spatial import yaw_quat_xyzw
+from walk_engine.nao_model import nao_model
+
+
+class StandingWorld:
+    """Robots standing in the build pose at given torso positions, facing +x."""
+
+    def __init__(self) -> None:
+        self.torso: dict[int, np.ndarray] = {}
+
+    def add(self, robot_id: int, pos: tuple[float, float, float]) -> None:
+        self.torso[robot_id] = np.asarray(pos, dtype=float)
+
+    def body_pose(self, robot_id: int, name: str):
+        rel = np.asarray(nao_model(0).body(name).pos_m)
+        rot = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # model yaw -90
+        return self.torso[robot_id] + rot @ rel, np.asarray(yaw_quat_xyzw(-90.0))
+
+    def torso_pose(self, robot_id: int):
+        return self.body_pose(robot_id, "torso")
+
+    def ball_state(self):
+        return np.array([0.0, 0.0, 0.042]), np.zeros(3)
+
+
+@dataclass
+class Agent:
+    id: int
+    robot_id: int | None
+    world: Any
+    side: str | None = "left"
+    team_name: str | None = "T"
+    unum: int | None = 1
+
+
+def setup(shared: bool) -> tuple[AgentSenses, list[Agent]]:
+    senses = AgentSenses(vision_config(noise=False), seed=0)
+    w1 = StandingWorld()
+    w2 = w1 if shared else StandingWorld()
+    w1.add(0, (-2.0, 0.0, 0.4))
+    w2.add(1 if shared else 0, (-1.0, 0.0, 0.4))
+    agents = [Agent(1, 0, w1, unum=1), Agent(2, 1 if shared else 0, w2, unum=2)]
+    for a in agents:
+        senses.robot_created(a)
+    return senses, agents
+
+
+def peers(agents: list[Agent], a: Agent) -> list[Agent]:
+    return [o for o in agents if o.world is a.world]
+
+
+def test_shared_world_robots_see_and_hear_each_other() -> None:
+    senses, (a, b) = setup(shared=True)
+    see = senses.see_text(a, peers([a, b], a), cycle=0)
+    assert "(P (team T) (id 2) (head (pol 1.00 " in see  # 1 m straight ahead
+    assert senses.say(a, "hi", 1.5, peers([a, b], a)) is None
+    assert senses.hear_text(b) == "(hear T 1.50 180.00 hi)"  # the speaker stands 1 m behind b, at -x
+    assert senses.hear_text(a) == "(hear T 1.50 self hi)"
+
+
+def test_separate_worlds_are_isolated() -> None:
+    senses, (a, b) = setup(shared=False)
+    see = senses.see_text(a, peers([a, b], a), cycle=0)
+    assert "(id 2)" not in see and "(id 1)" in see  # only its own lower arms
+    senses.say(a, "hi", 0.0, peers([a, b], a))
+    assert senses.hear_text(b) == ""
+
+
+def test_team_less_robots_are_invisible_and_cannot_speak() -> None:
+    senses, (a, b) = setup(shared=True)
+    b.team_name, b.unum, b.side = None, None, None
+    assert "(id 2)" not in senses.see_text(a, peers([a, b], a), cycle=0)
+    assert "no team" in (senses.say(b, "hi", 0.0, peers([a, b], b)) or "")
+
+
+def test_removed_robot_frees_its_world() -> None:
+    senses, (a, b) = setup(shared=False)
+    senses.robot_removed(b)
+    assert b.world not in senses._hubs  # a closed per-agent world is not kept alive
+    assert senses.see_text(b, [], cycle=0) == ""
