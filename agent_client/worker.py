@@ -45,6 +45,7 @@ import logging
 import math
 import signal
 import socket
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -53,11 +54,11 @@ import numpy as np
 from agent_client.agent import BEAM_LANDING_CYCLES, CYCLE_S, AgentConfig, HandshakeError, NaoAgent
 from agent_client.connection import AgentConnectionError, ServerDisconnected
 from agent_client.control import READY_PREFIX, ControlEndpoint, SimError
-from agent_client.effectors import SYN
+from agent_client.effectors import SYN, validate_team_name
 from agent_client.perception import Perception
 from control_protocol.schema import ErrorKind, RequestError
 from simwire import encode_frame
-from simwire.framing import FrameDecoder
+from simwire.framing import FrameDecoder, FrameTooLarge
 from walk_engine import SensorInput, WalkCommand, WalkEngine, WalkParams, load_params, servo_velocities
 from walk_engine.nao_model import BEAM_TORSO_HEIGHT_M, nao_model
 from walk_engine.params import PARAM_SPECS
@@ -178,6 +179,7 @@ class RobotWorker:
         self._prev_perception: Perception | None = None
         self._trainer_ok: bool | None = None  # None: not tried yet
         self._monitor: socket.socket | None = None
+        self._monitor_decoder = FrameDecoder()
         self._action_joints: tuple[str, ...] = DEFAULT_ACTION_JOINTS
         self._command = WalkCommand()
         self._cycle = 0
@@ -227,9 +229,12 @@ class RobotWorker:
         if "robot_type" in params:
             changes["robot_type"] = _int(params["robot_type"], "robot_type", 0, 4)
         if "team" in params:
-            if not isinstance(params["team"], str):
+            try:
+                changes["team"] = validate_team_name(params["team"]) if isinstance(params["team"], str) else None
+            except ValueError as exc:
+                raise _bad(str(exc)) from None
+            if changes["team"] is None:
                 raise _bad("team must be a string")
-            changes["team"] = params["team"]
         self._drop_agent()
         self._config = dataclasses.replace(self._config, **changes)
         self._base_params = load_params(self._config.params_path) if self._config.params_path else load_params()
@@ -355,17 +360,17 @@ class RobotWorker:
             if self._monitor is None:
                 self._monitor = socket.create_connection((self._config.host, self.settings.monitor_port),
                                                          timeout=TRAINER_REPLY_TIMEOUT_S)
-            mon = self._monitor
-            self._drain_monitor()
+                self._monitor_decoder = FrameDecoder()
+            self._read_monitor(block=False)  # updates that piled up are not the answer
             cmd = (f"(gfReset (unum {agent.unum}) (team {team}) (pos {field_x:.4f} {field_y:.4f} "
                    f"{BEAM_TORSO_HEIGHT_M:.4f}) (yaw {yaw:.4f}))(reqfullstate)")
-            mon.sendall(encode_frame(cmd))
-            # (reqfullstate) is answered at once, after the gfReset before it ran.
-            mon.settimeout(TRAINER_REPLY_TIMEOUT_S)
-            decoder = FrameDecoder()
-            while not decoder.feed(mon.recv(1 << 16)):
-                pass
-        except OSError as exc:
+            self._monitor.sendall(encode_frame(cmd))
+            # (reqfullstate) is answered at once with a full state (RSG), after the gfReset before it ran.
+            deadline = time.monotonic() + TRAINER_REPLY_TIMEOUT_S
+            while not any(b"(RSG " in frame for frame in self._read_monitor(block=True)):
+                if time.monotonic() > deadline:
+                    raise TimeoutError("no full state after (reqfullstate)")
+        except (OSError, FrameTooLarge) as exc:
             log.warning("trainer reset failed: %s", exc)
             if self._monitor is not None:
                 self._monitor.close()
@@ -395,18 +400,23 @@ class RobotWorker:
             return True  # nothing to verify with; trust the server
         return bool(np.hypot(gt.torso_pos_m[0] - field_x, gt.torso_pos_m[1] - field_y) < RESET_CHECK_XY_M)
 
-    def _drain_monitor(self) -> None:
-        """Throw away monitor updates that piled up (we only need the reply to our command)."""
+    def _read_monitor(self, block: bool) -> list[bytes]:
+        """Complete monitor frames available now (``block``: wait up to the reply timeout for data)."""
         mon = self._monitor
         assert mon is not None
-        mon.setblocking(False)
+        frames: list[bytes] = []
+        mon.settimeout(TRAINER_REPLY_TIMEOUT_S if block else 0.0)
         try:
-            while mon.recv(1 << 16):
-                pass
+            while True:
+                data = mon.recv(1 << 16)
+                if not data:
+                    raise ConnectionError("the server closed the monitor connection")
+                frames += self._monitor_decoder.feed(data)
+                if block:
+                    break
         except (BlockingIOError, InterruptedError):
             pass
-        finally:
-            mon.setblocking(True)
+        return frames
 
     # -- Step ----------------------------------------------------------------------------------
 

@@ -48,7 +48,7 @@ from algorithms.base import (
     seed_everything,
     set_rng_state,
 )
-from algorithms.networks import GaussianActorCritic
+from algorithms.networks import GaussianActorCritic, ObsNormalizer
 from algorithms.registry import register
 
 EnvArg = gym.Env | gym.vector.VectorEnv | Callable[[int], gym.Env] | Sequence[gym.Env]
@@ -66,6 +66,7 @@ class A3CConfig:
     vf_coef: float = 0.5
     max_grad_norm: float = 40.0
     init_log_std: float = -0.5
+    normalize_obs: bool = True  # running mean/std of observations, shared by the learners
     num_workers: int = 2  # only used with an env factory; otherwise one learner per env given
     deterministic: bool = False  # True: round-robin learners in one thread (reproducible)
 
@@ -139,6 +140,7 @@ class A3C(Algorithm):
         self.torch_gen = torch.Generator().manual_seed(self.seed)  # predict(deterministic=False)
         self.model = GaussianActorCritic(self.obs_dim, self.act_dim, config.hidden_sizes, config.init_log_std)
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=config.learning_rate)
+        self.obs_norm = ObsNormalizer(self.obs_dim, config.normalize_obs)
         self.learners = [Learner(i, e, self.model, self.seed) for i, e in enumerate(envs)]
         self.num_envs = len(self.learners)
         self._lock = threading.RLock()  # re-entrant: a callback may save() under it
@@ -159,12 +161,13 @@ class A3C(Algorithm):
         with self._lock:
             learner.local.load_state_dict(self.model.state_dict())
         local = learner.local
-        obs_list, act_list, rew_list = [], [], []
+        obs_list, raw_list, act_list, rew_list = [], [], [], []
         bootstrap_obs: np.ndarray | None = None
         cut = "none"  # how the segment's last step ended: none / terminated / truncated
         finished: list[tuple[float, int]] = []
         for _ in range(c.n_steps):
-            obs = learner.obs
+            raw_obs = learner.obs
+            obs = self.obs_norm.normalize(raw_obs)  # shared statistics, folded in under the lock
             with torch.no_grad():
                 mu = local.mu(torch.as_tensor(obs).unsqueeze(0))[0].numpy()
                 std = local.log_std.exp().numpy()
@@ -172,6 +175,7 @@ class A3C(Algorithm):
             next_obs, reward, terminated, truncated, _ = learner.env.step(self.scaler.to_env(action))
             next_obs = np.asarray(next_obs, dtype=np.float32).reshape(-1)
             obs_list.append(obs)
+            raw_list.append(raw_obs)
             act_list.append(action.astype(np.float32))
             rew_list.append(float(reward))
             learner.ep_return += float(reward)
@@ -189,7 +193,10 @@ class A3C(Algorithm):
         obs_t = torch.as_tensor(np.stack(obs_list))
         act_t = torch.as_tensor(np.stack(act_list))
         with torch.no_grad():
-            bootstrap = 0.0 if cut == "terminated" else float(local.v(torch.as_tensor(bootstrap_obs).unsqueeze(0))[0])
+            if cut == "terminated":
+                bootstrap = 0.0
+            else:
+                bootstrap = float(local.v(torch.as_tensor(self.obs_norm.normalize(bootstrap_obs)).unsqueeze(0))[0])
         returns = np.zeros(len(rew_list))
         running = bootstrap
         for t in reversed(range(len(rew_list))):
@@ -210,6 +217,7 @@ class A3C(Algorithm):
             for shared_p, local_p in zip(self.model.parameters(), local.parameters()):
                 shared_p.grad = None if local_p.grad is None else local_p.grad.clone()
             self.optimizer.step()
+            self.obs_norm.update(np.stack(raw_list))
             self.updates += 1
             self.steps += len(rew_list)
             self._last_losses = {"policy_loss": float(policy_loss.detach()), "value_loss": float(value_loss.detach())}
@@ -274,7 +282,10 @@ class A3C(Algorithm):
                 self._error = exc
                 self._stop.set()
 
-        threads = [threading.Thread(target=work, args=(lr,), name=f"a3c-learner-{lr.index}", daemon=True) for lr in self.learners]
+        threads = [
+            threading.Thread(target=work, args=(lr,), name=f"a3c-learner-{lr.index}", daemon=True)
+            for lr in self.learners
+        ]
         for th in threads:
             th.start()
         try:
@@ -292,7 +303,7 @@ class A3C(Algorithm):
         obs = np.asarray(obs, dtype=np.float32)
         single = obs.ndim == 1
         with torch.no_grad():
-            obs_t = torch.as_tensor(obs.reshape(-1, self.obs_dim))
+            obs_t = torch.as_tensor(self.obs_norm.normalize(obs.reshape(-1, self.obs_dim)))
             action_norm = (self.model.mu(obs_t) if deterministic else self.model.sample(obs_t, self.torch_gen)).numpy()
         action = self.scaler.to_env(action_norm)
         return action[0] if single else action
@@ -301,16 +312,18 @@ class A3C(Algorithm):
         return dict(self._best)
 
     def policy_state(self) -> dict[str, Any]:
-        return copy.deepcopy({"model": self.model.state_dict()})
+        return copy.deepcopy({"model": self.model.state_dict(), "obs_norm": self.obs_norm.state_dict()})
 
     def load_policy_state(self, policy: dict[str, Any]) -> None:
         self.model.load_state_dict(policy["model"])
+        self.obs_norm.load_state_dict(policy["obs_norm"])
 
     def state_dict(self) -> dict[str, Any]:
         with self._lock:
             return {
                 "model": self.model.state_dict(),
                 "optimizer": self.optimizer.state_dict(),
+                "obs_norm": self.obs_norm.state_dict(),
                 "rng": rng_state(self.rng),
                 "learner_rngs": [rng_state(lr.rng) for lr in self.learners],
                 "torch_gen": self.torch_gen.get_state(),
@@ -324,6 +337,7 @@ class A3C(Algorithm):
             raise ValueError(f"checkpoint has {len(state['learner_rngs'])} learners, env gives {len(self.learners)}")
         self.model.load_state_dict(state["model"])
         self.optimizer.load_state_dict(state["optimizer"])
+        self.obs_norm.load_state_dict(state["obs_norm"])
         set_rng_state(self.rng, state["rng"])
         for lr, s in zip(self.learners, state["learner_rngs"]):
             set_rng_state(lr.rng, s)

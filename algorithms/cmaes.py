@@ -180,7 +180,15 @@ class CMAES(Algorithm):
             self._ensure_es()
             while self.evaluations < budget:
                 x = np.asarray(self.es.ask(), dtype=np.float64)  # (popsize, dim), normalized
-                rewards = self.evaluate(np.repeat(x, reps, axis=0)).reshape(self.popsize, reps).mean(axis=1)
+                evaluations_before = self.evaluations
+                try:
+                    rewards = self.evaluate(np.repeat(x, reps, axis=0)).reshape(self.popsize, reps).mean(axis=1)
+                except BaseException:
+                    # an env failure or Ctrl-C mid-generation: the generation is not told, so it
+                    # is not counted either (a checkpoint saved now stays consistent)
+                    self.evaluations = evaluations_before
+                    self._rewind_ask()
+                    raise
                 fitness = -rewards
                 self.es.tell(list(x), fitness.tolist())
                 self._history_x.append(x)
@@ -211,6 +219,13 @@ class CMAES(Algorithm):
         finally:
             self.stopwatch.stop()
 
+    def _rewind_ask(self) -> None:
+        """Undo an untold ``ask``: rebuild the strategy from the history (exact, no evaluations)."""
+        self.es = self._new_es()
+        for x, f in zip(self._history_x, self._history_f):
+            self.es.ask()
+            self.es.tell(list(x), f.tolist())
+
     # ------------------------------------------------------------------ inference + checkpoints
 
     def mean_norm(self) -> np.ndarray:
@@ -239,9 +254,11 @@ class CMAES(Algorithm):
 
     def state_dict(self) -> dict[str, Any]:
         g = len(self._history_x)
+        empty_x = torch.zeros((0, self.popsize, self.dim), dtype=torch.float64)
+        empty_f = torch.zeros((0, self.popsize), dtype=torch.float64)
         return {
-            "history_x": array_to_tensor(np.stack(self._history_x)) if g else torch.zeros((0, self.popsize, self.dim), dtype=torch.float64),
-            "history_f": array_to_tensor(np.stack(self._history_f)) if g else torch.zeros((0, self.popsize), dtype=torch.float64),
+            "history_x": array_to_tensor(np.stack(self._history_x)) if g else empty_x,
+            "history_f": array_to_tensor(np.stack(self._history_f)) if g else empty_f,
             "x0_norm": None if self.x0_norm is None else array_to_tensor(np.asarray(self.x0_norm, dtype=np.float64)),
             "counters": {"evaluations": self.evaluations, "generations": self.generations},
             "elapsed_s": self.stopwatch.elapsed_s,
@@ -252,7 +269,9 @@ class CMAES(Algorithm):
         xs = tensor_to_array(state["history_x"])
         fs = tensor_to_array(state["history_f"])
         if xs.ndim != 3 or xs.shape[1:] != (self.popsize, self.dim):
-            raise ValueError(f"checkpoint generations have shape {xs.shape[1:]}, config gives {(self.popsize, self.dim)}")
+            raise ValueError(
+                f"checkpoint generations have shape {xs.shape[1:]}, config gives {(self.popsize, self.dim)}"
+            )
         self.x0_norm = None if state["x0_norm"] is None else tensor_to_array(state["x0_norm"])
         self.es = None if self.x0_norm is None else self._new_es()
         for g in range(xs.shape[0]):  # replay: rebuilds cma's state exactly, no re-evaluation

@@ -38,7 +38,7 @@ from algorithms.base import (
     seed_everything,
     set_rng_state,
 )
-from algorithms.networks import DeterministicActor, QCritic, soft_update
+from algorithms.networks import DeterministicActor, ObsNormalizer, QCritic, soft_update
 from algorithms.registry import register
 from algorithms.replay import HeterogeneousReplay, UniformReplay
 
@@ -56,13 +56,17 @@ class DDPGConfig:
     buffer_size: int = 100_000  # transitions (the common pool in Parallel DDPG)
     learning_starts: int = 1_000  # env steps of uniform-random actions before the first update
     train_every: int = 1  # vector steps between update rounds
-    gradient_steps: int = 1  # updates per member per round
+    gradient_steps: int = 1  # updates per member per round (per member: 1 update per vector step)
+    update_at: str = "step"  # "step": as due; "episode_end": the due updates when an episode ends
     noise: str = "ou"  # "ou", "gaussian" or "none"
     noise_std: float = 0.2  # in normalized action units ([-1, 1])
     ou_theta: float = 0.15
     max_grad_norm: float = 0.0  # 0 = no gradient clipping
+    normalize_obs: bool = True  # running mean/std of observations (inputs mix rad, m/s^2, N)
 
     def __post_init__(self) -> None:
+        if self.update_at not in ("step", "episode_end"):
+            raise ValueError(f"update_at must be 'step' or 'episode_end', got {self.update_at!r}")
         if self.noise not in ("ou", "gaussian", "none"):
             raise ValueError(f"noise must be 'ou', 'gaussian' or 'none', got {self.noise!r}")
         for name in ("batch_size", "buffer_size", "train_every", "gradient_steps"):
@@ -131,11 +135,13 @@ class DDPG(Algorithm):
         self._predict_rng = algo_rng(self.seed, 1)
         self.members = [Member(self.obs_dim, self.act_dim, config) for _ in range(self.num_members())]
         self.replay = self._make_replay()
+        self.obs_norm = ObsNormalizer(self.obs_dim, config.normalize_obs)
         self.stepper = VecStepper(env)
         self.steps = 0  # env transitions collected, all robots
         self.vec_steps = 0
         self.episodes = 0
         self.updates = 0
+        self._updates_due = 0  # update rounds owed (paid at once with update_at="episode_end")
         self.stopwatch = Stopwatch()
         self._best: dict[str, Any] = {"score": -np.inf, "step": 0, "episode": 0, "kind": "policy", "policy": None}
         self._last_losses = {"critic_loss": float("nan"), "actor_loss": float("nan")}
@@ -153,8 +159,8 @@ class DDPG(Algorithm):
 
     @torch.no_grad()
     def _propose(self, obs: np.ndarray) -> np.ndarray:
-        """Greedy normalized action ``(n, act_dim)`` for observations ``(n, obs_dim)``."""
-        return self.members[0].actor(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+        """Greedy normalized action ``(n, act_dim)`` for raw observations ``(n, obs_dim)``."""
+        return self.members[0].actor(torch.as_tensor(self.obs_norm.normalize(obs))).numpy()
 
     # ------------------------------------------------------------------ exploration
 
@@ -175,10 +181,10 @@ class DDPG(Algorithm):
     def _update(self, member: Member) -> None:
         c = self.config
         b = self.replay.sample(c.batch_size, self.rng)
-        obs = torch.as_tensor(b.obs)
+        obs = torch.as_tensor(self.obs_norm.normalize(b.obs))  # replay keeps raw observations
         act = torch.as_tensor(b.action)
         rew = torch.as_tensor(b.reward)
-        next_obs = torch.as_tensor(b.next_obs)
+        next_obs = torch.as_tensor(self.obs_norm.normalize(b.next_obs))
         term = torch.as_tensor(b.terminated)
         with torch.no_grad():
             target_q = rew + c.gamma * (1.0 - term) * member.critic_target(next_obs, member.actor_target(next_obs))
@@ -224,6 +230,7 @@ class DDPG(Algorithm):
                 res = self.stepper.step(self.scaler.to_env(action_norm))
                 valid = res.valid
                 rows = np.flatnonzero(valid)
+                self.obs_norm.update(res.obs[rows])
                 self.replay.add(
                     res.obs[rows], action_norm[rows], res.reward[rows], res.next_obs[rows],
                     res.terminated[rows], env_indices=rows,
@@ -234,9 +241,14 @@ class DDPG(Algorithm):
                 self._ep_len[rows] += 1
 
                 if self.steps >= c.learning_starts and self.vec_steps % c.train_every == 0:
-                    for _ in range(c.gradient_steps):
+                    self._updates_due += c.gradient_steps
+                if self._updates_due and (c.update_at == "step" or res.done.any()):
+                    # "episode_end" is Algorithm 1's schedule (update after each round); the
+                    # number of updates is the same either way, only their timing differs
+                    for _ in range(self._updates_due):
                         for member in self.members:
                             self._update(member)
+                    self._updates_due = 0
 
                 keep_going = True
                 for i in np.flatnonzero(res.done):
@@ -293,8 +305,9 @@ class DDPG(Algorithm):
         return dict(self._best)
 
     def policy_state(self) -> dict[str, Any]:
-        """The members' actor/critic weights (what ``predict`` needs), deep-copied."""
-        return copy.deepcopy({"members": [m.policy_state() for m in self.members]})
+        """The members' actor/critic weights and observation statistics (what ``predict`` needs), deep-copied."""
+        members = [m.policy_state() for m in self.members]
+        return copy.deepcopy({"members": members, "obs_norm": self.obs_norm.state_dict()})
 
     def load_policy_state(self, policy: dict[str, Any]) -> None:
         """Put back weights from ``policy_state`` / ``best()["policy"]`` (for evaluation)."""
@@ -303,6 +316,7 @@ class DDPG(Algorithm):
         for m, s in zip(self.members, policy["members"]):
             m.actor.load_state_dict(s["actor"])
             m.critic.load_state_dict(s["critic"])
+        self.obs_norm.load_state_dict(policy["obs_norm"])
 
     # ------------------------------------------------------------------ checkpoints
 
@@ -310,9 +324,13 @@ class DDPG(Algorithm):
         return {
             "members": [m.state_dict() for m in self.members],
             "replay": self.replay.state_dict(),
+            "obs_norm": self.obs_norm.state_dict(),
             "rng": rng_state(self.rng),
             "predict_rng": rng_state(self._predict_rng),
-            "counters": {"steps": self.steps, "vec_steps": self.vec_steps, "episodes": self.episodes, "updates": self.updates},
+            "counters": {
+                "steps": self.steps, "vec_steps": self.vec_steps, "episodes": self.episodes,
+                "updates": self.updates, "updates_due": self._updates_due,
+            },
             "elapsed_s": self.stopwatch.elapsed_s,
             "best": self._best,
         }
@@ -323,6 +341,7 @@ class DDPG(Algorithm):
         for m, s in zip(self.members, state["members"]):
             m.load_state_dict(s)
         self.replay.load_state_dict(state["replay"])
+        self.obs_norm.load_state_dict(state["obs_norm"])
         set_rng_state(self.rng, state["rng"])
         set_rng_state(self._predict_rng, state["predict_rng"])
         counters = state["counters"]
@@ -330,6 +349,7 @@ class DDPG(Algorithm):
         self.vec_steps = int(counters["vec_steps"])
         self.episodes = int(counters["episodes"])
         self.updates = int(counters["updates"])
+        self._updates_due = int(counters["updates_due"])
         self.stopwatch = Stopwatch(state["elapsed_s"])
         self._best = dict(state["best"])
         self.stepper.obs = None  # the env restarts at an episode boundary on the next learn()

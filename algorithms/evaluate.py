@@ -26,6 +26,7 @@ import csv
 import json
 import logging
 import math
+import re
 import signal
 import sys
 from collections.abc import Mapping, Sequence
@@ -475,7 +476,7 @@ def evaluate_run(run_path: str | Path, *, distance_m: float = 15.0, trials: int 
             trace_sets[row.label] = samples
     if trace_sets:
         for name, samples in trace_sets.items():
-            safe = "".join(c if c.isalnum() else "_" for c in name).strip("_")
+            safe = re.sub(r"[^A-Za-z0-9]+", "_", name).strip("_")
             files.append(write_trace_csv(samples, run.eval_dir / f"trace_{safe}.csv"))
         files += plot_traces(trace_sets, run.eval_dir, robot_type=robot_type)
     return rows, files

@@ -1,13 +1,16 @@
-"""MLP actor / critic networks (torch, CPU).
+"""MLP actor / critic networks (torch, CPU) and their input normalization.
 
 Paper section 6: three hidden layers of 300 units each. Actions are normalized to [-1, 1]
-(``algorithms.base.ActionScaler`` maps them to the env's bounds).
+(``algorithms.base.ActionScaler`` maps them to the env's bounds); observations optionally go
+through a running ``ObsNormalizer``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -89,3 +92,53 @@ def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
     with torch.no_grad():
         for t, s in zip(target.parameters(), source.parameters()):
             t.mul_(1.0 - tau).add_(s, alpha=tau)
+
+
+class ObsNormalizer:
+    """Running mean / variance of observations; ``normalize`` maps to ~zero mean, unit variance.
+
+    The per-cycle task mixes units (rad, rad/s, m/s^2, N), so raw inputs differ by orders of
+    magnitude. Statistics are updated from collected observations only (never in ``predict``)
+    and saved with the checkpoint. Disabled, it passes observations through unchanged.
+    """
+
+    def __init__(self, obs_dim: int, enabled: bool = True, clip: float = 10.0, eps: float = 1e-8) -> None:
+        self.enabled = bool(enabled)
+        self.clip = float(clip)
+        self.eps = float(eps)
+        self.mean = np.zeros(obs_dim)
+        self.var = np.ones(obs_dim)
+        self.count = 0.0
+
+    def update(self, obs: np.ndarray) -> None:
+        """Fold a batch ``(n, obs_dim)`` into the statistics (parallel Welford / Chan et al.)."""
+        if not self.enabled:
+            return
+        x = np.asarray(obs, dtype=np.float64).reshape(-1, self.mean.shape[0])
+        n = x.shape[0]
+        if n == 0:
+            return
+        batch_mean, batch_var = x.mean(axis=0), x.var(axis=0)
+        total = self.count + n
+        delta = batch_mean - self.mean
+        # new arrays rather than in-place: concurrent readers (A3C learners) see old or new, never half
+        self.mean = self.mean + delta * n / total
+        m2 = self.var * self.count + batch_var * n + delta**2 * self.count * n / total
+        self.var = m2 / total
+        self.count = total
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        """``(..., obs_dim)`` -> same shape, float32."""
+        obs = np.asarray(obs, dtype=np.float32)
+        if not self.enabled or self.count == 0:
+            return obs
+        z = (obs - self.mean) / np.sqrt(self.var + self.eps)
+        return np.clip(z, -self.clip, self.clip).astype(np.float32)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"mean": self.mean.tolist(), "var": self.var.tolist(), "count": float(self.count)}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.mean = np.asarray(state["mean"], dtype=np.float64)
+        self.var = np.asarray(state["var"], dtype=np.float64)
+        self.count = float(state["count"])

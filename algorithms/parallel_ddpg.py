@@ -94,8 +94,9 @@ class ParallelDDPG(DDPG):
 
     @torch.no_grad()
     def proposals_and_scores(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Each member's proposal ``(K, n, act_dim)`` and its vote score ``(K, n)``."""
-        s = torch.as_tensor(obs, dtype=torch.float32)
+        """Each member's proposal ``(K, n, act_dim)`` and its vote score ``(K, n)`` for raw
+        observations ``(n, obs_dim)``."""
+        s = torch.as_tensor(self.obs_norm.normalize(obs))
         proposals = torch.stack([m.actor(s) for m in self.members])  # (K, n, A)
         if self.config.vote_q == "own":
             scores = torch.stack([m.critic(s, proposals[j]) for j, m in enumerate(self.members)])

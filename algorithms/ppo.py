@@ -41,7 +41,7 @@ from algorithms.base import (
     seed_everything,
     set_rng_state,
 )
-from algorithms.networks import GaussianActorCritic
+from algorithms.networks import GaussianActorCritic, ObsNormalizer
 from algorithms.registry import register
 
 
@@ -63,6 +63,7 @@ class PPOConfig:
     max_grad_norm: float = 0.5
     normalize_advantages: bool = True
     init_log_std: float = -0.5  # initial exploration std exp(-0.5) ~ 0.6 in normalized units
+    normalize_obs: bool = True  # running mean/std of observations
 
     def __post_init__(self) -> None:
         for name in ("n_steps", "update_epochs", "minibatch_size"):
@@ -126,6 +127,7 @@ class PPO(Algorithm):
         self.torch_gen = torch.Generator().manual_seed(self.seed)  # action sampling
         self.model = GaussianActorCritic(self.obs_dim, self.act_dim, config.hidden_sizes, config.init_log_std)
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=config.learning_rate, eps=1e-5)
+        self.obs_norm = ObsNormalizer(self.obs_dim, config.normalize_obs)
         self.stepper = VecStepper(env)
         self.steps = 0
         self.episodes = 0
@@ -166,7 +168,9 @@ class PPO(Algorithm):
         keep_going = True
         t_used = 0
         for t in range(T):
-            obs = self.stepper.obs
+            raw_obs = self.stepper.obs
+            self.obs_norm.update(raw_obs)  # the rollout stores normalized observations
+            obs = self.obs_norm.normalize(raw_obs)
             with torch.no_grad():
                 obs_t = torch.as_tensor(obs)
                 dist = self.model.dist(obs_t)
@@ -177,7 +181,7 @@ class PPO(Algorithm):
             reward = res.reward.copy()
             if res.truncated.any():  # time limit: bootstrap from the final observation's value
                 with torch.no_grad():
-                    final_v = self.model.v(torch.as_tensor(res.next_obs)).numpy()
+                    final_v = self.model.v(torch.as_tensor(self.obs_norm.normalize(res.next_obs))).numpy()
                 reward = np.where(res.truncated & ~res.terminated, reward + c.gamma * final_v, reward)
             obs_buf[t], act_buf[t], logp_buf[t], val_buf[t] = obs, action.numpy(), logp.numpy(), value.numpy()
             rew_buf[t], done_buf[t], valid_buf[t] = reward, res.done, res.valid
@@ -192,7 +196,7 @@ class PPO(Algorithm):
                 break
 
         with torch.no_grad():
-            last_values = self.model.v(torch.as_tensor(self.stepper.obs)).numpy()
+            last_values = self.model.v(torch.as_tensor(self.obs_norm.normalize(self.stepper.obs))).numpy()
         adv, ret = gae_advantages(
             rew_buf[:t_used], val_buf[:t_used], done_buf[:t_used], valid_buf[:t_used],
             last_values, c.gamma, c.gae_lambda,
@@ -276,7 +280,7 @@ class PPO(Algorithm):
         obs = np.asarray(obs, dtype=np.float32)
         single = obs.ndim == 1
         with torch.no_grad():
-            obs_t = torch.as_tensor(obs.reshape(-1, self.obs_dim))
+            obs_t = torch.as_tensor(self.obs_norm.normalize(obs.reshape(-1, self.obs_dim)))
             action_norm = (self.model.mu(obs_t) if deterministic else self.model.sample(obs_t, self.torch_gen)).numpy()
         action = self.scaler.to_env(action_norm)
         return action[0] if single else action
@@ -285,15 +289,17 @@ class PPO(Algorithm):
         return dict(self._best)
 
     def policy_state(self) -> dict[str, Any]:
-        return copy.deepcopy({"model": self.model.state_dict()})
+        return copy.deepcopy({"model": self.model.state_dict(), "obs_norm": self.obs_norm.state_dict()})
 
     def load_policy_state(self, policy: dict[str, Any]) -> None:
         self.model.load_state_dict(policy["model"])
+        self.obs_norm.load_state_dict(policy["obs_norm"])
 
     def state_dict(self) -> dict[str, Any]:
         return {
             "model": self.model.state_dict(),
             "optimizer": self.optimizer.state_dict(),
+            "obs_norm": self.obs_norm.state_dict(),
             "rng": rng_state(self.rng),
             "torch_gen": self.torch_gen.get_state(),
             "counters": {"steps": self.steps, "episodes": self.episodes, "iterations": self.iterations},
@@ -304,6 +310,7 @@ class PPO(Algorithm):
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.model.load_state_dict(state["model"])
         self.optimizer.load_state_dict(state["optimizer"])
+        self.obs_norm.load_state_dict(state["obs_norm"])
         set_rng_state(self.rng, state["rng"])
         self.torch_gen.set_state(state["torch_gen"])
         counters = state["counters"]

@@ -143,7 +143,9 @@ class ExcellenceCriterion:
 
     MODES = ("best_so_far", "top_quantile")
 
-    def __init__(self, mode: str = "best_so_far", margin: float = 0.0, quantile: float = 0.9, window: int = 100) -> None:
+    def __init__(
+        self, mode: str = "best_so_far", margin: float = 0.0, quantile: float = 0.9, window: int = 100
+    ) -> None:
         if mode not in self.MODES:
             raise ValueError(f"excellence criterion must be one of {self.MODES}, got {mode!r}")
         if not 0.0 <= quantile <= 1.0:

@@ -1,18 +1,22 @@
 """Env throughput of the per-cycle task (gaitforge/WalkControl-v0), layer by layer.
 
-For each robot count N (default 1, 2, 4) it prints, in 20 ms cycles (= env steps) per second:
+For each robot count N (default 1, 2, 4), in 20 ms cycles (= env steps) per second and in CPU
+milliseconds per cycle summed over every process involved (wall-clock rates depend on how many
+cores are free; the CPU figures much less):
 
-- ``server only``: ``bench/server_throughput.py``'s figure, a server with N raw agents that
-  answer every perception with ``(syn)`` at once (one server, shared world, no ground truth);
-- ``worker Step(cycles=100)``: one robot's worker driven over the control protocol, 100
-  cycles per request (walk engine + perception parsing + server, little protocol cost);
-- ``worker Step(cycles=1)``: the same with one request per cycle (adds the zmq/msgpack round trip);
+- ``server only``: ``bench/server_throughput.py``'s figure, one server with N raw agents that
+  answer every perception with ``(syn)`` at once (shared world, no ground truth); CPU = server
+  + bench client;
+- ``worker Step(100)`` / ``Step(1)`` (N = 1 only): one worker driven over the control protocol
+  with 100 or 1 cycles per request: walk engine + perception parsing + server, then plus the
+  zmq/msgpack round trip; CPU = server + worker + this process;
 - ``vector env``: :func:`gym_bridge.make_vector_env` with N robots (N servers + N workers),
-  zero actions, observation + eq. 22 reward per step; total env steps/s over all robots;
-- ``vector env, 1 server``: the same with all N robots on one server (per-agent worlds).
+  zero actions, observation + eq. 22 reward per step, steps/s summed over the robots;
+  CPU = servers + workers + this process, per env step;
+- ``1 server``: the same vector env with all N robots on one server (per-agent worlds).
 
-Usage: ``.venv/bin/python bench/env_throughput.py [--robots 1 2 4] [--steps 300]``.
-Prints a table; asserts nothing. Numbers depend on the free cores (each robot is 2 processes).
+Usage: ``.venv/bin/python bench/env_throughput.py [--robots 1 2 4] [--steps 300]`` (Linux: reads
+/proc). Prints a table; asserts nothing.
 """
 
 from __future__ import annotations
@@ -31,11 +35,17 @@ sys.path.insert(0, str(BENCH_DIR))
 import gym_bridge  # noqa: E402
 from control_protocol import ControlClient  # noqa: E402
 from gym_bridge.launch import LocalStack  # noqa: E402
-from server_throughput import bench_server  # noqa: E402
+from server_throughput import bench_server, process_cpu_s  # noqa: E402
 
 
-def worker_cycles_per_s(cycles_per_request: int, total_cycles: int) -> float:
-    """Cycles/s of one worker stepped over the control protocol (after a reset and a short warm-up)."""
+def _cpu_s(stack: LocalStack) -> float:
+    """CPU seconds so far of the stack's servers and workers plus this process."""
+    pids = stack.pids
+    return sum(process_cpu_s(pid) for pid in pids["servers"] + pids["workers"]) + time.process_time()
+
+
+def worker_rate(cycles_per_request: int, total_cycles: int) -> tuple[float, float]:
+    """(cycles/s, CPU ms/cycle) of one worker stepped over the control protocol."""
     with LocalStack(1) as stack:
         ep = stack.endpoints[0]
         client = ControlClient(ep.address, timeout_s=120, is_alive=ep.is_alive)
@@ -44,16 +54,18 @@ def worker_cycles_per_s(cycles_per_request: int, total_cycles: int) -> float:
             client.call("Reset", {"command": [1.0, 0.0, 0.0], "settle_cycles": 10})
             client.call("Step", {"cycles": 20})
             requests = max(1, total_cycles // cycles_per_request)
-            start = time.perf_counter()
+            cpu0, start = _cpu_s(stack), time.perf_counter()
             for _ in range(requests):
                 client.call("Step", {"cycles": cycles_per_request, "offsets_deg": np.zeros(8)})
-            return requests * cycles_per_request / (time.perf_counter() - start)
+            wall, cpu = time.perf_counter() - start, _cpu_s(stack) - cpu0
+            cycles = requests * cycles_per_request
+            return cycles / wall, 1000.0 * cpu / cycles
         finally:
             client.close()
 
 
-def vector_env_steps_per_s(robots: int, steps: int, robots_per_server: int = 1) -> float:
-    """Total env steps/s (all robots) of the per-cycle task's vector env."""
+def vector_env_rate(robots: int, steps: int, robots_per_server: int = 1) -> tuple[float, float]:
+    """(total env steps/s, CPU ms per env step) of the per-cycle task's vector env."""
     venv = gym_bridge.make_vector_env(gym_bridge.WALK_CONTROL_ID, robots, settle_s=0.2,
                                       max_episode_steps=10 ** 6, robots_per_server=robots_per_server)
     try:
@@ -61,10 +73,12 @@ def vector_env_steps_per_s(robots: int, steps: int, robots_per_server: int = 1) 
         actions = np.zeros((robots, 8), np.float32)
         for _ in range(20):
             venv.step(actions)
-        start = time.perf_counter()
+        assert venv._stack is not None
+        cpu0, start = _cpu_s(venv._stack), time.perf_counter()
         for _ in range(steps):
             venv.step(actions)
-        return robots * steps / (time.perf_counter() - start)
+        wall, cpu = time.perf_counter() - start, _cpu_s(venv._stack) - cpu0
+        return robots * steps / wall, 1000.0 * cpu / (robots * steps)
     finally:
         venv.close()
 
@@ -74,19 +88,22 @@ def main() -> None:
     ap.add_argument("--robots", type=int, nargs="+", default=[1, 2, 4])
     ap.add_argument("--steps", type=int, default=300, help="measured steps (cycles) per figure")
     args = ap.parse_args()
-    print("cycles (env steps) per second; vector env = total over all robots")
-    print(f"{'robots':>6} | {'server only':>11} | {'worker Step(100)':>16} | {'worker Step(1)':>14} | "
-          f"{'vector env':>10} | {'per robot':>9} | {'vector env, 1 server':>20}")
-    print("-" * 105)
-    worker_bulk = worker_cycles_per_s(100, max(args.steps, 300))
-    worker_single = worker_cycles_per_s(1, args.steps)
+    bulk = worker_rate(100, max(args.steps, 300))
+    single = worker_rate(1, args.steps)
+    print(f"one worker, Step(cycles=100): {bulk[0]:.0f} cycles/s, {bulk[1]:.2f} CPU ms/cycle")
+    print(f"one worker, Step(cycles=1):   {single[0]:.0f} cycles/s, {single[1]:.2f} CPU ms/cycle")
+    print("rates in cycles = env steps per second (summed over robots); CPU in ms per cycle, all processes")
+    print(f"{'robots':>6} | {'server only /s':>14} | {'CPU ms':>6} | {'vector env /s':>13} | {'CPU ms':>6} | "
+          f"{'1 server /s':>11} | {'CPU ms':>6}")
+    print("-" * 82)
     for n in args.robots:
-        server = bench_server(n, args.steps, 50)["cycles_per_s"]
-        vec = vector_env_steps_per_s(n, args.steps)
-        shared = vector_env_steps_per_s(n, args.steps, robots_per_server=n)
-        bulk = f"{worker_bulk:>16.0f}" if n == 1 else f"{'':>16}"
-        single = f"{worker_single:>14.0f}" if n == 1 else f"{'':>14}"
-        print(f"{n:>6} | {server:>11.0f} | {bulk} | {single} | {vec:>10.0f} | {vec / n:>9.0f}", flush=True)
+        srv = bench_server(n, args.steps, 50)
+        # one server cycle steps all n robots: per robot step, rates x n and CPU / n
+        srv_cpu = (srv["server_cpu_ms"] + srv["client_cpu_ms"]) / n
+        vec = vector_env_rate(n, args.steps)
+        shared = vector_env_rate(n, args.steps, robots_per_server=n)
+        print(f"{n:>6} | {srv['cycles_per_s'] * n:>14.0f} | {srv_cpu:>6.2f} | {vec[0]:>13.0f} | {vec[1]:>6.2f} | "
+              f"{shared[0]:>11.0f} | {shared[1]:>6.2f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -23,9 +23,9 @@ import gymnasium as gym
 import numpy as np
 
 from control_protocol import ControlClient
+from gym_bridge.config import with_overrides
 from gym_bridge.driver import run_one
 from gym_bridge.gait_params import GaitParamsConfig, GaitParamsTask
-from gym_bridge.config import with_overrides
 from gym_bridge.launch import LocalStack
 from gym_bridge.walk_control import WalkControlConfig, WalkControlTask
 

@@ -33,6 +33,8 @@ UT_OPTIMIZED_PARAMS = (
     "max_acceptable_com_error", "fwd_offset", "fwd_offset_factor", "swing_ankle_offset", "pid_tilt", "pid_roll",
     "pid_com_x", "pid_com_y", "pid_com_z", "pid_arm_x", "pid_arm_y",
 )
+#: Longest walk in one Step request, cycles (20 s).
+WALK_CHUNK_CYCLES = 1000
 
 
 @dataclass(frozen=True)
@@ -104,16 +106,23 @@ class GaitParamsTask:
                                  "command": [0.0, 0.0, 0.0], "settle_cycles": cfg.settle_cycles,
                                  "reset_mode": cfg.reset_mode})
         cycles = max(1, int(round(cfg.walk_time_s / CYCLE_S)))
-        end = yield ("Step", {"cycles": cycles, "command": list(cfg.walk_command),
-                              "stop_below_torso_z_m": cfg.fall_torso_z_m})
+        walked = 0
+        end = start
+        while walked < cycles:  # in chunks, so no single request runs for minutes
+            chunk = min(WALK_CHUNK_CYCLES, cycles - walked)
+            end = yield ("Step", {"cycles": chunk, "command": list(cfg.walk_command),
+                                  "stop_below_torso_z_m": cfg.fall_torso_z_m})
+            walked += int(end["cycles_run"])
+            if int(end["cycles_run"]) < chunk:
+                break  # it fell
         heading = team_heading_rad(self.side, cfg.beam[2])
         delta = np.asarray(end["torso_pos_m"], float) - np.asarray(start["torso_pos_m"], float)
         distance_m = float(delta[0] * math.cos(heading) + delta[1] * math.sin(heading))
-        fell = int(end["cycles_run"]) < cycles or has_fallen(end, cfg.fall_torso_z_m, cfg.fall_tilt_deg)
+        fell = walked < cycles or has_fallen(end, cfg.fall_torso_z_m, cfg.fall_tilt_deg)
         if not math.isfinite(distance_m):
             raise RuntimeError("the worker sends no ground truth: start its server with --ground-truth")
         reward = distance_m + (cfg.fall_penalty if fell else 0.0)
-        info = {"distance_m": distance_m, "fell": fell, "walked_s": int(end["cycles_run"]) * CYCLE_S,
+        info = {"distance_m": distance_m, "fell": fell, "walked_s": walked * CYCLE_S,
                 "params": params}
         self.last_reward = {"reward": reward, "distance_m": distance_m, "fell": fell}
         return self.normalize(np.array([params[k] for k in cfg.param_names])), reward, True, False, info

@@ -9,12 +9,18 @@ or wait for each other.
 
 Everything started is stopped by :meth:`LocalStack.close` (also on ``with``); children
 get SIGTERM if this process dies (Linux).
+
+``python -m gym_bridge.launch --robots N [--host H] [--robots-per-server K]`` starts a stack
+for trainers elsewhere: it prints one ``worker tcp://H:PORT`` line per robot, then serves
+until Ctrl-C / SIGTERM. Give those addresses to ``worker_address`` / ``worker_addresses``.
 """
 
 from __future__ import annotations
 
+import argparse
 import logging
 import selectors
+import signal
 import subprocess
 import sys
 import tempfile
@@ -109,7 +115,7 @@ class LocalStack:
 
     def __init__(self, num_robots: int, *, robot_types: int | Sequence[int] = 0, seed: int = 0,
                  reset_mode: str = "auto", server_args: Sequence[str] = (), start_timeout_s: float = 60.0,
-                 robots_per_server: int = 1) -> None:
+                 robots_per_server: int = 1, host: str = "127.0.0.1") -> None:
         if num_robots < 1:
             raise ValueError(f"num_robots must be >= 1, got {num_robots}")
         if not 1 <= robots_per_server <= 11:
@@ -123,7 +129,7 @@ class LocalStack:
         try:
             for i, robot_type in enumerate(types):
                 if i % robots_per_server == 0:
-                    server = LocalServer(sync=True, real_time=False, seed=seed + len(self.servers),
+                    server = LocalServer(sync=True, real_time=False, seed=seed + len(self.servers), host=host,
                                          extra_args=[*TRAINING_SERVER_ARGS, *server_args],
                                          start_timeout_s=start_timeout_s)
                     server.start()
@@ -134,6 +140,12 @@ class LocalStack:
         except BaseException:
             self.close()
             raise
+
+    @property
+    def pids(self) -> dict[str, list[int]]:
+        """Process ids of the running ``servers`` and ``workers`` (for CPU accounting)."""
+        servers = [p.pid for p in (getattr(s, "_proc", None) for s in self.servers) if p is not None]
+        return {"servers": servers, "workers": [w.proc.pid for w in self.workers]}
 
     def close(self) -> None:
         """Stop every worker, then every server (safe to call twice)."""
@@ -148,3 +160,43 @@ class LocalStack:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m gym_bridge.launch",
+                                 description="Start servers and agent workers for trainers to attach to.")
+    ap.add_argument("--robots", type=int, default=1, help="number of robots / workers (default 1)")
+    ap.add_argument("--robots-per-server", type=int, default=1, help="robots sharing one server (default 1)")
+    ap.add_argument("--type", dest="robot_type", type=int, choices=range(5), default=0, help="Nao robot type")
+    ap.add_argument("--host", default="127.0.0.1", help="address servers and workers bind (default %(default)s)")
+    ap.add_argument("--seed", type=int, default=0, help="server seed (server i gets seed + i)")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s launch %(levelname)s %(message)s")
+    stop = {"flag": False}
+
+    def on_signal(_signum: int, _frame: object) -> None:
+        stop["flag"] = True
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    try:
+        stack = LocalStack(args.robots, robot_types=args.robot_type, seed=args.seed, host=args.host,
+                           robots_per_server=args.robots_per_server)
+    except (LaunchError, RuntimeError, ValueError) as exc:
+        log.error("%s", exc)
+        return 1
+    try:
+        for ep in stack.endpoints:
+            print(f"worker {ep.address}", flush=True)
+        while not stop["flag"]:
+            if not all(w.alive() for w in stack.workers):
+                log.error("a worker exited; stopping")
+                return 1
+            time.sleep(0.2)
+        return 0
+    finally:
+        stack.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -52,6 +52,10 @@ class GaitforgeVectorEnv(VectorEnv):
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         if worker_addresses is not None and len(worker_addresses) != num_envs:
             raise ValueError(f"worker_addresses needs {num_envs} entries, got {len(worker_addresses)}")
+        if worker_addresses is None and config.worker_address is not None:
+            if num_envs != 1:
+                raise ValueError("config.worker_address names one worker; pass worker_addresses for several")
+            worker_addresses = [config.worker_address]
         self.num_envs = num_envs
         self.config = config
         self.autoreset_mode = AutoresetMode(autoreset_mode)

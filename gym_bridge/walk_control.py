@@ -73,6 +73,10 @@ class WalkControlConfig(RobotConfig):
     #: Gait period of the clock phase, s; None: two steps of the engine's default phase_length.
     gait_period_s: float | None = None
     reward: RewardConfig = field(default_factory=RewardConfig)
+    #: Start-state randomisation drawn from the reset seed: after settling, random offsets
+    #: (normal, this std, deg) on the action joints for ``reset_noise_cycles``; 0 = none.
+    reset_noise_deg: float = 0.0
+    reset_noise_cycles: int = 10
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -147,6 +151,10 @@ class WalkControlTask:
         state = yield ("Reset", {"beam": list(cfg.beam), "base": cfg.base, "action_joints": list(self._joints),
                                  "command": list(cfg.walk_command) if cfg.base == "walk" else [0.0, 0.0, 0.0],
                                  "settle_cycles": cfg.settle_cycles, "reset_mode": cfg.reset_mode})
+        if cfg.reset_noise_deg > 0.0 and cfg.reset_noise_cycles > 0:
+            noise = rng.normal(0.0, cfg.reset_noise_deg, 8)
+            state = yield ("Step", {"cycles": cfg.reset_noise_cycles, "offsets_deg": noise})
+            state = yield ("Step", {"cycles": 1, "offsets_deg": np.zeros(8)})
         self._steps = 0
         self._heading = team_heading_rad(self.side, cfg.beam[2])
         self.last_reward = {}

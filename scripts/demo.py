@@ -80,6 +80,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, on_term)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    handler = logging.FileHandler(run_dir / "train.log")
+    handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
+    handler.setLevel(logging.DEBUG)
+    logging.getLogger().addHandler(handler)
     started = time.monotonic()
     print(f"gaitforge demo: {cfg.algorithm} on {cfg.env.id}, {cfg.env.robots} robots, {cfg.train.budget} "
           f"evaluations -> {run_dir}", file=sys.stderr)
@@ -97,6 +102,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"interrupted; every server and worker stopped; run folder {run_dir} kept", file=sys.stderr)
         return 130
+    except Exception as exc:  # noqa: BLE001 - one clear line instead of a traceback; details in train.log
+        trace_log = logging.getLogger("demo.failure")  # the traceback goes to RUN/train.log only
+        trace_log.propagate = False
+        trace_log.addHandler(handler)
+        trace_log.error("demo failed", exc_info=True)
+        print(f"demo failed: {type(exc).__name__}: {exc}\n(every server and worker was stopped; details in "
+              f"{run_dir / 'train.log'})", file=sys.stderr)
+        return 1
     (run_dir / "eval" / "table.json").write_text(
         json.dumps({"rows": rows_to_json(rows), "files": [str(p) for p in files]}, indent=2, default=str) + "\n")
     print()

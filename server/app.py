@@ -36,10 +36,10 @@ from server.effectors import (
 )
 from server.game_state import BeamRejected, GameState, InitRejected
 from server.monitor_port import MonitorPort
+from server.perception import GroundTruth, PerceptionFormatter, format_ground_truth, format_gs, format_time
 from server.referee import BasicReferee
 from server.senses import AgentSenses, vision_config
-from server.perception import GroundTruth, PerceptionFormatter, format_ground_truth, format_gs, format_time
-from simwire import FrameTooLarge, encode_frame, format_sexp, parse_sexp_tolerant
+from simwire import FrameTooLarge, encode_frame, parse_sexp_tolerant
 from walk_engine.nao_model import nao_model
 
 log = logging.getLogger("server")
@@ -611,7 +611,7 @@ class SimServer:
             return (self._shared_world,) if self._shared_world is not None else ()
         return [a.world for a in self.agents.values() if a.robot_id is not None]
 
-    # -- HOOKS for issue #3 (vision, hearing, monitor); today they do the minimum --------------
+    # -- HOOKS for issue #3: vision, hearing (server/senses.py), monitor (server/monitor_port.py) --
 
     def _world_agents(self, world: Any) -> list[AgentSession]:
         """The agents whose robot lives in ``world``."""
@@ -638,8 +638,7 @@ class SimServer:
     def _on_robot_removed(self, a: AgentSession) -> None:
         """HOOK: the agent's robot is about to be removed."""
         self.senses.robot_removed(a)
-        if self.monitor_service.selected == a.id:
-            self.monitor_service.selected = None
+        self.monitor_service.robot_removed(a.id)
 
     def _on_pass(self, a: AgentSession) -> None:
         """HOOK: ``(pass)``; pass mode is not implemented."""

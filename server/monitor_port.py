@@ -48,9 +48,10 @@ DROP_BALL_CLEAR_M = fld.FREE_KICK_DISTANCE_M
 class MonitorPort:
     """Monitor views and trainer command handling for one :class:`server.app.SimServer`.
 
-    ``server`` provides ``agents`` (id -> AgentSession), ``monitors``, ``game``,
-    ``settings``, ``request_stop()`` and ``drop_agent(a, reason)``; ``send(conn, frame)``
-    queues an encoded frame for a connection.
+    ``server`` provides ``agents`` (id -> AgentSession), ``monitors`` (id -> MonitorSession),
+    ``game`` (GameState), ``_shared_world`` (the shared World or None) and ``request_stop()``;
+    ``send(conn, frame)`` queues an encoded frame for a connection; ``drop_agent(a, reason)``
+    disconnects an agent (its robot goes with it).
     """
 
     def __init__(self, server: Any, send: Callable[[Any, bytes], None], drop_agent: Callable[[Any, str], None],
@@ -76,6 +77,12 @@ class MonitorPort:
 
     def disconnected(self, m: Any) -> None:
         self._views.pop(m.id, None)
+
+    def robot_removed(self, agent_id: int) -> None:
+        """Forget what the trainer set for a robot that is gone (selection, battery)."""
+        if self.selected == agent_id:
+            self.selected = None
+        self.battery.pop(agent_id, None)
 
     def send_updates(self) -> None:
         """One monitor cycle: the next message to every monitor that has taken the previous one."""
@@ -165,8 +172,12 @@ class MonitorPort:
             self.server.request_stop()
         elif isinstance(cmd, ResetRobotCommand):
             a = self._player(cmd.player)
-            model = a.model
-            joints = {model.joint(name).perceptor: deg for name, deg in cmd.joint_deg.items()}
+            joints: dict[str, float] = {}
+            for name, deg in cmd.joint_deg.items():
+                try:
+                    joints[a.model.joint(name).perceptor] = deg
+                except KeyError:
+                    raise ValueError(f"unknown joint {name!r} for robot type {a.robot_type}") from None
             a.world.reset_robot(a.robot_id, cmd.pos_m, cmd.model_yaw_deg, joints)
         elif isinstance(cmd, GetAckCommand):
             pass

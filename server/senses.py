@@ -57,7 +57,7 @@ class AgentSenses:
     # -- robots come and go ------------------------------------------------------------------------
 
     def robot_created(self, a: AgentLike) -> None:
-        rng = np.random.default_rng([self.seed, a.id])
+        rng = np.random.default_rng([self.seed % (1 << 63), a.id])  # SeedSequence wants entropy >= 0
         self._perceptors[a.id] = VisionPerceptor(self.config, rng)
         self._hub(a.world).add_listener(a.id, a.side or "none")
 

@@ -123,10 +123,16 @@ class MonitorModel:
 class MonitorClient:
     """A raw-socket monitor/trainer: reads frames into a :class:`MonitorModel`, sends trainer commands."""
 
-    def __init__(self, host: str, port: int, timeout_s: float = 10.0) -> None:
+    def __init__(self, host: str, port: int, timeout_s: float = 10.0, recv_buffer_bytes: int | None = None) -> None:
         import socket
 
-        self.sock = socket.create_connection((host, port), timeout=timeout_s)
+        if recv_buffer_bytes is None:
+            self.sock = socket.create_connection((host, port), timeout=timeout_s)
+        else:  # a small kernel buffer makes a non-reading monitor back up quickly
+            self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, recv_buffer_bytes)
+            self.sock.settimeout(timeout_s)
+            self.sock.connect((host, port))
         self.model = MonitorModel()
         self.messages: list[str] = []
 

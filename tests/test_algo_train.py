@@ -349,3 +349,45 @@ def test_a3c_accepts_the_runners_env_forms() -> None:
             resolve_envs(OpaqueVectorEnv(), 2)  # sub-envs out of reach (e.g. another process)
     finally:
         vec.close()
+
+
+class FlakyParams(QuadraticParams):
+    """QuadraticParams whose step raises while ``fail`` is set (a worker dying mid-generation)."""
+
+    fail = False
+
+    def step(self, action):
+        if FlakyParams.fail:
+            raise RuntimeError("worker died")
+        return super().step(action)
+
+
+def test_cmaes_env_failure_mid_generation_loses_nothing() -> None:
+    config = algorithms.CMAESConfig(popsize=6)
+    plain = registry.get("cmaes")(QuadraticParams(), config, seed=3)
+    run(plain, 18)
+    flaky = registry.get("cmaes")(FlakyParams(), config, seed=3)
+    run(flaky, 6)
+    FlakyParams.fail = True
+    try:
+        with pytest.raises(RuntimeError, match="worker died"):
+            flaky.learn(12)
+    finally:
+        FlakyParams.fail = False
+    assert flaky.evaluations == 6 and flaky.generations == 1
+    run(flaky, 18)
+    assert flaky.evaluations == plain.evaluations == 18
+    np.testing.assert_array_equal(np.stack(flaky._history_x), np.stack(plain._history_x))
+    np.testing.assert_array_equal(flaky.mean_norm(), plain.mean_norm())
+
+
+def test_ddpg_episode_end_schedule_does_the_same_updates_later(built: Callable[..., Any]) -> None:
+    per_step = built("parallel_ddpg", config=small_config("parallel_ddpg", update_at="step"))
+    at_end = built("parallel_ddpg", config=small_config("parallel_ddpg", update_at="episode_end"))
+    run(per_step, 300)  # 150 vector steps: Pendulum's 200-step episodes are still running
+    run(at_end, 300)
+    assert per_step.updates == 3 * (300 - 100) // 2 + 3  # K=3 members, from learning_starts on
+    assert at_end.updates == 0
+    log_step, log_end = run(per_step, 400), run(at_end, 400)  # both robots finish at step 400
+    assert at_end.updates == per_step.updates
+    assert [m["updates"] for m in log_end] == [m["updates"] for m in log_step]

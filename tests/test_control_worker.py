@@ -84,6 +84,7 @@ def test_offsets_move_the_joints(worker: tuple[LocalStack, ControlClient]) -> No
     ("Reset", {"action_joints": ["rlj3", "rle3"]}, "bad_params"),
     ("Reset", {"base": "crawl"}, "bad_params"),
     ("Connect", {"robot_type": 7}, "bad_params"),
+    ("Connect", {"team": "two words"}, "bad_params"),
     ("Dance", {}, "bad_method"),
 ])
 def test_bad_params_get_errors_and_the_worker_keeps_serving(worker: tuple[LocalStack, ControlClient], method: str,

@@ -145,3 +145,106 @@ def test_robots_sharing_a_server_are_isolated_and_identical() -> None:
         assert rew[0] == rew[1]
     finally:
         venv.close()
+
+
+def test_seed_drives_the_start_noise_reproducibly() -> None:
+    env = gym_bridge.WalkControlEnv(settle_s=0.2, reset_noise_deg=4.0)
+    try:
+        one, _ = env.reset(seed=1)
+        two, _ = env.reset(seed=2)
+        again, _ = env.reset(seed=1)
+        np.testing.assert_array_equal(one, again)
+        assert not np.array_equal(one, two)
+    finally:
+        env.close()
+
+
+def test_attaching_to_running_workers_starts_and_stops_nothing() -> None:
+    from gym_bridge.launch import LocalStack
+
+    with LocalStack(1) as stack:
+        address = stack.endpoints[0].address
+        env = gym.make(gym_bridge.WALK_CONTROL_ID, worker_address=address, settle_s=0.2)
+        try:
+            env.reset(seed=0)
+            env.step(np.zeros(8, np.float32))
+            assert env.unwrapped._stack is None
+        finally:
+            env.close()
+        venv = gym_bridge.make_vector_env(gym_bridge.WALK_CONTROL_ID, 1, worker_addresses=[address], settle_s=0.2)
+        try:
+            venv.reset(seed=0)
+            venv.step(np.zeros((1, 8), np.float32))
+        finally:
+            venv.close()
+        assert stack.workers[0].alive()
+
+
+def test_falls_end_episodes_and_cost_the_penalty() -> None:
+    env = gym_bridge.WalkControlEnv(settle_s=0.2, base="bias", action_scale_deg=40.0, max_episode_steps=200)
+    try:
+        env.reset(seed=0)
+        hips_forward = np.array([0, 1, 0, 0, 0, 1, 0, 0], np.float32)  # both hip pitches +40 deg
+        for _ in range(200):
+            _, _, terminated, truncated, info = env.step(hips_forward)
+            if terminated or truncated:
+                break
+        assert terminated and not truncated and info["fell"]
+    finally:
+        env.close()
+    gait = gym_bridge.GaitParamsEnv(settle_s=0.3, walk_time_s=2.0)
+    try:
+        obs, _ = gait.reset(seed=0)
+        _, reward, terminated, _, info = gait.step(np.ones_like(obs))  # every parameter at its upper bound
+        assert terminated and info["fell"] and info["walked_s"] < 2.0
+        assert reward == pytest.approx(info["distance_m"] + gait.config.fall_penalty)
+    finally:
+        gait.close()
+
+
+def test_hung_worker_times_out_and_dead_server_is_a_sim_error() -> None:
+    from control_protocol import RemoteError, WorkerTimeout
+
+    env = gym_bridge.WalkControlEnv(settle_s=0.2, request_timeout_s=1.0)
+    try:
+        env.reset(seed=0)
+        stack = env._stack
+        assert stack is not None
+        worker_pid = stack.endpoints[0].pid
+        os.kill(worker_pid, signal.SIGSTOP)  # hung, not dead
+        try:
+            start = time.monotonic()
+            with pytest.raises(WorkerTimeout, match="did not answer within 1 s"):
+                env.step(np.zeros(8, np.float32))
+            assert time.monotonic() - start < 5.0
+        finally:
+            os.kill(worker_pid, signal.SIGCONT)
+        env._client.timeout_s = 30.0  # a loaded machine may need longer than 1 s from here on
+        env.step(np.zeros(8, np.float32))  # the client's fresh socket works once the worker is back
+        stack.servers[0].stop()
+        with pytest.raises(RemoteError) as info:
+            env.step(np.zeros(8, np.float32))
+        assert info.value.kind == "sim_error"
+    finally:
+        env.close()
+
+
+def test_launch_cli_serves_workers_for_trainers_elsewhere() -> None:
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "gym_bridge.launch", "--robots", "2", "--robots-per-server", "2"],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        assert proc.stdout is not None
+        addresses = [proc.stdout.readline().split()[1] for _ in range(2)]
+        venv = gym_bridge.make_vector_env(gym_bridge.WALK_CONTROL_ID, 2, worker_addresses=addresses, settle_s=0.2)
+        try:
+            obs, _ = venv.reset(seed=0)
+            venv.step(np.zeros((2, 8), np.float32))
+            assert sorted(info["unum"] for info in venv.connect_infos) == [1, 2]  # two robots, one server
+        finally:
+            venv.close()
+    finally:
+        proc.terminate()
+        assert proc.wait(timeout=20) == 0

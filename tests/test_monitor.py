@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import random
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
+from server.game_state import GameState
 from server.monitor import (
     MonitorClientView,
     MonitorGameState,
@@ -13,6 +17,7 @@ from server.monitor import (
     body_matrices,
     fmt_g,
 )
+from server.monitor_port import MonitorPort
 from server.spatial import pose_matrix4, yaw_quat_xyzw
 from server.trainer import (
     AgentCommand,
@@ -239,3 +244,91 @@ def test_malformed_text_keeps_what_came_before() -> None:
     commands, errors = parse_trainer_commands("(reqfullstate))(killsim)")
     assert commands == [ReqFullStateCommand()]
     assert errors and "badly formed" in errors[0]
+
+
+# ----------------------------------------------------------------------------- the port's send policy
+
+
+class _FakeMonitor:
+    def __init__(self, conn_id: int) -> None:
+        self.id = conn_id
+        self.closed = False
+        self.outbuf = bytearray()
+        self.frames: list[str] = []
+        self.problems: list[str] = []
+
+    def report(self, problem) -> None:
+        self.problems.append(problem.text)
+
+    def label(self) -> str:
+        return f"monitor #{self.id}"
+
+
+class _FakeWorld:
+    def __init__(self) -> None:
+        self.torso = np.array([0.0, 0.0, 0.4])
+
+    def body_pose(self, robot_id: int, name: str):
+        return self.torso + np.asarray(nao_model(0).body(name).pos_m), np.array([0.0, 0.0, 0.0, 1.0])
+
+    def ball_state(self):
+        return np.array([0.0, 0.0, 0.042]), np.zeros(3)
+
+    def teleport(self, robot_id, pos, yaw) -> None:
+        self.torso = np.asarray(pos, dtype=float)
+
+
+def _port_with_one_robot():
+    world = _FakeWorld()
+    agent = SimpleNamespace(id=1, robot_id=0, world=world, model=nao_model(0), robot_type=0, side="left", unum=1,
+                            closed=False)
+    server = SimpleNamespace(agents={1: agent}, monitors={}, game=GameState(random.Random(0)), _shared_world=world)
+
+    def send(m, frame: bytes) -> None:
+        m.frames.append(frame[4:].decode())
+
+    return MonitorPort(server, send, lambda a, reason: None), server, world
+
+
+def test_a_backed_up_monitor_is_skipped_and_then_catches_up_from_its_own_baseline() -> None:
+    port, server, world = _port_with_one_robot()
+    fast, slow = _FakeMonitor(1), _FakeMonitor(2)
+    server.monitors = {1: fast, 2: slow}
+    port.connected(fast), port.connected(slow)
+    slow.outbuf += b"x"  # the slow monitor has not taken its last message yet
+    world.teleport(0, (3.0, 0.0, 0.4), 0.0)
+    port.send_updates()
+    assert len(fast.frames) == 2 and len(slow.frames) == 1  # skipped, not queued
+    slow.outbuf.clear()
+    port.send_updates()
+    fast_model, slow_model = MonitorModel(), MonitorModel()
+    for text in fast.frames:
+        fast_model.feed(text)
+    for text in slow.frames:
+        slow_model.feed(text)
+    # The move happened while the slow one was skipped; its partial update still carries it.
+    assert slow_model.body_position("naobody0.obj") == pytest.approx([3.0, 0.0, 0.4])
+    assert fast_model.body_position("naobody0.obj") == pytest.approx([3.0, 0.0, 0.4])
+
+
+def test_trainer_commands_through_the_port() -> None:
+    port, server, world = _port_with_one_robot()
+    m = _FakeMonitor(1)
+    port.handle_command(m, ["agent", ["unum", "1"], ["team", "Left"], ["move", "1", "2", "0.4", "-90"]])
+    assert world.torso == pytest.approx([1.0, 2.0, 0.4])
+    port.handle_command(m, ["playMode", "PlayOn"])
+    assert server.game.play_mode == "PlayOn"
+    port.handle_command(m, ["kickOff", "None"])  # the first kick-off of the first half: Left
+    assert server.game.play_mode == "KickOff_Left"
+    port.handle_command(m, ["agent", ["unum", "7"], ["team", "Left"], ["pos", "0", "0", "0.4"]])
+    assert m.problems and "no player 7 on team Left" in m.problems[-1]
+    port.handle_command(m, ["reqfullstate"])
+    assert m.frames and "(RSG 0 1)" in m.frames[-1]
+
+
+def test_reset_with_an_unknown_joint_is_reported() -> None:
+    port, _, _ = _port_with_one_robot()
+    m = _FakeMonitor(1)
+    port.handle_command(m, ["gfReset", ["unum", "1"], ["team", "Left"], ["pos", "0", "0", "0.4"],
+                            ["joints", ["rlj9", "10"]]])
+    assert "unknown joint 'rlj9' for robot type 0" in m.problems[-1]

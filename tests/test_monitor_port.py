@@ -64,19 +64,30 @@ def test_full_state_on_connect_and_partial_updates_follow_a_moved_robot(server):
 
 
 def test_reqfullstate_and_several_monitors_and_a_stuck_one_never_stalls(server):
-    with server.agent() as a, monitor(server) as m1, monitor(server) as m2, monitor(server) as stuck:
-        a.handshake(0, team="Many", beam=(-7.0, -3.0, 0.0))
+    stuck = MonitorClient(server.host, server.monitor_port, recv_buffer_bytes=4096)
+    with server.agent() as a, monitor(server) as m1, monitor(server) as m2, stuck:
+        a.handshake(0, team="Many", unum=1, beam=(-7.0, -3.0, 0.0))
         m1.drain(), m2.drain()
         start = a.exchange("(syn)").time_s
-        for _ in range(300):  # ``stuck`` never reads a byte
+        for k in range(300):  # ``stuck`` never reads a byte meanwhile
+            if k == 150:
+                m1.command("(agent (unum 1) (team Left) (move 4 -2 0.4 -90))")
             p = a.exchange("(syn)")
         assert p.time_s == pytest.approx(start + 300 * 0.02, abs=1e-6)
-        assert m1.drain() >= 100 and m2.drain() >= 100
-        assert m1.model.partial_updates >= 100
+        m1.drain(), m2.drain()
+        assert len(m1.messages) >= 150 and len(m2.messages) >= 150  # every 2nd cycle
+        assert m1.model.partial_updates >= 140
         fulls = m1.model.full_states
         m1.command("")  # just (reqfullstate): answered at once, even with no cycle running
         assert m1.model.full_states == fulls + 1
         assert "(RSG 0 1)" in m1.messages[-1]
+        # The stuck monitor was skipped, not dropped, and catches up once it reads again.
+        assert not server.wait_for_log(rf"monitor #\d+ .*:{stuck.sock.getsockname()[1]}\).* disconnected", 0.2)
+        stuck.drain()
+        for _ in range(6):
+            a.exchange("(syn)")
+        stuck.drain()
+        assert stuck.model.body_position("naobody0.obj")[:2] == pytest.approx((4.0, -2.0), abs=0.03)
 
 
 @pytest.mark.parametrize("command,gs", [
