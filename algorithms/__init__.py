@@ -2,6 +2,19 @@
 
 Parallel DDPG with heterogeneous replay (the paper's method), DDPG, PPO, A3C and CMA-ES; all
 consume only Gymnasium interfaces. Importing this package registers every algorithm.
+
+    import gymnasium as gym
+    from algorithms import registry
+
+    env = gym.vector.SyncVectorEnv([lambda: gym.make("Pendulum-v1")] * 2)
+    cls = registry.get("parallel_ddpg")            # or "ddpg", "ppo", "a3c", "cmaes"
+    algo = cls(env, cls.Config(num_members=3), seed=0)
+    algo.learn(21_000, callback=lambda m: print(m["step"], m["reward"]))
+    algo.save("run/checkpoint.pt")
+    algo = cls.load("run/checkpoint.pt", env)      # resumes counters, replay, RNG streams
+    action = algo.predict(obs)                      # (obs_dim,) -> (act_dim,), env units
+
+A3C takes ``env_fn(i) -> gym.Env`` (one robot per learner; ``A3C.wants_env_fn``).
 """
 
 from algorithms.a3c import A3C, A3CConfig

@@ -203,6 +203,14 @@ class StepResult:
         return np.logical_and(self.valid, np.logical_or(self.terminated, self.truncated))
 
 
+def check_finite(obs: np.ndarray, reward: np.ndarray) -> None:
+    """Raise a clear error before a NaN/inf from the env reaches replay or the networks."""
+    if not np.all(np.isfinite(reward)):
+        raise FloatingPointError(f"env returned a non-finite reward {reward!r}")
+    if not np.all(np.isfinite(obs)):
+        raise FloatingPointError(f"env returned a non-finite observation {obs!r}")
+
+
 class VecStepper:
     """Steps a single env or a vector env with one contract (see the module docstring).
 
@@ -230,6 +238,8 @@ class VecStepper:
         """Apply ``action`` ``(num_envs, act_dim)`` in env units."""
         if self.obs is None:
             raise RuntimeError("VecStepper.step before reset")
+        if not np.all(np.isfinite(action)):
+            raise FloatingPointError(f"non-finite action {action!r}: the policy has diverged")
         obs_before = self.obs.copy()
         n = self.num_envs
         if not self.is_vector:
@@ -239,6 +249,7 @@ class VecStepper:
             terminated = np.array([bool(term)])
             truncated = np.array([bool(trunc)])
             valid = np.ones(1, dtype=bool)
+            check_finite(next_obs, reward)
             self.obs = next_obs
             if term or trunc:
                 o2, _ = self.env.reset()
@@ -250,6 +261,7 @@ class VecStepper:
         reward = np.asarray(r, dtype=np.float64).reshape(n)
         terminated = np.asarray(term, dtype=bool).reshape(n)
         truncated = np.asarray(trunc, dtype=bool).reshape(n)
+        check_finite(obs_after, reward)
         done = terminated | truncated
         next_obs = obs_after.copy()
         valid = np.ones(n, dtype=bool)

@@ -167,6 +167,8 @@ class CMAES(Algorithm):
                 _, r, _, _, _ = self.env.step(self.scaler.to_env(chunk[0]))
                 rewards[start] = float(r)
             self.evaluations += k
+        if not np.all(np.isfinite(rewards)):
+            raise FloatingPointError(f"env returned non-finite rewards {rewards!r}")
         return rewards
 
     # ------------------------------------------------------------------ learn

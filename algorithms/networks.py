@@ -121,7 +121,8 @@ class ObsNormalizer:
         batch_mean, batch_var = x.mean(axis=0), x.var(axis=0)
         total = self.count + n
         delta = batch_mean - self.mean
-        # new arrays rather than in-place: concurrent readers (A3C learners) see old or new, never half
+        # new arrays rather than in-place: a concurrent reader (an A3C learner) sees each array
+        # whole, old or new, at worst one step stale
         self.mean = self.mean + delta * n / total
         m2 = self.var * self.count + batch_var * n + delta**2 * self.count * n / total
         self.var = m2 / total

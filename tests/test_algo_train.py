@@ -391,3 +391,52 @@ def test_ddpg_episode_end_schedule_does_the_same_updates_later(built: Callable[.
     log_step, log_end = run(per_step, 400), run(at_end, 400)  # both robots finish at step 400
     assert at_end.updates == per_step.updates
     assert [m["updates"] for m in log_end] == [m["updates"] for m in log_step]
+
+
+def test_cmaes_eval_repeats_average_and_count_every_walk() -> None:
+    env = gym.vector.SyncVectorEnv([QuadraticParams] * 4)
+    try:
+        algo = registry.get("cmaes")(env, algorithms.CMAESConfig(popsize=5, eval_repeats=3), seed=0)
+        log = run(algo, 1)
+        assert algo.evaluations == 15 and len(log) == 1  # 5 candidates x 3 walks, in batches of 4
+        # the averaged reward of each candidate is close to its noise-free value
+        x = algo._history_x[0]
+        exact = -np.sum((algo.scaler.to_env(x).astype(np.float64) - QuadraticParams.target) ** 2, axis=1)
+        np.testing.assert_allclose(-algo._history_f[0], exact, atol=0.03)
+    finally:
+        env.close()
+
+
+class NaNAfter(Bandit):
+    """A bandit whose fourth step returns a NaN reward (a broken simulator)."""
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def step(self, action):
+        self.calls += 1
+        obs, reward, terminated, truncated, info = super().step(action)
+        return obs, (float("nan") if self.calls == 4 else reward), terminated, truncated, info
+
+
+@pytest.mark.parametrize("name", ["ddpg", "parallel_ddpg", "ppo"])
+def test_non_finite_env_output_is_a_clear_error_and_nothing_is_stored(name: str) -> None:
+    env = NaNAfter() if name == "ddpg" else gym.vector.SyncVectorEnv([NaNAfter])
+    algo = registry.get(name)(env, small_config(name), seed=0)
+    with pytest.raises(FloatingPointError, match="non-finite reward"):
+        algo.learn(100)
+    assert algo.steps == 3
+    if name != "ppo":
+        pool = algo.replay.common if name == "parallel_ddpg" else algo.replay
+        assert len(pool) == 3 and np.all(np.isfinite(pool.reward[:3]))
+
+
+def test_cmaes_non_finite_reward_rewinds_the_generation() -> None:
+    class NaNParams(QuadraticParams):
+        def step(self, action):
+            return np.zeros(1, np.float32), float("nan"), True, False, {}
+
+    algo = registry.get("cmaes")(NaNParams(), algorithms.CMAESConfig(popsize=4), seed=0)
+    with pytest.raises(FloatingPointError, match="non-finite"):
+        algo.learn(8)
+    assert algo.evaluations == 0 and algo.generations == 0
