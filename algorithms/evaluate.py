@@ -7,9 +7,13 @@ SimSpark's seeded beam noise) walking ``--distance`` metres along +x with a
 heading hold. ``--baseline`` adds the same trials with the engine's default
 parameter file, so the Table 2 rows compare best vs default.
 
-For a **policy run** (the per-cycle task) the policy of the last checkpoint
-drives one robot of the run's env until it covered ``--distance`` metres
-(from the env's ground-truth torso position), fell, or timed out.
+For a **policy run** (the per-cycle task) the policy (the best episode's weights,
+``--policy last``: the last checkpoint's) drives one robot of the run's env until it
+covered ``--distance`` metres along its start heading (ground truth from the
+worker's ``GetState``), fell, or timed out; ``--baseline`` adds the same walk
+with zero offsets (the walk engine alone for ``base = "walk"``). That env resets
+the robot exactly, so its trials repeat each other. Trials that do not reach
+the distance are summarized below the table (distance covered, time walked).
 
 Besides the table (stdout, and ``--json``; default ``RUN/eval/table.json``) it
 writes PNG traces of one extra walk to ``RUN/eval/``, like the paper's figures:
@@ -70,6 +74,26 @@ def row_from_summary(label: str, distance_m: float, summary: dict[str, Any], **e
 
 def _f(v: float | None, spec: str) -> str:
     return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, spec)
+
+
+def format_walk_notes(rows: Sequence[Table2Row]) -> str:
+    """One line per policy row whose trials did not all reach the distance: how far and how long they walked."""
+    lines = []
+    for r in rows:
+        trials = r.extra.get("trials") if isinstance(r.extra, dict) else None
+        if not trials or all(t.get("reached") for t in trials):
+            continue
+        covered = [float(t["covered_m"]) for t in trials]
+        walked = [float(t["walked_s"]) for t in trials]
+        line = (f"{r.label}: covered {np.mean(covered):.2f} m (min {min(covered):.2f}, max {max(covered):.2f}) "
+                f"in {np.mean(walked):.2f} s on average before "
+                f"{'falling' if any(t.get('fell') for t in trials) else 'the timeout'}")
+        at = [t.get("covered_at_horizon_m") for t in trials]
+        if at and all(v is not None for v in at):
+            h = float(trials[0]["horizon_s"])
+            line += f"; {np.mean(at):.2f} m after {h:g} s (the training episode length: {np.mean(at) / h:.3f} m/s)"
+        lines.append(line)
+    return "\n".join(lines)
 
 
 def format_table2(rows: Sequence[Table2Row]) -> str:
@@ -349,8 +373,12 @@ def plot_traces(traces: dict[str, Sequence[TraceSample]], out_dir: Path, *, wind
 
 
 def evaluate_policy_run(run: RunFolder, *, distance_m: float, trials: int, seed: int, timeout_s: float,
-                        which: str = "best") -> tuple[Table2Row, list[TraceSample]]:
+                        which: str = "best", baseline: bool = False
+                        ) -> tuple[list[Table2Row], dict[str, list[TraceSample]]]:
     """Table 2 for ``run``'s policy (``which``: "best" episode's weights or the "last" checkpoint), one robot.
+
+    With ``baseline`` a second row: the same env with zero offsets (the base pose alone, i.e.
+    the walk engine for ``base = "walk"``). Returns the rows and one trace per row.
 
     The env is the run's own (settings included) with its time limit raised to ``timeout_s``;
     distance and traces come from the worker's raw state (``GetState``, ground truth).
@@ -366,13 +394,18 @@ def evaluate_policy_run(run: RunFolder, *, distance_m: float, trials: int, seed:
     doc.get("env", {}).pop("workers", None)
     cfg = validate(doc, str(run.config_path))
     cycles_per_step = int(cfg.env.settings.get("cycles_per_step", 1))
+    # The training episodes' length (the task's default time limit unless the run set one), s.
+    from gym_bridge import TASKS
+
+    train_steps = int(cfg.env.settings.get("max_episode_steps",
+                                           getattr(TASKS[cfg.env.id][1](), "max_episode_steps", 0)))
+    horizon_s = train_steps * cycles_per_step * CYCLE_S
     max_steps = int(math.ceil(timeout_s / (CYCLE_S * cycles_per_step))) + 1
-    cfg = validate(apply_overrides(doc, ["env.robots=1", f"env.settings.max_episode_steps={max_steps}"],
-                                   str(run.config_path)), str(run.config_path))
+    # The per-cycle env resets the robot exactly (no beam noise): its trials repeat each other.
+    overrides = ["env.robots=1", f"env.settings.max_episode_steps={max_steps}", f"env.settings.server_seed={seed}"]
+    cfg = validate(apply_overrides(doc, overrides, str(run.config_path)), str(run.config_path))
     cls = algorithm_class(cfg.algorithm)
     env = build_env(cfg, robots=1)
-    results: list[dict[str, Any]] = []
-    trace: list[TraceSample] = []
     try:
         algo = cls.load(run.checkpoint_path, env)
         label = f"{cfg.algorithm} (last checkpoint)"
@@ -381,21 +414,36 @@ def evaluate_policy_run(run: RunFolder, *, distance_m: float, trials: int, seed:
             if best.get("policy") is not None:
                 algo.load_policy_state(best["policy"])
                 label = f"{cfg.algorithm} (best episode)"
-        for k in range(trials):
-            res, samples = _policy_trial(algo, env, distance_m=distance_m, seed=seed + k, timeout_s=timeout_s,
-                                         cycles_per_step=cycles_per_step)
-            results.append(res)
-            if k == 0:
-                trace = samples
-            log.info("trial %d: %s", k + 1, res)
+        policies = [(label, algo)] + ([("zero offsets (walk engine alone)", ZeroPolicy(env.action_space))]
+                                      if baseline else [])
+        rows, traces = [], {}
+        for name, policy in policies:
+            results: list[dict[str, Any]] = []
+            for k in range(trials):
+                res, samples = _policy_trial(policy, env, distance_m=distance_m, seed=seed + k, timeout_s=timeout_s,
+                                             cycles_per_step=cycles_per_step, horizon_s=horizon_s)
+                results.append(res)
+                if k == 0:
+                    traces[name] = samples
+                log.info("%s, trial %d: %s", name, k + 1, res)
+            done = [r for r in results if r["reached"]]
+            times = [r["time_s"] for r in done]
+            speeds = [distance_m / t for t in times if t > 0]
+            rows.append(Table2Row(name, distance_m, trials, len(done), sum(r["fell"] for r in results),
+                                  _stats(times), _stats(speeds), {"trials": results}))
     finally:
         env.close()
-    done = [r for r in results if r["reached"]]
-    times = [r["time_s"] for r in done]
-    speeds = [distance_m / t for t in times if t > 0]
-    row = Table2Row(label, distance_m, trials, len(done), sum(r["fell"] for r in results), _stats(times),
-                    _stats(speeds), {"trials": results})
-    return row, trace
+    return rows, traces
+
+
+class ZeroPolicy:
+    """The baseline of the per-cycle task: no offsets, so the robot walks with the base pose alone."""
+
+    def __init__(self, action_space: Any) -> None:
+        self.action = np.zeros(action_space.shape, dtype=action_space.dtype)
+
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        return self.action.copy()
 
 
 def _stats(values: Sequence[float]) -> dict[str, float | None]:
@@ -405,8 +453,12 @@ def _stats(values: Sequence[float]) -> dict[str, float | None]:
 
 
 def _policy_trial(algo: Any, env: Any, *, distance_m: float, seed: int, timeout_s: float,
-                  cycles_per_step: int) -> tuple[dict[str, Any], list[TraceSample]]:
-    """One walk of the policy from a reset until ``distance_m`` along the start heading, a fall or the timeout."""
+                  cycles_per_step: int, horizon_s: float = 0.0) -> tuple[dict[str, Any], list[TraceSample]]:
+    """One walk of the policy from a reset until ``distance_m`` along the start heading, a fall or the timeout.
+
+    Also records the distance at ``horizon_s`` (the training episodes' length): a policy is only
+    trained for that long.
+    """
     base = env.unwrapped
     obs, _info = env.reset(seed=seed)
     info = base.connect_info or {}
@@ -420,6 +472,7 @@ def _policy_trial(algo: Any, env: Any, *, distance_m: float, seed: int, timeout_
     direction = np.array([math.cos(heading), math.sin(heading)])
     samples: list[TraceSample] = []
     covered, t_s, steps = 0.0, 0.0, 0
+    at_horizon: float | None = None
     fell = reached = False
     while t_s < timeout_s:
         obs, _reward, terminated, truncated, _info = env.step(algo.predict(np.asarray(obs), deterministic=True))
@@ -428,6 +481,8 @@ def _policy_trial(algo: Any, env: Any, *, distance_m: float, seed: int, timeout_
         state = base.GetState()
         pos = np.asarray(state["torso_pos_m"], dtype=float)
         covered = float((pos[:2] - start[:2]) @ direction)
+        if at_horizon is None and horizon_s > 0 and t_s >= horizon_s - 1e-9:
+            at_horizon = covered
         sample = sample_from_worker_state(state, joint_names, frp_names, t_s)
         if sample is not None:
             samples.append(sample)
@@ -440,7 +495,7 @@ def _policy_trial(algo: Any, env: Any, *, distance_m: float, seed: int, timeout_
         if truncated:
             break
     return {"reached": reached, "fell": fell, "time_s": t_s if reached else None, "covered_m": covered,
-            "walked_s": t_s}, samples
+            "walked_s": t_s, "horizon_s": horizon_s, "covered_at_horizon_m": at_horizon}, samples
 
 
 # --- CLI -------------------------------------------------------------------------------------------
@@ -469,11 +524,11 @@ def evaluate_run(run_path: str | Path, *, distance_m: float = 15.0, trials: int 
             if traces:
                 trace_sets[name] = trace_params_walk(path, walk_s=trace_s, seed=seed, robot_type=robot_type)
     else:
-        row, samples = evaluate_policy_run(run, distance_m=distance_m, trials=trials, seed=seed, which=which,
-                                           timeout_s=timeout_s if timeout_s is not None else 12.0 * distance_m)
-        rows.append(row)
-        if samples:
-            trace_sets[row.label] = samples
+        policy_rows, policy_traces = evaluate_policy_run(
+            run, distance_m=distance_m, trials=trials, seed=seed, which=which, baseline=baseline,
+            timeout_s=timeout_s if timeout_s is not None else 12.0 * distance_m)
+        rows += policy_rows
+        trace_sets.update({k: v for k, v in policy_traces.items() if v})
     if trace_sets:
         for name, samples in trace_sets.items():
             safe = re.sub(r"[^A-Za-z0-9]+", "_", name).strip("_")
@@ -492,7 +547,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--distance", type=float, default=15.0, help="metres to walk (default %(default)s)")
     ap.add_argument("--trials", type=int, default=100, help="trials per row (default %(default)s)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the evaluation server/env (default %(default)s)")
-    ap.add_argument("--baseline", action="store_true", help="parameter-set runs: also the default parameters")
+    ap.add_argument("--baseline", action="store_true",
+                    help="also the default parameters (parameter sets) or zero offsets (per-cycle policies)")
     ap.add_argument("--timeout-s", type=float, default=None, help="simulated seconds per trial (default 12 x distance)")
     ap.add_argument("--policy", choices=("best", "last"), default="best",
                     help="policy runs: the best episode's weights or the last checkpoint's (default %(default)s)")
@@ -525,6 +581,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("evaluation interrupted (servers stopped)", file=sys.stderr)
         return 130
     print(format_table2(rows))
+    notes = format_walk_notes(rows)
+    if notes:
+        print(notes)
     out = Path(args.json) if args.json else RunFolder(args.run).eval_dir / "table.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"rows": rows_to_json(rows), "files": [str(p) for p in files]}, indent=2,

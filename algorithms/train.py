@@ -45,8 +45,15 @@ from typing import Any
 
 import numpy as np
 
-from algorithms.config import ConfigError, RunConfig, build_algo_config, load_config, resolved_document, validate, \
-    apply_overrides
+from algorithms.config import (
+    ConfigError,
+    RunConfig,
+    apply_overrides,
+    build_algo_config,
+    load_config,
+    resolved_document,
+    validate,
+)
 from algorithms.run_folder import RunFolder, RunFolderError, default_run_dir, plot_curves
 
 log = logging.getLogger("algorithms.train")
@@ -145,7 +152,7 @@ def gym_bridge_env(cfg: RunConfig, robots: int, settings: dict[str, Any], *, fac
     """
     import gymnasium as gym
 
-    import gym_bridge  # noqa: F401 - registers the gaitforge/... ids
+    import gym_bridge  # registers the gaitforge/... ids
 
     workers = expand_worker_addresses(cfg.env.workers)
     if workers and len(workers) != robots:
@@ -155,7 +162,14 @@ def gym_bridge_env(cfg: RunConfig, robots: int, settings: dict[str, Any], *, fac
 
     def one(index: int) -> Any:
         extra = {"worker_address": workers[index]} if workers else {}
-        return gym.make(cfg.env.id, **settings, **extra)
+        # Settings go in as the task's config object: gym.make would take max_episode_steps for
+        # its own TimeLimit wrapper instead of handing it to the task.
+        _task_cls, config_cls = gym_bridge.TASKS[cfg.env.id]
+        try:
+            task_config = gym_bridge.with_overrides(None, config_cls, {**settings, **extra})
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"{cfg.source}: env.settings: {exc}") from None
+        return gym.make(cfg.env.id, config=task_config)
 
     if factory:
         return EnvFactory(one)

@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from server.world import World
+from server.world import PhysicsSettings, World
 from walk_engine import SensorInput, TiltEstimator, WalkCommand, WalkEngine, WalkParams, load_params, servo_velocities
 from walk_engine.nao_model import BEAM_TORSO_HEIGHT_M
 from walk_engine.params import param_bounds, save_params
@@ -138,9 +138,13 @@ def run_trial(params: WalkParams, robot_type: int = 0, distance_m: float = 15.0,
             w.close()
 
 
-def run_trials(params: WalkParams, trials: int, seed: int = 0, **kw) -> list[TrialResult]:
-    """``trials`` trials in one World (the robot is rebuilt by reset_robot each time)."""
-    with World() as w:
+def run_trials(params: WalkParams, trials: int, seed: int = 0, physics: dict | None = None,
+               **kw) -> list[TrialResult]:
+    """``trials`` trials in one World (the robot is rebuilt by reset_robot each time).
+
+    ``physics`` overrides PhysicsSettings fields (sensitivity checks).
+    """
+    with World(PhysicsSettings(**(physics or {}))) as w:
         return [run_trial(params, seed=seed + i, world=w, **kw) for i in range(trials)]
 
 
@@ -162,28 +166,35 @@ def summarize(results: list[TrialResult]) -> dict:
 
 
 # --------------------------------------------------------------------------- CMA-ES
-def fitness(params: WalkParams, robot_type: int, seconds: float, seeds: list[int], **kw) -> float:
-    """To minimise: minus mean forward distance in ``seconds`` of walking, with fall and drift penalties."""
-    total = 0.0
-    with World() as w:
-        for s in seeds:
-            r = run_trial(params, robot_type, distance_m=1e9, max_time_s=seconds, seed=s, world=w, **kw)
-            score = r.distance_m - 0.5 * max(0.0, r.max_drift_m - 0.3)
-            if r.fell:
-                score -= 2.0 + 0.5 * (seconds - r.walked_s)
-            total += score
-    return -total / len(seeds)
+def fitness(params: WalkParams, robot_type: int, seconds: float, seeds: list[int],
+            physics_variants: list[dict] | None = None, **kw) -> float:
+    """To minimise: minus mean forward distance in ``seconds`` of walking, with fall and drift penalties.
+
+    Averaged over ``seeds`` x ``physics_variants`` (PhysicsSettings overrides; default: the defaults only),
+    so that a gait tuned on one solver setting does not sit on a knife edge.
+    """
+    scores = []
+    for variant in physics_variants or [{}]:
+        with World(PhysicsSettings(**variant)) as w:
+            for s in seeds:
+                r = run_trial(params, robot_type, distance_m=1e9, max_time_s=seconds, seed=s, world=w, **kw)
+                score = r.distance_m - 0.5 * max(0.0, r.max_drift_m - 0.3)
+                if r.fell:
+                    score -= 2.0 + 0.5 * (seconds - r.walked_s)
+                scores.append(score)
+    return -float(np.mean(scores))
 
 
 def run_cma(base: WalkParams, names: list[str], evals: int, robot_type: int, seconds: float, sigma: float,
-            seed: int, out: Path | None, **kw) -> WalkParams:
+            seed: int, out: Path | None, seeds_per_eval: int = 2, **kw) -> WalkParams:
     """CMA-ES over ``names`` in a normalised [0, 1] space; returns the best set found."""
     import cma
 
     lo, hi = param_bounds(names)
     x0 = np.clip((base.to_vector(names) - lo) / (hi - lo), 0.0, 1.0)
     es = cma.CMAEvolutionStrategy(x0, sigma, {"bounds": [0.0, 1.0], "seed": seed + 1, "verbose": -9})
-    best = (fitness(base, robot_type, seconds, [seed, seed + 1], **kw), base)
+    seeds = [seed + i for i in range(seeds_per_eval)]
+    best = (fitness(base, robot_type, seconds, seeds, **kw), base)
     print(f"start fitness {best[0]:.3f}", flush=True)
     n = 0
     t0 = time.time()
@@ -192,7 +203,7 @@ def run_cma(base: WalkParams, names: list[str], evals: int, robot_type: int, sec
         fs = []
         for x in xs:
             cand = base.from_vector(names, lo + np.asarray(x) * (hi - lo))
-            f = fitness(cand, robot_type, seconds, [seed, seed + 1], **kw)
+            f = fitness(cand, robot_type, seconds, seeds, **kw)
             fs.append(f)
             n += 1
             if f < best[0]:
@@ -228,16 +239,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cma-seconds", type=float, default=8.0, help="s of walking per CMA evaluation")
     ap.add_argument("--cma-sigma", type=float, default=0.15)
     ap.add_argument("--cma-out", type=Path, default=None, help="best set so far is written here (TOML)")
+    ap.add_argument("--cma-seeds", type=int, default=2, help="trials per physics variant per evaluation")
+    ap.add_argument("--cma-physics", default="[{}]",
+                    help='JSON list of PhysicsSettings overrides averaged per evaluation, e.g. '
+                         '\'[{}, {"solver_iterations": 40}]\'')
+    ap.add_argument("--physics", default="{}", help="JSON PhysicsSettings overrides for the measured trials")
     a = ap.parse_args(argv)
     params = load_params(a.params)
     vx, vy, turn = (float(v) for v in a.command.split(","))
     kw = dict(settle_s=a.settle, heading_gain=a.heading_gain, servo_gain=a.servo_gain, predict=a.predict)
     if a.cma:
         names = [n.strip() for n in a.cma_names.split(",") if n.strip()]
-        params = run_cma(params, names, a.cma, a.robot_type, a.cma_seconds, a.cma_sigma, a.seed, a.cma_out,
+        # tune the resolved set: a per-type override would otherwise shadow the tuned values
+        params = run_cma(params.for_type(a.robot_type), names, a.cma, a.robot_type, a.cma_seconds, a.cma_sigma, a.seed, a.cma_out,
+                         seeds_per_eval=a.cma_seeds, physics_variants=json.loads(a.cma_physics),
                          command=(vx, vy, turn), **kw)
     t0 = time.time()
-    results = run_trials(params, a.trials, seed=a.seed, robot_type=a.robot_type, distance_m=a.distance,
+    results = run_trials(params, a.trials, seed=a.seed, physics=json.loads(a.physics),
+                         robot_type=a.robot_type, distance_m=a.distance,
                          max_time_s=a.max_time, command=(vx, vy, turn), **kw)
     for i, r in enumerate(results):
         print(f"trial {i}: time {r.time_s:.2f} s, speed {r.speed_mps:.3f} m/s, drift {r.max_drift_m:.3f} m, "

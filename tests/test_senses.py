@@ -6,7 +6,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import pytest
 
+from server.config import ConfigError, load_settings
 from server.senses import AgentSenses, vision_config
 from server.spatial import yaw_quat_xyzw
 from walk_engine.nao_model import nao_model
@@ -88,3 +90,14 @@ def test_removed_robot_frees_its_world() -> None:
     senses.robot_removed(b)
     assert b.world not in senses._hubs  # a closed per-agent world is not kept alive
     assert senses.see_text(b, [], cycle=0) == ""
+
+
+def test_vision_settings_from_the_command_line() -> None:
+    s = load_settings(["--no-vision-noise", "--view-cone", "360", "--ground-truth"], env={})
+    cfg = vision_config(s.vision_noise, s.view_cone_deg, s.ground_truth)
+    assert not cfg.add_noise and cfg.half_h_deg == 180.0 and cfg.sense_my_pos and cfg.sense_ball_pos
+    defaults = load_settings([], env={})
+    assert defaults.vision_noise and defaults.view_cone_deg == 120.0 and not defaults.ground_truth
+    assert load_settings([], env={"GAITFORGE_SERVER_VISION_NOISE": "0"}).vision_noise is False
+    with pytest.raises(ConfigError, match="view_cone_deg"):
+        load_settings(["--view-cone", "400"], env={})

@@ -45,8 +45,13 @@ def test_per_agent_worlds_step_at_their_own_pace(per_agent):
 
 
 def test_per_agent_robots_do_not_see_hear_or_touch_each_other(per_agent):
-    with per_agent.agent() as a, per_agent.agent() as b:
+    with per_agent.agent() as a, per_agent.agent() as b, MonitorClient(per_agent.host, per_agent.monitor_port) as mon:
         two_robots(per_agent, a, b, "Alone")
+        # The very same start state on the very same spot, in two worlds.
+        mon.command("(gfReset (unum 1) (team Left) (pos -2 0 0.385) (yaw -90))"
+                    "(gfReset (unum 2) (team Left) (pos -2 0 0.385) (yaw -90))")
+        for _ in range(2):  # the two perceptions built before the reset
+            a.exchange("(syn)"), b.exchange("(syn)")
         a.send("(say hello)(syn)")
         b.send("(say world)(syn)")
         got: dict[str, list] = {"a": [], "b": []}
@@ -63,7 +68,7 @@ def test_per_agent_robots_do_not_see_hear_or_touch_each_other(per_agent):
             assert sees
             for see in sees:
                 assert [pl["id"] for pl in see["players"]] in ([], [1 if name == "a" else 2])
-        # Standing on the same spot in two worlds, from the same start: the very same motion.
+        # Same start, same spot, two worlds: the very same motion, nothing of the other robot in it.
         for pa, pb_ in zip(got["a"], got["b"]):
             assert pa.ground_truth == pb_.ground_truth
             assert pa.joint_deg == pb_.joint_deg
