@@ -4,8 +4,9 @@ For a **parameter-set run** (the gait-parameter task; the run folder holds
 ``best_params.toml``) the trials are ``agent_client.walk_test``'s straight walk:
 a fresh robot per trial on a local server (sync, no real time, ground truth,
 SimSpark's seeded beam noise) walking ``--distance`` metres along +x with a
-heading hold. ``--baseline`` adds the same trials with the engine's default
-parameter file, so the Table 2 rows compare best vs default.
+heading hold. ``--baseline`` adds the same trials with the default parameter
+file the search started from (``RUN/default_params.toml``, kept by the trainer;
+the engine's current default for older runs), so the rows compare best vs default.
 
 For a **policy run** (the per-cycle task) the policy (the best episode's weights,
 ``--policy last``: the last checkpoint's) drives one robot of the run's env until it
@@ -385,7 +386,7 @@ def evaluate_policy_run(run: RunFolder, *, distance_m: float, trials: int, seed:
     """
     import torch
 
-    from algorithms.config import apply_overrides, validate
+    from algorithms.config import apply_overrides, build_algo_config, validate
     from algorithms.train import algorithm_class, build_env
 
     if run.checkpoint_info() is None:
@@ -407,13 +408,19 @@ def evaluate_policy_run(run: RunFolder, *, distance_m: float, trials: int, seed:
     cls = algorithm_class(cfg.algorithm)
     env = build_env(cfg, robots=1)
     try:
-        algo = cls.load(run.checkpoint_path, env)
-        label = f"{cfg.algorithm} (last checkpoint)"
-        if which == "best" and run.best_path.is_file() and hasattr(algo, "load_policy_state"):
-            best = torch.load(run.best_path, weights_only=True)
-            if best.get("policy") is not None:
-                algo.load_policy_state(best["policy"])
-                label = f"{cfg.algorithm} (best episode)"
+        best = torch.load(run.best_path, weights_only=True) if run.best_path.is_file() else {}
+        if which == "best" and best.get("policy") is not None and hasattr(cls, "load_policy_state"):
+            # A fresh algorithm for this one robot: the checkpoint's replay pools are per training robot.
+            algo = cls(env, build_algo_config(cls.Config, cfg.algo, cfg.source, cfg.algorithm), cfg.train.seed)
+            algo.load_policy_state(best["policy"])
+            label = f"{cfg.algorithm} (best episode)"
+        else:
+            try:
+                algo = cls.load(run.checkpoint_path, env)
+            except ValueError as exc:
+                raise RunFolderError(f"{run.path}: the last checkpoint does not load into a one-robot env ({exc}); "
+                                     "evaluate the best episode's policy (--policy best)") from None
+            label = f"{cfg.algorithm} (last checkpoint)"
         policies = [(label, algo)] + ([("zero offsets (walk engine alone)", ZeroPolicy(env.action_space))]
                                       if baseline else [])
         rows, traces = [], {}
@@ -515,7 +522,9 @@ def evaluate_run(run_path: str | Path, *, distance_m: float = 15.0, trials: int 
     trace_sets: dict[str, list[TraceSample]] = {}
     if run.best_params_path.is_file():
         params = str(run.best_params_path)
-        entries = [(f"{label} (best)", params)] + ([("default params", default_params_path())] if baseline else [])
+        # The default the search started from (kept by the trainer), else the engine's current one.
+        default = str(run.default_params_path) if run.default_params_path.is_file() else default_params_path()
+        entries = [(f"{label} (best)", params)] + ([("default params", default)] if baseline else [])
         for name, path in entries:
             log.info("%s: %d trials of %g m with %s", name, trials, distance_m, path)
             _trials, summary = walk_test_params(path, distance_m=distance_m, trials=trials, seed=seed,

@@ -9,6 +9,8 @@ Layout (``RUN`` is ``runs/<config name>-<UTC time>`` unless ``--out`` names it):
     RUN/best.pt                 Algorithm.best() (policy weights or parameter vector + score)
     RUN/best.json               the best result's scalar fields (score, step) and small vectors
     RUN/best_params.toml        gait-parameter task: the best parameter set as a walk parameter file
+    RUN/default_params.toml     gaitforge envs: the engine's default walk parameters when training started
+                                (the gait-parameter search starts there; the per-cycle task walks on it)
     RUN/learning_curve.png      reward over steps
     RUN/train.log               the training log
     RUN/eval/                   algorithms.evaluate output (table.json, traces)
@@ -89,6 +91,10 @@ class RunFolder:
     @property
     def best_params_path(self) -> Path:
         return self.path / "best_params.toml"
+
+    @property
+    def default_params_path(self) -> Path:
+        return self.path / "default_params.toml"
 
     @property
     def curve_path(self) -> Path:
@@ -256,7 +262,8 @@ def plot_curves(curves: Iterable[tuple[str, Sequence[float], Sequence[float]]], 
     for k, (label, steps, rewards) in enumerate(curves):
         color = f"C{k % 10}"
         ax.plot(steps, rewards, ".", color=color, alpha=0.25, markersize=3)
-        ax.plot(steps, moving_average(rewards, window), "-", color=color, label=f"{label} (mean of {window})")
+        ax.plot(steps, moving_average(rewards, window), "-", color=color,
+                label=label if window <= 1 else f"{label} (mean of {window})")
     ax.set_xlabel(x_label)
     ax.set_ylabel(y_label)
     ax.set_title(title)

@@ -385,12 +385,22 @@ def train(cfg: RunConfig, run_dir: str | Path, *, resume: bool = False,
             algo = cls(env, algo_config, cfg.train.seed)
             step, episodes, wall_before_s = 0, 0, 0.0
         run.write_config(resolved_document(cfg, algo_config))
+        if is_gaitforge_env(cfg.env.id) and not run.default_params_path.exists():
+            snapshot_default_params(run)
         result = _learn_loop(cfg, run, algo, env, step, episodes, wall_before_s, start_wall,
                              cfg.train.progress if progress is None else progress)
     finally:
         close_env(env)
     write_curve(run, cfg)
     return result
+
+
+def snapshot_default_params(run: RunFolder) -> None:
+    """Keep the engine's default walk parameter file as it is now (it is the run's starting point or base walk)."""
+    import shutil
+    from importlib import resources
+
+    shutil.copyfile(str(resources.files("walk_engine") / "params" / "default.toml"), run.default_params_path)
 
 
 def _learn_loop(cfg: RunConfig, run: RunFolder, algo: Any, env: Any, step: int, episodes: int,

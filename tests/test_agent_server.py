@@ -5,6 +5,7 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -118,24 +119,28 @@ def test_count_two_runs_two_robots_to_completion(server):
 def test_count_two_stops_both_on_signal(server, sig):
     proc = subprocess.Popen(_agent_cmd(server.agent_port, "--count", "2"), stderr=subprocess.PIPE, text=True,
                             cwd=REPO)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
+    reader.start()
     try:
-        deadline = time.monotonic() + 60
-        kids: list[int] = []
-        while time.monotonic() < deadline and len(kids) < 2:
-            time.sleep(0.2)
-            kids = _children_of(proc.pid)
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and sum("beamed" in line for line in lines) < 2:
+            time.sleep(0.1)  # wait until both agents are through the handshake and walking
+        assert sum("beamed" in line for line in lines) == 2, "".join(lines)
+        kids = _children_of(proc.pid)
         assert len(kids) == 2
-        time.sleep(2.0)  # let both get through the handshake
         assert proc.poll() is None, "the launcher ended by itself"
         proc.send_signal(sig)
         assert proc.wait(timeout=30) == 0
-        assert proc.stderr.read().count("stopped after") == 2  # both agents shut down on their own
+        reader.join(10)
+        assert sum("stopped after" in line for line in lines) == 2, "".join(lines)  # both shut down cleanly
         for kid in kids:
             assert not Path(f"/proc/{kid}").exists(), f"agent pid {kid} still running"
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+        reader.join(10)
         proc.stderr.close()
 
 
@@ -145,11 +150,17 @@ def test_server_going_away_ends_agent_with_exit_code_4():
     try:
         srv.start()
         agent = subprocess.Popen(_agent_cmd(srv.agent_port), stderr=subprocess.PIPE, text=True, cwd=REPO)
-        time.sleep(3.0)
-        assert agent.poll() is None
+        lines: list[str] = []
+        reader = threading.Thread(target=lambda: lines.extend(agent.stderr), daemon=True)
+        reader.start()
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and not any("beamed" in line for line in lines):
+            time.sleep(0.1)
+        assert agent.poll() is None, "".join(lines)
         srv.stop()
         code = agent.wait(timeout=30)
-        err = agent.stderr.read()
+        reader.join(10)
+        err = "".join(lines)
     finally:
         srv.stop()
         if agent is not None:

@@ -84,6 +84,7 @@ def test_cli_writes_a_complete_run_folder(tmp_path: Path) -> None:
     assert json.loads((run / "checkpoint.json").read_text())["step"] == 400
     assert json.loads((run / "best.json").read_text())["score"] == max(float(r["reward"]) for r in rows)
     assert (run / "learning_curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not (run / "default_params.toml").exists()  # only gaitforge envs walk on the engine's defaults
     assert "checkpoint at step 150" not in (run / "train.log").read_text()  # cadence crosses at 160
     assert "checkpoint at step 160" in (run / "train.log").read_text()
 

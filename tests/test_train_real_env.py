@@ -49,6 +49,7 @@ def test_algorithm_on_the_real_env(tmp_path: Path, name: str) -> None:
     b = train(cfg, tmp_path / "b", progress=False)
     assert a.step >= budget and rows(tmp_path / "a"), "no episode reported"
     assert rows(tmp_path / "a") == rows(tmp_path / "b"), "same seed and config gave different results"
+    assert (tmp_path / "a" / "default_params.toml").is_file()  # the base walk / search start, kept
     if name == "cmaes":
         assert (tmp_path / "a" / "best_params.toml").is_file()
 
@@ -76,3 +77,18 @@ def observation_space(env):
     if hasattr(env, "observation_space"):
         return env.observation_space
     return env(0).observation_space  # EnvFactory: closed with it
+
+
+def test_evaluate_a_multi_robot_policy_run(tmp_path: Path) -> None:
+    """A policy trained with 2 robots is evaluated on one robot, beside the zero-offset baseline."""
+    from algorithms.evaluate import evaluate_run
+
+    cfg = load_config(REPO / "configs" / "parallel_ddpg.toml", CASES["parallel_ddpg"])
+    train(cfg, tmp_path / "run", progress=False)
+    rows, files = evaluate_run(tmp_path / "run", distance_m=0.2, trials=1, baseline=True, timeout_s=3.0)
+    assert [r.label for r in rows] == ["parallel_ddpg (best episode)", "zero offsets (walk engine alone)"]
+    for r in rows:
+        t = r.extra["trials"][0]
+        assert t["reached"] or t["fell"] or t["walked_s"] >= 3.0
+        assert t["horizon_s"] == pytest.approx(20 * 0.02)  # the run's max_episode_steps, one cycle per step
+    assert {p.name for p in files} >= {"hip_angle.png", "com_sway.png", "zmp.png"}
