@@ -18,8 +18,9 @@ Examples::
 
     .venv/bin/python bench/tune_walk.py --distance 15 --trials 10
     .venv/bin/python bench/tune_walk.py --params walk_engine/params/default.toml --type 1 --distance 5
-    nice -n 10 .venv/bin/python bench/tune_walk.py --cma 60 --cma-names phase_length,step_height \\
-        --cma-out /tmp/tuned.toml
+    .venv/bin/python bench/tune_walk.py --distance 15 --trials 1 --physics '{"solver_iterations": 40}'
+    nice -n 10 .venv/bin/python bench/tune_walk.py --cma 100 --cma-seconds 10 --cma-seeds 1 \\
+        --cma-physics '[{}, {"solver_iterations": 40}, {"solver_iterations": 70}]' --cma-out /tmp/tuned.toml
 """
 
 from __future__ import annotations
