@@ -1,9 +1,11 @@
 # One image for every gaitforge service (server, agent workers, trainer); see docker-compose.yml.
 FROM python:3.11-slim
+# torch's plain PyPI wheel is the CUDA build (gigabytes the simulator never uses): pass the
+# index of a CPU torch build with `--build-arg PIP_EXTRA_INDEX_URL=...` (see docs/multi_host.md).
+ARG PIP_EXTRA_INDEX_URL=""
 ENV PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
-    # torch's CPU build (the PyPI default pulls the CUDA one, gigabytes the simulator never uses)
-    PIP_EXTRA_INDEX_URL=https://download.pytorch.org/whl/cpu
+    PIP_EXTRA_INDEX_URL=${PIP_EXTRA_INDEX_URL}
 WORKDIR /opt/gaitforge
 COPY pyproject.toml README.md ./
 COPY server server
