@@ -243,16 +243,20 @@ class NaoAgent:
         SimSpark honours beam only in BeforeKickOff and after goals.
         """
         self.engine.reset()
-        self.reset_tilt_level()
-        self._level_cycles_left = BEAM_LANDING_CYCLES
+        self.after_teleport()
         action = self.compute_action(perception or self.last_perception or Perception())
         self._send(beam_message(x_m, y_m, rot_deg) + action + SYN)
         log.info("beamed to (%.2f, %.2f, %.1f deg)", x_m, y_m, rot_deg)
 
-    def reset_tilt_level(self) -> None:
-        """Restart the tilt filter at exactly level (what a beam leaves), not from the next ACC reading."""
-        self._tilt.reset()
-        self._tilt.update(np.zeros(3), np.array([0.0, 0.0, GRAVITY_MPS2]))
+    def after_teleport(self) -> None:
+        """Note that the robot was just put down upright (a beam or a trainer reset).
+
+        The tilt filter restarts at exactly level, not from the next ACC reading, and the walk
+        engine is told the torso is level for :data:`BEAM_LANDING_CYCLES` cycles while the robot
+        drops onto its feet. The walk engine itself is not reset here (the caller owns it).
+        """
+        self._tilt.reset(roll_rad=0.0, pitch_rad=0.0)
+        self._level_cycles_left = BEAM_LANDING_CYCLES
 
     # --- the per-cycle step -------------------------------------------------------------------
 

@@ -23,8 +23,11 @@ log = logging.getLogger("agent_client.launcher")
 STOP_GRACE_S = 5.0
 
 
-def _die_with_parent() -> None:
-    """preexec_fn: ask Linux to SIGTERM this child when the launcher exits (best effort)."""
+def die_with_parent() -> None:
+    """``preexec_fn`` for ``subprocess.Popen``: ask Linux to SIGTERM the child when its parent exits.
+
+    Best effort: does nothing where ``prctl(PR_SET_PDEATHSIG)`` is unavailable.
+    """
     try:
         libc = ctypes.CDLL("libc.so.6", use_errno=True)
         pr_set_pdeathsig = 1
@@ -54,7 +57,7 @@ def launch(child_args: Sequence[Sequence[str]]) -> int:
         for args in child_args:
             cmd = [sys.executable, "-m", "agent_client", *args]
             procs.append(
-                subprocess.Popen(cmd, start_new_session=True, preexec_fn=_die_with_parent)  # noqa: PLW1509
+                subprocess.Popen(cmd, start_new_session=True, preexec_fn=die_with_parent)  # noqa: PLW1509
             )
             log.info("started agent pid %d: %s", procs[-1].pid, " ".join(args))
         while any(p.poll() is None for p in procs):

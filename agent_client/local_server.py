@@ -97,6 +97,11 @@ class LocalServer:
                 self._ready.set()
 
     @property
+    def pid(self) -> int | None:
+        """Process id of the server (None before :meth:`start`); kept after it exits."""
+        return self._proc.pid if self._proc is not None else None
+
+    @property
     def running(self) -> bool:
         return self._proc is not None and self._proc.poll() is None
 

@@ -15,8 +15,9 @@ Methods (params -> result; arrays are numpy, float64 unless stated):
 ``Reset {beam?: [x_m, y_m, rot_deg], walk_params?: {name: value}, base?: "walk"|"bias",
 command?: [vx, vy, turn], action_joints?: [names], settle_cycles?: int, reset_mode?: str}``
     A clean start: the robot put back at ``beam`` (team frame) with all joints at 0 and
-    zero velocities, the walk engine rebuilt with ``walk_params`` (over the engine's
-    defaults) and reset, then ``settle_cycles`` cycles standing (base pose, no offsets).
+    zero velocities, the walk engine rebuilt with ``walk_params`` (over the worker's
+    parameter set for this robot type, its type overrides applied first) and reset, then
+    ``settle_cycles`` cycles standing (base pose, no offsets).
     -> state.
 ``Step {cycles?: int = 1, offsets_deg?: (k,) for action_joints, command?: [vx, vy, turn],
 stop_below_torso_z_m?: float}``
@@ -51,7 +52,7 @@ from typing import Any
 
 import numpy as np
 
-from agent_client.agent import BEAM_LANDING_CYCLES, CYCLE_S, AgentConfig, HandshakeError, NaoAgent
+from agent_client.agent import CYCLE_S, AgentConfig, HandshakeError, NaoAgent
 from agent_client.connection import AgentConnectionError, ServerDisconnected
 from agent_client.control import READY_PREFIX, ControlEndpoint, SimError
 from agent_client.effectors import SYN, validate_team_name
@@ -304,9 +305,10 @@ class RobotWorker:
         if unknown:
             raise _bad(f"unknown walk parameters {sorted(map(str, unknown))}")
         try:
-            wp = self._base_params.replace(**{k: (float(v) if k != "swing_profile" and isinstance(v, (int, float))
-                                                  and not isinstance(v, bool) else v)
-                                              for k, v in walk_params.items()})
+            # Resolved for this robot type first, so the given values win over the set's type overrides.
+            changes = {k: (float(v) if k != "swing_profile" and isinstance(v, (int, float))
+                           and not isinstance(v, bool) else v) for k, v in walk_params.items()}
+            wp = self._base_params.for_type(model.robot_type).replace(**changes)
         except (TypeError, ValueError) as exc:
             raise _bad(f"walk_params: {exc}") from None
         mode = params.get("reset_mode", self.settings.reset_mode)
@@ -391,8 +393,7 @@ class RobotWorker:
         agent.connection = None
         self.agent = fresh
         fresh.observe(perception)
-        fresh.reset_tilt_level()
-        fresh._level_cycles_left = BEAM_LANDING_CYCLES  # as after a beam (NaoAgent.beam)
+        fresh.after_teleport()  # as after a beam (NaoAgent.beam)
         self.engine.reset()
         self._prev_perception, self._perception = None, perception
         gt = perception.ground_truth

@@ -73,11 +73,11 @@ def vector_env_rate(robots: int, steps: int, robots_per_server: int = 1) -> tupl
         actions = np.zeros((robots, 8), np.float32)
         for _ in range(20):
             venv.step(actions)
-        assert venv._stack is not None
-        cpu0, start = _cpu_s(venv._stack), time.perf_counter()
+        assert venv.local_stack is not None
+        cpu0, start = _cpu_s(venv.local_stack), time.perf_counter()
         for _ in range(steps):
             venv.step(actions)
-        wall, cpu = time.perf_counter() - start, _cpu_s(venv._stack) - cpu0
+        wall, cpu = time.perf_counter() - start, _cpu_s(venv.local_stack) - cpu0
         return robots * steps / wall, 1000.0 * cpu / (robots * steps)
     finally:
         venv.close()

@@ -10,6 +10,12 @@ or the ``gym_bridge:`` prefix):
   :class:`~gym_bridge.walk_control.WalkControlConfig`): per-cycle joint offsets, reward eq. 22.
 
 :func:`make_vector_env` gives N robots stepped concurrently (:mod:`gym_bridge.vector`).
+
+Settings go in as ``config=`` (the task's config dataclass) and/or keyword overrides of its
+fields. With ``gymnasium.make`` put the time limit in the config,
+``gymnasium.make(WALK_CONTROL_ID, config=WalkControlConfig(max_episode_steps=200))``:
+Gymnasium takes a bare ``max_episode_steps=`` keyword for its own ``TimeLimit`` wrapper
+and the task never sees it.
 """
 
 from __future__ import annotations

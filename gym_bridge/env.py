@@ -3,7 +3,14 @@
 :class:`GaitParamsEnv` (``gaitforge/GaitParams-v0``) and :class:`WalkControlEnv`
 (``gaitforge/WalkControl-v0``) take a config dataclass and/or keyword overrides::
 
-    env = gymnasium.make("gaitforge/WalkControl-v0", base="bias", max_episode_steps=200)
+    from gym_bridge import WalkControlConfig
+    env = gymnasium.make("gaitforge/WalkControl-v0", config=WalkControlConfig(base="bias", max_episode_steps=200))
+    env = gym_bridge.WalkControlEnv(base="bias", max_episode_steps=200)  # the same, without gymnasium.make
+
+Keywords of ``gymnasium.make`` reach the config except Gymnasium's own (``max_episode_steps``,
+``autoreset``, ``disable_env_checker``, ...): ``gymnasium.make(id, max_episode_steps=N)`` only
+wraps the env in ``TimeLimit(N)`` and leaves the task's own limit (``WalkControlConfig.max_episode_steps``,
+default 500) as it was, so pass that one inside ``config=``.
 
 By default the first ``reset`` starts a server and an agent worker on localhost
 (:class:`gym_bridge.launch.LocalStack`), stopped by ``close``; with ``worker_address``
@@ -49,6 +56,16 @@ class GaitforgeEnv(gym.Env, Generic[TaskT]):
         self._stack: LocalStack | None = None
         self._client: ControlClient | None = None
         self.connect_info: dict[str, Any] | None = None
+
+    @property
+    def local_stack(self) -> LocalStack | None:
+        """The server and worker this env started on localhost (None before Connect or when attached)."""
+        return self._stack
+
+    @property
+    def client(self) -> ControlClient | None:
+        """The control client of this env's worker (None before Connect and after close)."""
+        return self._client
 
     # -- paper names --------------------------------------------------------------------------
 

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from agent_client.control import READY_PREFIX
-from agent_client.launcher import _die_with_parent
+from agent_client.launcher import die_with_parent
 from agent_client.local_server import LocalServer
 
 log = logging.getLogger("gym_bridge.launch")
@@ -61,7 +61,7 @@ class _WorkerProcess:
                "--monitor-port", str(server.monitor_port), "--type", str(robot_type), "--reset-mode", reset_mode,
                "--control", f"tcp://{server.host}:0"]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._log, text=True,
-                                     preexec_fn=_die_with_parent)  # noqa: PLW1509
+                                     preexec_fn=die_with_parent)  # noqa: PLW1509
         self.address = self._wait_ready(start_timeout_s)
 
     def _wait_ready(self, timeout_s: float) -> str:
@@ -144,7 +144,7 @@ class LocalStack:
     @property
     def pids(self) -> dict[str, list[int]]:
         """Process ids of the running ``servers`` and ``workers`` (for CPU accounting)."""
-        servers = [p.pid for p in (getattr(s, "_proc", None) for s in self.servers) if p is not None]
+        servers = [s.pid for s in self.servers if s.pid is not None]
         return {"servers": servers, "workers": [w.proc.pid for w in self.workers]}
 
     def close(self) -> None:

@@ -86,6 +86,11 @@ class GaitforgeVectorEnv(VectorEnv):
         self._rngs = [seeding.np_random(None)[0] for _ in range(num_envs)]
         self._needs_reset = np.ones(num_envs, dtype=bool)
 
+    @property
+    def local_stack(self) -> LocalStack | None:
+        """The servers and workers this env started on localhost (None when attached to workers)."""
+        return self._stack
+
     def reset(self, *, seed: int | Sequence[int | None] | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset every robot; ``seed`` int gives robot i ``seed + i``."""

@@ -20,13 +20,25 @@ Observation: (30,) float32 (:data:`OBS_LAYOUT`):
 ====== ==================================================================================
 
 Reward: eq. 22 (:mod:`gym_bridge.rewards`), every term in ``info``. Terminated on a fall,
-truncated after ``max_episode_steps`` steps.
+truncated after the config's ``max_episode_steps`` steps. Note that
+``gymnasium.make(id, max_episode_steps=N)`` does not set it: Gymnasium keeps that keyword
+for its own ``TimeLimit`` wrapper. Pass ``config=WalkControlConfig(max_episode_steps=N)``
+to ``gymnasium.make`` (or the keyword to :class:`~gym_bridge.env.WalkControlEnv` /
+:func:`gym_bridge.make_vector_env`, which hand it to the config).
+
+Base walk: by default the worker's own parameter set (``walk_engine/params/default.toml``
+as it is when the worker starts). ``walk_params`` (a parameter file, or a map in the form of
+a TOML ``[walk]`` table) pins it: the set is read once when the task is built, resolved for
+the robot type, and sent complete with every ``Reset``, so the worker's files no longer matter.
 """
 
 from __future__ import annotations
 
 import math
+import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -37,8 +49,9 @@ from gym_bridge.config import CYCLE_S, RobotConfig
 from gym_bridge.driver import Calls
 from gym_bridge.rewards import RewardConfig, compute_reward
 from gym_bridge.state import has_fallen, reward_inputs, team_heading_rad
-from walk_engine import load_params
+from walk_engine import WalkParams, load_params
 from walk_engine.nao_model import nao_model
+from walk_engine.params import PARAM_SPECS
 
 OBS_LAYOUT = {
     "joint_rad": slice(0, 8), "joint_vel_rps": slice(8, 16), "com_rel_m": slice(16, 19),
@@ -62,6 +75,7 @@ class WalkControlConfig(RobotConfig):
     #: 20 ms cycles per env step.
     cycles_per_step: int = 1
     #: Time limit in env steps (truncated after it): 500 = 10 s at one cycle per step.
+    #: ``gymnasium.make(id, max_episode_steps=N)`` does NOT reach this (see the module docstring).
     max_episode_steps: int = 500
     #: The velocity command v_c of the state and of eq. 20, m/s, along the start heading.
     command_speed_mps: float = 0.4
@@ -77,6 +91,11 @@ class WalkControlConfig(RobotConfig):
     #: (normal, this std, deg) on the action joints for ``reset_noise_cycles``; 0 = none.
     reset_noise_deg: float = 0.0
     reset_noise_cycles: int = 10
+    #: The base walk's parameter set, pinned for the run: a file path (``.toml`` or UT ``.txt``,
+    #: as :func:`walk_engine.load_params` reads it) or a map like a TOML ``[walk]`` table
+    #: (name -> value, ``typeN`` sub-maps for per-type values; names left out keep the
+    #: :class:`walk_engine.WalkParams` built-in defaults, as in a file). None: the worker's set.
+    walk_params: str | Path | Mapping[str, Any] | None = None
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -91,6 +110,51 @@ class WalkControlConfig(RobotConfig):
             raise ValueError(f"phase_source must be one of {PHASE_SOURCES}, got {self.phase_source!r}")
         if self.cycles_per_step < 1 or self.max_episode_steps < 1:
             raise ValueError("cycles_per_step and max_episode_steps must be >= 1")
+        self.pinned_walk_params()  # a bad file or map is an error here, not at the first Reset
+
+    def pinned_walk_params(self) -> WalkParams | None:
+        """``walk_params`` read and resolved for ``robot_type`` (no type overrides left); None if unset.
+
+        Raises ValueError naming the problem for an unreadable file or a bad map.
+        """
+        source = self.walk_params
+        if source is None:
+            return None
+        if isinstance(source, (str, Path)):
+            params = load_params(source)
+        elif isinstance(source, Mapping):
+            params = _walk_params_from_map(source)
+        else:
+            raise ValueError(f"walk_params must be a file path or a map name -> value, got {type(source).__name__}")
+        return params.for_type(self.robot_type)
+
+
+def _walk_params_from_map(table: Mapping[str, Any]) -> WalkParams:
+    """A :class:`WalkParams` from a TOML-``[walk]``-like map (``typeN`` keys: per-type sub-maps)."""
+    flat: dict[str, Any] = {}
+    per_type: dict[int, Mapping[str, Any]] = {}
+    for key, value in table.items():
+        if isinstance(key, str) and re.fullmatch(r"type[0-9]+", key):
+            if not isinstance(value, Mapping):
+                raise ValueError(f"walk_params: {key} must be a map name -> value")
+            per_type[int(key[4:])] = value
+        else:
+            flat[key] = value
+    allowed = {s.name for s in PARAM_SPECS} | {"swing_profile", "name"}
+    unknown = sorted(set(map(str, flat)) - allowed)
+    if unknown:
+        raise ValueError(f"walk_params: unknown walk parameters {unknown}")
+    try:
+        return WalkParams(type_overrides=per_type, **flat)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"walk_params: {exc}") from None
+
+
+def walk_params_message(params: WalkParams) -> dict[str, float | str]:
+    """The complete set as a Reset ``walk_params`` map (every parameter, so nothing is left to the worker)."""
+    message: dict[str, float | str] = {s.name: float(getattr(params, s.name)) for s in PARAM_SPECS}
+    message["swing_profile"] = params.swing_profile
+    return message
 
 
 class WalkControlTask:
@@ -103,7 +167,10 @@ class WalkControlTask:
         model = nao_model(config.robot_type)
         self._joints = tuple(model.joint(j).perceptor for j in config.action_joints)
         self._joint_index = [model.joint_names.index(j) for j in self._joints]
-        period = config.gait_period_s or 2.0 * load_params().phase_length
+        pinned = config.pinned_walk_params()
+        self._walk_params = walk_params_message(pinned) if pinned is not None else None
+        # The engine walks with its type's overrides, so the clock phase must use the same period.
+        period = config.gait_period_s or 2.0 * (pinned or load_params().for_type(config.robot_type)).phase_length
         self._period_s = float(period)
         source = config.phase_source
         self._clock_phase = source == "clock" or (source == "auto" and config.base == "bias")
@@ -148,9 +215,12 @@ class WalkControlTask:
 
     def reset_calls(self, rng: np.random.Generator, options: dict[str, Any] | None) -> Calls[tuple[np.ndarray, dict]]:
         cfg = self.config
-        state = yield ("Reset", {"beam": list(cfg.beam), "base": cfg.base, "action_joints": list(self._joints),
+        reset: dict[str, Any] = {"beam": list(cfg.beam), "base": cfg.base, "action_joints": list(self._joints),
                                  "command": list(cfg.walk_command) if cfg.base == "walk" else [0.0, 0.0, 0.0],
-                                 "settle_cycles": cfg.settle_cycles, "reset_mode": cfg.reset_mode})
+                                 "settle_cycles": cfg.settle_cycles, "reset_mode": cfg.reset_mode}
+        if self._walk_params is not None:
+            reset["walk_params"] = dict(self._walk_params)
+        state = yield ("Reset", reset)
         if cfg.reset_noise_deg > 0.0 and cfg.reset_noise_cycles > 0:
             noise = rng.normal(0.0, cfg.reset_noise_deg, 8)
             state = yield ("Step", {"cycles": cfg.reset_noise_cycles, "offsets_deg": noise})
@@ -180,4 +250,4 @@ class WalkControlTask:
         return self.observe(state), float(reward), fell, truncated, info
 
 
-__all__ = ["OBS_LAYOUT", "WalkControlConfig", "WalkControlTask"]
+__all__ = ["OBS_LAYOUT", "WalkControlConfig", "WalkControlTask", "walk_params_message"]

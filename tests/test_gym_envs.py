@@ -119,7 +119,7 @@ def test_killed_worker_gives_a_clear_error_not_a_hang() -> None:
     try:
         venv.reset(seed=0)
         venv.step(np.zeros((2, 8), np.float32))
-        os.kill(venv._stack.endpoints[1].pid, signal.SIGKILL)  # mid-episode
+        os.kill(venv.local_stack.endpoints[1].pid, signal.SIGKILL)  # mid-episode
         start = time.monotonic()
         with pytest.raises(ControlError) as info:
             for _ in range(50):
@@ -135,7 +135,7 @@ def test_robots_sharing_a_server_are_isolated_and_identical() -> None:
     # Per-agent worlds: two robots on one server, same start and actions -> the same observations.
     venv = gym_bridge.make_vector_env(gym_bridge.WALK_CONTROL_ID, 2, settle_s=0.3, robots_per_server=2)
     try:
-        assert len(venv._stack.servers) == 1
+        assert len(venv.local_stack.servers) == 1
         obs, _ = venv.reset(seed=0)
         np.testing.assert_array_equal(obs[0], obs[1])
         actions = np.random.default_rng(0).uniform(-0.5, 0.5, (1, 8)).astype(np.float32).repeat(2, axis=0)
@@ -168,7 +168,7 @@ def test_attaching_to_running_workers_starts_and_stops_nothing() -> None:
         try:
             env.reset(seed=0)
             env.step(np.zeros(8, np.float32))
-            assert env.unwrapped._stack is None
+            assert env.unwrapped.local_stack is None
         finally:
             env.close()
         venv = gym_bridge.make_vector_env(gym_bridge.WALK_CONTROL_ID, 1, worker_addresses=[address], settle_s=0.2)
@@ -208,7 +208,7 @@ def test_hung_worker_times_out_and_dead_server_is_a_sim_error() -> None:
     env = gym_bridge.WalkControlEnv(settle_s=0.2, request_timeout_s=1.0)
     try:
         env.reset(seed=0)
-        stack = env._stack
+        stack = env.local_stack
         assert stack is not None
         worker_pid = stack.endpoints[0].pid
         os.kill(worker_pid, signal.SIGSTOP)  # hung, not dead
@@ -219,7 +219,7 @@ def test_hung_worker_times_out_and_dead_server_is_a_sim_error() -> None:
             assert time.monotonic() - start < 5.0
         finally:
             os.kill(worker_pid, signal.SIGCONT)
-        env._client.timeout_s = 30.0  # a loaded machine may need longer than 1 s from here on
+        env.client.timeout_s = 30.0  # a loaded machine may need longer than 1 s from here on
         env.step(np.zeros(8, np.float32))  # the client's fresh socket works once the worker is back
         stack.servers[0].stop()
         with pytest.raises(RemoteError) as info:

@@ -35,10 +35,22 @@ class TiltEstimator:
         self.pitch_rad = 0.0
         self._started = False
 
-    def reset(self) -> None:
-        self.roll_rad = 0.0
-        self.pitch_rad = 0.0
-        self._started = False
+    def reset(self, roll_rad: float | None = None, pitch_rad: float | None = None) -> None:
+        """Forget the history and restart the filter.
+
+        With angles (rad; one given, the other defaults to 0): start at exactly that tilt, e.g.
+        ``reset(0.0, 0.0)`` after a beam, which leaves the torso level. Without: start from the
+        next usable ACC reading (reported angles stay 0 until one arrives).
+        """
+        if roll_rad is None and pitch_rad is None:
+            self.roll_rad = self.pitch_rad = 0.0
+            self._started = False
+            return
+        roll, pitch = float(roll_rad or 0.0), float(pitch_rad or 0.0)
+        if not (math.isfinite(roll) and math.isfinite(pitch)):
+            raise ValueError(f"reset angles must be finite, got roll {roll_rad!r} rad, pitch {pitch_rad!r} rad")
+        self.roll_rad, self.pitch_rad = roll, pitch
+        self._started = True
 
     def update(self, gyro_dps: np.ndarray, acc_mps2: np.ndarray) -> tuple[float, float]:
         """Fold in one perception (gyro (3,) deg/s, acc (3,) m/s^2); returns (roll_rad, pitch_rad)."""
