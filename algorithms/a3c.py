@@ -40,9 +40,11 @@ from algorithms.base import (
     ActionScaler,
     Algorithm,
     Callback,
+    GaussianPolicyMixin,
     Stopwatch,
     algo_rng,
     box_bounds,
+    empty_best,
     limit_torch_threads,
     rng_state,
     seed_everything,
@@ -119,7 +121,7 @@ class Learner:
 
 
 @register
-class A3C(Algorithm):
+class A3C(GaussianPolicyMixin, Algorithm):
     """A3C (see the module docstring for the env argument and the threading model)."""
 
     name = "a3c"
@@ -150,7 +152,7 @@ class A3C(Algorithm):
         self.episodes = 0
         self.updates = 0
         self.stopwatch = Stopwatch()
-        self._best: dict[str, Any] = {"score": -np.inf, "step": 0, "episode": 0, "kind": "policy", "policy": None}
+        self._best: dict[str, Any] = empty_best()
         self._last_losses = {"policy_loss": float("nan"), "value_loss": float("nan")}
 
     # ------------------------------------------------------------------ one learner segment
@@ -228,24 +230,8 @@ class A3C(Algorithm):
                 self._stop.set()
 
     def _finish_episode(self, robot: int, ep_return: float, ep_len: int, callback: Callback | None) -> bool:
-        self.episodes += 1
-        if ep_return > self._best["score"]:
-            self._best = {
-                "score": ep_return, "step": self.steps, "episode": self.episodes, "kind": "policy",
-                "policy": self.policy_state(),
-            }
-        metrics = {
-            "step": self.steps,
-            "episodes": self.episodes,
-            "reward": ep_return,
-            "episode_length": ep_len,
-            "reward_per_step": ep_return / max(ep_len, 1),
-            "robot": robot,
-            "updates": self.updates,
-            "time_s": self.stopwatch.elapsed_s,
-            **self._last_losses,
-        }
-        return not (callback is not None and callback(metrics) is False)
+        extra = {"updates": self.updates, "time_s": self.stopwatch.elapsed_s, **self._last_losses}
+        return self._record_episode(ep_return, ep_len, robot, callback, extra)
 
     # ------------------------------------------------------------------ learn
 
@@ -298,25 +284,6 @@ class A3C(Algorithm):
                 th.join()
 
     # ------------------------------------------------------------------ inference + checkpoints
-
-    def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
-        obs = np.asarray(obs, dtype=np.float32)
-        single = obs.ndim == 1
-        with torch.no_grad():
-            obs_t = torch.as_tensor(self.obs_norm.normalize(obs.reshape(-1, self.obs_dim)))
-            action_norm = (self.model.mu(obs_t) if deterministic else self.model.sample(obs_t, self.torch_gen)).numpy()
-        action = self.scaler.to_env(action_norm)
-        return action[0] if single else action
-
-    def best(self) -> dict[str, Any]:
-        return dict(self._best)
-
-    def policy_state(self) -> dict[str, Any]:
-        return copy.deepcopy({"model": self.model.state_dict(), "obs_norm": self.obs_norm.state_dict()})
-
-    def load_policy_state(self, policy: dict[str, Any]) -> None:
-        self.model.load_state_dict(policy["model"])
-        self.obs_norm.load_state_dict(policy["obs_norm"])
 
     def state_dict(self) -> dict[str, Any]:
         with self._lock:

@@ -5,7 +5,9 @@ Every algorithm in this package sees only Gymnasium interfaces: a single ``gym.E
 
 Shared pieces kept here so each algorithm file shows only its own math:
 
-- ``Algorithm``: the abstract interface (learn / predict / best / save / load) the runner uses.
+- ``Algorithm``: the abstract interface (learn / predict / best / save / load) the runner uses,
+  with the per-episode best-tracking and metrics report the policy algorithms share.
+- ``GaussianPolicyMixin``: predict / policy_state / load_policy_state of PPO and A3C.
 - ``VecStepper``: drives a single or vector env with one uniform contract whatever the vector
   env's autoreset mode (NEXT_STEP, SAME_STEP or DISABLED): every call returns, per robot, the
   transition that really happened (with the true final observation at an episode end) and a
@@ -17,6 +19,7 @@ Shared pieces kept here so each algorithm file shows only its own math:
 from __future__ import annotations
 
 import abc
+import copy
 import dataclasses
 import os
 import time
@@ -65,9 +68,9 @@ class Algorithm(abc.ABC):
         A batch ``(n, obs_dim)`` gives ``(n, act_dim)``.
         """
 
-    @abc.abstractmethod
     def best(self) -> dict[str, Any]:
-        """The best policy / parameter vector found so far and its score."""
+        """The best policy / parameter vector found so far and its score (a copy of ``_best``)."""
+        return dict(self._best)
 
     @abc.abstractmethod
     def state_dict(self) -> dict[str, Any]:
@@ -90,6 +93,37 @@ class Algorithm(abc.ABC):
         torch.save(payload, tmp_path)
         os.replace(tmp_path, path)  # atomic: a crash mid-save keeps the previous checkpoint
 
+    def _record_episode(
+        self,
+        ep_return: float,
+        ep_len: int,
+        robot: int,
+        callback: Callback | None,
+        extra: dict[str, Any],
+    ) -> bool:
+        """Count a finished episode, keep the policy if it is the best, report it.
+
+        For algorithms with ``steps``, ``episodes``, ``_best`` (see :func:`empty_best`) and
+        ``policy_state()``. The metrics are the common ones then ``extra`` (in its order).
+        Returns False when the callback says stop.
+        """
+        self.episodes += 1
+        if ep_return > self._best["score"]:
+            self._best = {
+                "score": ep_return, "step": self.steps, "episode": self.episodes, "kind": "policy",
+                "policy": self.policy_state(),
+            }
+        metrics = {
+            "step": self.steps,
+            "episodes": self.episodes,
+            "reward": ep_return,
+            "episode_length": ep_len,
+            "reward_per_step": ep_return / max(ep_len, 1),
+            "robot": robot,
+            **extra,
+        }
+        return not (callback is not None and callback(metrics) is False)
+
     @classmethod
     def load(
         cls,
@@ -110,6 +144,35 @@ class Algorithm(abc.ABC):
         algo = cls(env, config, payload["seed"])
         algo.load_state_dict(payload["state"])
         return algo
+
+
+def empty_best() -> dict[str, Any]:
+    """The ``_best`` record of a policy algorithm before its first episode."""
+    return {"score": -np.inf, "step": 0, "episode": 0, "kind": "policy", "policy": None}
+
+
+class GaussianPolicyMixin:
+    """``predict`` and policy (de)serialization for a ``GaussianActorCritic`` behind an ``ObsNormalizer``.
+
+    For algorithms with ``model``, ``obs_norm``, ``obs_dim``, ``scaler`` (``ActionScaler``) and
+    ``torch_gen`` (a ``torch.Generator`` for stochastic predictions), i.e. PPO and A3C.
+    """
+
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float32)
+        single = obs.ndim == 1
+        with torch.no_grad():
+            obs_t = torch.as_tensor(self.obs_norm.normalize(obs.reshape(-1, self.obs_dim)))
+            action_norm = (self.model.mu(obs_t) if deterministic else self.model.sample(obs_t, self.torch_gen)).numpy()
+        action = self.scaler.to_env(action_norm)
+        return action[0] if single else action
+
+    def policy_state(self) -> dict[str, Any]:
+        return copy.deepcopy({"model": self.model.state_dict(), "obs_norm": self.obs_norm.state_dict()})
+
+    def load_policy_state(self, policy: dict[str, Any]) -> None:
+        self.model.load_state_dict(policy["model"])
+        self.obs_norm.load_state_dict(policy["obs_norm"])
 
 
 # ----------------------------------------------------------------------------- configs

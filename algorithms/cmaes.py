@@ -251,9 +251,6 @@ class CMAES(Algorithm):
             return np.tile(params, (obs.shape[0], 1))
         return params
 
-    def best(self) -> dict[str, Any]:
-        return dict(self._best)
-
     def state_dict(self) -> dict[str, Any]:
         g = len(self._history_x)
         empty_x = torch.zeros((0, self.popsize, self.dim), dtype=torch.float64)

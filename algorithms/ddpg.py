@@ -29,9 +29,10 @@ from algorithms.base import (
     Algorithm,
     Callback,
     Stopwatch,
-    algo_rng,
     VecStepper,
+    algo_rng,
     box_bounds,
+    empty_best,
     env_spaces,
     limit_torch_threads,
     rng_state,
@@ -143,7 +144,7 @@ class DDPG(Algorithm):
         self.updates = 0
         self._updates_due = 0  # update rounds owed (paid at once with update_at="episode_end")
         self.stopwatch = Stopwatch()
-        self._best: dict[str, Any] = {"score": -np.inf, "step": 0, "episode": 0, "kind": "policy", "policy": None}
+        self._best: dict[str, Any] = empty_best()
         self._last_losses = {"critic_loss": float("nan"), "actor_loss": float("nan")}
         self._ep_return = np.zeros(self.num_envs)
         self._ep_len = np.zeros(self.num_envs, dtype=np.int64)
@@ -265,26 +266,14 @@ class DDPG(Algorithm):
         self._ep_return[i] = 0.0
         self._ep_len[i] = 0
         self._noise_state[i] = 0.0  # Algorithm 1 line 5: a fresh noise process per episode
-        self.episodes += 1
-        if ep_return > self._best["score"]:
-            self._best = {
-                "score": ep_return, "step": self.steps, "episode": self.episodes, "kind": "policy",
-                "policy": self.policy_state(),
-            }
-        metrics = {
-            "step": self.steps,
-            "episodes": self.episodes,
-            "reward": ep_return,
-            "episode_length": ep_len,
-            "reward_per_step": ep_return / max(ep_len, 1),
-            "robot": i,
+        extra = {
             "excellent": bool(excellent),
             "updates": self.updates,
             "time_s": self.stopwatch.elapsed_s,
             **self._last_losses,
             **self._replay_metrics(),
         }
-        return not (callback is not None and callback(metrics) is False)
+        return self._record_episode(ep_return, ep_len, i, callback, extra)
 
     def _replay_metrics(self) -> dict[str, Any]:
         return {"replay_size": len(self.replay)}
@@ -300,9 +289,6 @@ class DDPG(Algorithm):
             action_norm = action_norm + self.config.noise_std * self._predict_rng.standard_normal(action_norm.shape)
         action = self.scaler.to_env(action_norm)
         return action[0] if single else action
-
-    def best(self) -> dict[str, Any]:
-        return dict(self._best)
 
     def policy_state(self) -> dict[str, Any]:
         """The members' actor/critic weights and observation statistics (what ``predict`` needs), deep-copied."""

@@ -20,7 +20,6 @@ steps) carry no transition and are left out of the loss.
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 from typing import Any
 
@@ -32,9 +31,11 @@ from algorithms.base import (
     ActionScaler,
     Algorithm,
     Callback,
+    GaussianPolicyMixin,
     Stopwatch,
     VecStepper,
     box_bounds,
+    empty_best,
     env_spaces,
     limit_torch_threads,
     rng_state,
@@ -104,7 +105,7 @@ def gae_advantages(
 
 
 @register
-class PPO(Algorithm):
+class PPO(GaussianPolicyMixin, Algorithm):
     """PPO on a gym.Env or gym.vector.VectorEnv with 1-D Box spaces (actions normalized to [-1, 1]).
 
     Metrics after each finished episode (``reward`` = its return); ``best()["policy"]`` is the
@@ -133,7 +134,7 @@ class PPO(Algorithm):
         self.episodes = 0
         self.iterations = 0
         self.stopwatch = Stopwatch()
-        self._best: dict[str, Any] = {"score": -np.inf, "step": 0, "episode": 0, "kind": "policy", "policy": None}
+        self._best: dict[str, Any] = empty_best()
         self._last_losses = {"policy_loss": float("nan"), "value_loss": float("nan"), "approx_kl": float("nan")}
         self._ep_return = np.zeros(self.num_envs)
         self._ep_len = np.zeros(self.num_envs, dtype=np.int64)
@@ -255,45 +256,10 @@ class PPO(Algorithm):
         ep_return, ep_len = float(self._ep_return[i]), int(self._ep_len[i])
         self._ep_return[i] = 0.0
         self._ep_len[i] = 0
-        self.episodes += 1
-        if ep_return > self._best["score"]:
-            self._best = {
-                "score": ep_return, "step": self.steps, "episode": self.episodes, "kind": "policy",
-                "policy": self.policy_state(),
-            }
-        metrics = {
-            "step": self.steps,
-            "episodes": self.episodes,
-            "reward": ep_return,
-            "episode_length": ep_len,
-            "reward_per_step": ep_return / max(ep_len, 1),
-            "robot": i,
-            "iterations": self.iterations,
-            "time_s": self.stopwatch.elapsed_s,
-            **self._last_losses,
-        }
-        return not (callback is not None and callback(metrics) is False)
+        extra = {"iterations": self.iterations, "time_s": self.stopwatch.elapsed_s, **self._last_losses}
+        return self._record_episode(ep_return, ep_len, i, callback, extra)
 
     # ------------------------------------------------------------------ inference + checkpoints
-
-    def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
-        obs = np.asarray(obs, dtype=np.float32)
-        single = obs.ndim == 1
-        with torch.no_grad():
-            obs_t = torch.as_tensor(self.obs_norm.normalize(obs.reshape(-1, self.obs_dim)))
-            action_norm = (self.model.mu(obs_t) if deterministic else self.model.sample(obs_t, self.torch_gen)).numpy()
-        action = self.scaler.to_env(action_norm)
-        return action[0] if single else action
-
-    def best(self) -> dict[str, Any]:
-        return dict(self._best)
-
-    def policy_state(self) -> dict[str, Any]:
-        return copy.deepcopy({"model": self.model.state_dict(), "obs_norm": self.obs_norm.state_dict()})
-
-    def load_policy_state(self, policy: dict[str, Any]) -> None:
-        self.model.load_state_dict(policy["model"])
-        self.obs_norm.load_state_dict(policy["obs_norm"])
 
     def state_dict(self) -> dict[str, Any]:
         return {

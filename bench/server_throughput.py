@@ -141,10 +141,12 @@ def connect_agents(port: int, n: int) -> list[socket.socket]:
     return socks
 
 
-def run_agents(socks: list[socket.socket], cycles: int) -> float:
-    """Every agent answers every perception with (syn) until agent 0 saw ``cycles`` perceptions.
+def run_agents(socks: list[socket.socket], cycles: int, count_all: bool = False) -> float:
+    """Every agent answers each of its perceptions at once with (syn) until ``cycles`` were seen.
 
-    Returns the wall time in s.
+    ``count_all=False``: until agent 0 saw ``cycles`` perceptions (a lockstep server). ``count_all=True``:
+    until all agents together saw ``cycles`` robot-cycles; nobody waits for agent 0, so with
+    ``--world per-agent`` each agent runs at its own pace. Returns the wall time in s.
     """
     sel = selectors.DefaultSelector()
     decoders = {}
@@ -162,7 +164,7 @@ def run_agents(socks: list[socket.socket], cycles: int) -> float:
             frames = decoders[s].feed(s.recv(1 << 16))
             for _ in frames:
                 s.sendall(SYN)
-            if s is socks[0]:
+            if count_all or s is socks[0]:
                 seen += len(frames)
     wall = time.perf_counter() - t0
     sel.close()
@@ -222,44 +224,14 @@ def median_of(repeat: int, run: Callable[[], dict[str, float]]) -> dict[str, flo
     return {key: statistics.median(r[key] for r in results) for key in results[0]}
 
 
-def run_agents_total(socks: list[socket.socket], robot_cycles: int) -> float:
-    """Every agent answers each of its perceptions at once until all agents together saw ``robot_cycles``.
-
-    Unlike :func:`run_agents` nobody waits for agent 0: with ``--world per-agent`` each agent runs at
-    its own pace. Returns the wall time in s.
-    """
-    sel = selectors.DefaultSelector()
-    decoders = {}
-    for s in socks:
-        s.setblocking(False)
-        sel.register(s, selectors.EVENT_READ)
-        decoders[s] = FrameDecoder()
-    seen = 0
-    t0 = time.perf_counter()
-    for s in socks:
-        s.sendall(SYN)
-    while seen < robot_cycles:
-        for key, _ in sel.select(10.0):
-            s = key.fileobj
-            frames = decoders[s].feed(s.recv(1 << 16))
-            for _ in frames:
-                s.sendall(SYN)
-            seen += len(frames)
-    wall = time.perf_counter() - t0
-    sel.close()
-    for s in socks:
-        s.setblocking(True)
-    return wall
-
-
 def bench_world_mode(n: int, cycles: int, warmup: int, world_mode: str) -> dict[str, float]:
     """Robot-cycles/s (all agents together) and server CPU per robot-cycle, ``--world world_mode``, sync mode."""
     proc, port = start_server(extra_args=("--world", world_mode))
     try:
         socks = connect_agents(port, n)
-        run_agents_total(socks, warmup * n)
+        run_agents(socks, warmup * n, count_all=True)
         cpu0 = process_cpu_s(proc.pid)
-        wall = run_agents_total(socks, cycles * n)
+        wall = run_agents(socks, cycles * n, count_all=True)
         cpu = process_cpu_s(proc.pid) - cpu0
         for s in socks:
             s.close()
