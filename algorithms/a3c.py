@@ -37,17 +37,15 @@ import numpy as np
 import torch
 
 from algorithms.base import (
-    ActionScaler,
     Algorithm,
     Callback,
     GaussianPolicyMixin,
     Stopwatch,
     algo_rng,
-    box_bounds,
     empty_best,
     limit_torch_threads,
+    require_positive,
     rng_state,
-    seed_everything,
     set_rng_state,
 )
 from algorithms.networks import GaussianActorCritic, ObsNormalizer
@@ -73,9 +71,7 @@ class A3CConfig:
     deterministic: bool = False  # True: round-robin learners in one thread (reproducible)
 
     def __post_init__(self) -> None:
-        for name in ("n_steps", "num_workers"):
-            if int(getattr(self, name)) <= 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        require_positive(self, ("n_steps", "num_workers"))
         self.hidden_sizes = tuple(int(h) for h in self.hidden_sizes)
 
 
@@ -134,11 +130,7 @@ class A3C(GaussianPolicyMixin, Algorithm):
         limit_torch_threads()
         envs = resolve_envs(env, config.num_workers)
         obs_space, act_space = envs[0].observation_space, envs[0].action_space
-        box_bounds(obs_space, "observation space")
-        self.obs_dim = int(obs_space.shape[0])
-        self.act_dim = int(act_space.shape[0])
-        self.scaler = ActionScaler(act_space)
-        self.rng = seed_everything(self.seed)
+        self._init_spaces_and_seed(obs_space, act_space)
         self.torch_gen = torch.Generator().manual_seed(self.seed)  # predict(deterministic=False)
         self.model = GaussianActorCritic(self.obs_dim, self.act_dim, config.hidden_sizes, config.init_log_std)
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=config.learning_rate)
@@ -288,12 +280,8 @@ class A3C(GaussianPolicyMixin, Algorithm):
     def state_dict(self) -> dict[str, Any]:
         with self._lock:
             return {
-                "model": self.model.state_dict(),
-                "optimizer": self.optimizer.state_dict(),
-                "obs_norm": self.obs_norm.state_dict(),
-                "rng": rng_state(self.rng),
+                **self._learner_state(),
                 "learner_rngs": [rng_state(lr.rng) for lr in self.learners],
-                "torch_gen": self.torch_gen.get_state(),
                 "counters": {"steps": self.steps, "episodes": self.episodes, "updates": self.updates},
                 "elapsed_s": self.stopwatch.elapsed_s,
                 "best": self._best,
@@ -302,14 +290,10 @@ class A3C(GaussianPolicyMixin, Algorithm):
     def load_state_dict(self, state: dict[str, Any]) -> None:
         if len(state["learner_rngs"]) != len(self.learners):
             raise ValueError(f"checkpoint has {len(state['learner_rngs'])} learners, env gives {len(self.learners)}")
-        self.model.load_state_dict(state["model"])
-        self.optimizer.load_state_dict(state["optimizer"])
-        self.obs_norm.load_state_dict(state["obs_norm"])
-        set_rng_state(self.rng, state["rng"])
+        self._load_learner_state(state)
         for lr, s in zip(self.learners, state["learner_rngs"]):
             set_rng_state(lr.rng, s)
             lr.obs = None  # each robot restarts at an episode boundary
-        self.torch_gen.set_state(state["torch_gen"])
         counters = state["counters"]
         self.steps = int(counters["steps"])
         self.episodes = int(counters["episodes"])

@@ -39,7 +39,7 @@ class Algorithm(abc.ABC):
     """Interface shared by every algorithm (the runner engineer's contract).
 
     Subclasses set ``name`` (the registry key) and ``Config`` (a dataclass whose fields all have
-    defaults) and implement the abstract methods.
+    defaults), implement the abstract methods and keep their best-so-far record in ``_best``.
     """
 
     name: ClassVar[str]
@@ -92,6 +92,17 @@ class Algorithm(abc.ABC):
         tmp_path = f"{os.fspath(path)}.tmp"
         torch.save(payload, tmp_path)
         os.replace(tmp_path, path)  # atomic: a crash mid-save keeps the previous checkpoint
+
+    def _init_spaces_and_seed(self, obs_space: gym.Space, act_space: gym.Space) -> None:
+        """Check the observation Box; set ``obs_dim``, ``act_dim``, ``scaler``; seed torch and set ``rng``.
+
+        Call it before building networks: their initialization draws from the seeded torch RNG.
+        """
+        box_bounds(obs_space, "observation space")
+        self.obs_dim = int(obs_space.shape[0])
+        self.act_dim = int(act_space.shape[0])
+        self.scaler = ActionScaler(act_space)
+        self.rng = seed_everything(self.seed)
 
     def _record_episode(
         self,
@@ -146,41 +157,19 @@ class Algorithm(abc.ABC):
         return algo
 
 
-def empty_best() -> dict[str, Any]:
-    """The ``_best`` record of a policy algorithm before its first episode."""
-    return {"score": -np.inf, "step": 0, "episode": 0, "kind": "policy", "policy": None}
-
-
-class GaussianPolicyMixin:
-    """``predict`` and policy (de)serialization for a ``GaussianActorCritic`` behind an ``ObsNormalizer``.
-
-    For algorithms with ``model``, ``obs_norm``, ``obs_dim``, ``scaler`` (``ActionScaler``) and
-    ``torch_gen`` (a ``torch.Generator`` for stochastic predictions), i.e. PPO and A3C.
-    """
-
-    def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
-        obs = np.asarray(obs, dtype=np.float32)
-        single = obs.ndim == 1
-        with torch.no_grad():
-            obs_t = torch.as_tensor(self.obs_norm.normalize(obs.reshape(-1, self.obs_dim)))
-            action_norm = (self.model.mu(obs_t) if deterministic else self.model.sample(obs_t, self.torch_gen)).numpy()
-        action = self.scaler.to_env(action_norm)
-        return action[0] if single else action
-
-    def policy_state(self) -> dict[str, Any]:
-        return copy.deepcopy({"model": self.model.state_dict(), "obs_norm": self.obs_norm.state_dict()})
-
-    def load_policy_state(self, policy: dict[str, Any]) -> None:
-        self.model.load_state_dict(policy["model"])
-        self.obs_norm.load_state_dict(policy["obs_norm"])
-
-
 # ----------------------------------------------------------------------------- configs
 
 
 def config_to_dict(config: Any) -> dict[str, Any]:
     """Dataclass -> plain dict (tuples become lists)."""
     return dataclasses.asdict(config)
+
+
+def require_positive(config: Any, names: tuple[str, ...]) -> None:
+    """Raise a clear ValueError naming the first of the ``names`` fields of ``config`` that is not > 0."""
+    for name in names:
+        if int(getattr(config, name)) <= 0:
+            raise ValueError(f"{name} must be positive, got {getattr(config, name)}")
 
 
 def config_from_dict(config_cls: type, values: dict[str, Any]) -> Any:
@@ -411,3 +400,54 @@ def limit_torch_threads() -> None:
     """One intra-op thread: the machine has 2 cores shared with the simulator and workers."""
     if torch.get_num_threads() != 1:
         torch.set_num_threads(1)
+
+
+# ----------------------------------------------------------------------------- policy algorithms
+
+
+def empty_best() -> dict[str, Any]:
+    """The ``_best`` record of a policy algorithm before its first episode."""
+    return {"score": -np.inf, "step": 0, "episode": 0, "kind": "policy", "policy": None}
+
+
+class GaussianPolicyMixin:
+    """``predict`` and (de)serialization for a ``GaussianActorCritic`` behind an ``ObsNormalizer``.
+
+    For algorithms with ``model``, ``optimizer``, ``obs_norm``, ``obs_dim``, ``scaler``
+    (``ActionScaler``), ``rng`` (the main numpy Generator) and ``torch_gen`` (a ``torch.Generator``
+    for sampled actions), i.e. PPO and A3C.
+    """
+
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float32)
+        single = obs.ndim == 1
+        with torch.no_grad():
+            obs_t = torch.as_tensor(self.obs_norm.normalize(obs.reshape(-1, self.obs_dim)))
+            action_norm = (self.model.mu(obs_t) if deterministic else self.model.sample(obs_t, self.torch_gen)).numpy()
+        action = self.scaler.to_env(action_norm)
+        return action[0] if single else action
+
+    def policy_state(self) -> dict[str, Any]:
+        return copy.deepcopy({"model": self.model.state_dict(), "obs_norm": self.obs_norm.state_dict()})
+
+    def load_policy_state(self, policy: dict[str, Any]) -> None:
+        self.model.load_state_dict(policy["model"])
+        self.obs_norm.load_state_dict(policy["obs_norm"])
+
+    def _learner_state(self) -> dict[str, Any]:
+        """The checkpoint entries of the model, optimizer, statistics and RNGs (the algorithm adds its counters)."""
+        return {
+            "model": self.model.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "obs_norm": self.obs_norm.state_dict(),
+            "rng": rng_state(self.rng),
+            "torch_gen": self.torch_gen.get_state(),
+        }
+
+    def _load_learner_state(self, state: dict[str, Any]) -> None:
+        """Restore what ``_learner_state`` wrote."""
+        self.model.load_state_dict(state["model"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.obs_norm.load_state_dict(state["obs_norm"])
+        set_rng_state(self.rng, state["rng"])
+        self.torch_gen.set_state(state["torch_gen"])

@@ -25,18 +25,16 @@ import torch
 import torch.nn.functional as F
 
 from algorithms.base import (
-    ActionScaler,
     Algorithm,
     Callback,
     Stopwatch,
     VecStepper,
     algo_rng,
-    box_bounds,
     empty_best,
     env_spaces,
     limit_torch_threads,
+    require_positive,
     rng_state,
-    seed_everything,
     set_rng_state,
 )
 from algorithms.networks import DeterministicActor, ObsNormalizer, QCritic, soft_update
@@ -70,9 +68,7 @@ class DDPGConfig:
             raise ValueError(f"update_at must be 'step' or 'episode_end', got {self.update_at!r}")
         if self.noise not in ("ou", "gaussian", "none"):
             raise ValueError(f"noise must be 'ou', 'gaussian' or 'none', got {self.noise!r}")
-        for name in ("batch_size", "buffer_size", "train_every", "gradient_steps"):
-            if int(getattr(self, name)) <= 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        require_positive(self, ("batch_size", "buffer_size", "train_every", "gradient_steps"))
         if not 0.0 < self.tau <= 1.0:
             raise ValueError(f"tau must be in (0, 1], got {self.tau}")
         self.hidden_sizes = tuple(int(h) for h in self.hidden_sizes)
@@ -128,11 +124,7 @@ class DDPG(Algorithm):
         super().__init__(env, config, seed)
         limit_torch_threads()
         obs_space, act_space, self.num_envs = env_spaces(env)
-        box_bounds(obs_space, "observation space")
-        self.obs_dim = int(obs_space.shape[0])
-        self.act_dim = int(act_space.shape[0])
-        self.scaler = ActionScaler(act_space)
-        self.rng = seed_everything(self.seed)
+        self._init_spaces_and_seed(obs_space, act_space)
         self._predict_rng = algo_rng(self.seed, 1)
         self.members = [Member(self.obs_dim, self.act_dim, config) for _ in range(self.num_members())]
         self.replay = self._make_replay()

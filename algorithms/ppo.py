@@ -28,19 +28,15 @@ import numpy as np
 import torch
 
 from algorithms.base import (
-    ActionScaler,
     Algorithm,
     Callback,
     GaussianPolicyMixin,
     Stopwatch,
     VecStepper,
-    box_bounds,
     empty_best,
     env_spaces,
     limit_torch_threads,
-    rng_state,
-    seed_everything,
-    set_rng_state,
+    require_positive,
 )
 from algorithms.networks import GaussianActorCritic, ObsNormalizer
 from algorithms.registry import register
@@ -67,9 +63,7 @@ class PPOConfig:
     normalize_obs: bool = True  # running mean/std of observations
 
     def __post_init__(self) -> None:
-        for name in ("n_steps", "update_epochs", "minibatch_size"):
-            if int(getattr(self, name)) <= 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        require_positive(self, ("n_steps", "update_epochs", "minibatch_size"))
         if not 0.0 <= self.gae_lambda <= 1.0:
             raise ValueError(f"gae_lambda must be in [0, 1], got {self.gae_lambda}")
         self.hidden_sizes = tuple(int(h) for h in self.hidden_sizes)
@@ -120,11 +114,7 @@ class PPO(GaussianPolicyMixin, Algorithm):
         super().__init__(env, config, seed)
         limit_torch_threads()
         obs_space, act_space, self.num_envs = env_spaces(env)
-        box_bounds(obs_space, "observation space")
-        self.obs_dim = int(obs_space.shape[0])
-        self.act_dim = int(act_space.shape[0])
-        self.scaler = ActionScaler(act_space)
-        self.rng = seed_everything(self.seed)
+        self._init_spaces_and_seed(obs_space, act_space)
         self.torch_gen = torch.Generator().manual_seed(self.seed)  # action sampling
         self.model = GaussianActorCritic(self.obs_dim, self.act_dim, config.hidden_sizes, config.init_log_std)
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=config.learning_rate, eps=1e-5)
@@ -263,22 +253,14 @@ class PPO(GaussianPolicyMixin, Algorithm):
 
     def state_dict(self) -> dict[str, Any]:
         return {
-            "model": self.model.state_dict(),
-            "optimizer": self.optimizer.state_dict(),
-            "obs_norm": self.obs_norm.state_dict(),
-            "rng": rng_state(self.rng),
-            "torch_gen": self.torch_gen.get_state(),
+            **self._learner_state(),
             "counters": {"steps": self.steps, "episodes": self.episodes, "iterations": self.iterations},
             "elapsed_s": self.stopwatch.elapsed_s,
             "best": self._best,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.model.load_state_dict(state["model"])
-        self.optimizer.load_state_dict(state["optimizer"])
-        self.obs_norm.load_state_dict(state["obs_norm"])
-        set_rng_state(self.rng, state["rng"])
-        self.torch_gen.set_state(state["torch_gen"])
+        self._load_learner_state(state)
         counters = state["counters"]
         self.steps = int(counters["steps"])
         self.episodes = int(counters["episodes"])
