@@ -57,7 +57,7 @@ from agent_client.connection import AgentConnectionError, ServerDisconnected
 from agent_client.control import READY_PREFIX, ControlEndpoint, SimError
 from agent_client.effectors import SYN, validate_team_name
 from agent_client.perception import Perception
-from control_protocol.schema import ErrorKind, RequestError
+from control_protocol.schema import DEFAULT_ACTION_JOINTS, ErrorKind, RequestError
 from simwire import encode_frame
 from simwire.framing import FrameDecoder, FrameTooLarge
 from walk_engine import SensorInput, WalkCommand, WalkEngine, WalkParams, load_params, servo_velocities
@@ -72,7 +72,6 @@ BASES = ("walk", "bias")
 DEFAULT_BEAM = (-12.0, 0.0, 0.0)
 DEFAULT_SETTLE_CYCLES = 50
 #: The paper's 8 actuated leg joints: hip roll, hip pitch, knee, ankle pitch of each leg.
-DEFAULT_ACTION_JOINTS = ("rlj2", "rlj3", "rlj4", "rlj5", "llj2", "llj3", "llj4", "llj5")
 MAX_STEP_CYCLES = 5000
 #: Seconds to wait for the server's answer to a trainer (monitor port) reset.
 TRAINER_REPLY_TIMEOUT_S = 2.0

@@ -22,6 +22,9 @@ from typing import Any
 
 PROTOCOL_VERSION = 1
 METHODS = ("Connect", "Reset", "Step", "GetState", "GetReward", "Close", "Ping")
+#: The leg joints a Step's ``offsets_deg`` act on unless Connect names others (paper, section 4.3):
+#: hip roll, hip pitch, knee and ankle pitch of each leg, perceptor names.
+DEFAULT_ACTION_JOINTS = ("rlj2", "rlj3", "rlj4", "rlj5", "llj2", "llj3", "llj4", "llj5")
 
 
 class ErrorKind(str, Enum):

@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from agent_client.worker import DEFAULT_ACTION_JOINTS
+from control_protocol.schema import DEFAULT_ACTION_JOINTS
 from gym_bridge.config import CYCLE_S, RobotConfig
 from gym_bridge.driver import Calls
 from gym_bridge.rewards import RewardConfig, compute_reward
