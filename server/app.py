@@ -11,7 +11,7 @@ One thread, one ``selectors`` loop, non-blocking sockets. One cycle follows SimS
 4. **pace**: real-time mode waits (serving I/O) until 20 ms of wall time have passed.
 5. **end**: build every robot's perception for the next cycle; monitor updates.
 
-Hook points for the next server issue (#3) are the methods marked ``HOOK``: vision
+The senses and services beyond the agent loop sit behind the methods marked ``HOOK``: vision
 (``_vision_text``), hearing (``_on_say`` / ``_hear_text``), monitor / trainer commands
 (``_handle_monitor_command`` / ``_send_monitor_updates``) and the world lookup
 (``_world_for_new_robot``; ``--world per-agent`` gives every robot its own World).
@@ -100,7 +100,8 @@ class SimServer:
         self._next_cycle_at: float | None = None
         self._cpu_start_s = time.process_time()
         #: Vision and hearing (issue #3): one vision perceptor per robot, one hearing hub per world.
-        self.senses = AgentSenses(vision_config(settings.vision_noise, settings.view_cone_deg, settings.ground_truth),
+        self.senses = AgentSenses(vision_config(settings.vision_noise, settings.view_cone_deg,
+                                                 settings.ground_truth or settings.training_fields),
                                   settings.seed)
         #: Monitor views and trainer commands (issue #3).
         self.monitor_service = MonitorPort(self, self.send, self.drop_agent, seed=settings.seed)

@@ -67,6 +67,9 @@ class ServerSettings:
     #: Send the gaitforge ``(GT ...)`` ground-truth perceptor and the See training fields
     #: mypos/myorien/ballpos (see protocol.md).
     ground_truth: bool = False
+    #: SimSpark's training switches alone: mypos/myorien/ballpos inside See, no ``GT``
+    #: (``ground_truth`` turns them on too). The rcssserver3d profile sets it.
+    training_fields: bool = False
     #: SimSpark's vision noise (calibration offset + per-measure noise); off: exact geometry.
     vision_noise: bool = True
     #: Full opening of the vision cone, degrees, horizontally and vertically (SimSpark: 120; max 360).
@@ -108,9 +111,9 @@ class ServerSettings:
 #: Defaults that a profile changes (applied over the built-in defaults).
 PROFILE_DEFAULTS: dict[str, dict[str, Any]] = {
     "default": {},
-    # What tools that launch rcssserver3d for training expect. The training switches of
-    # issue #3 (See with mypos/myorien/ballpos) belong here too once vision exists.
-    "rcssserver3d": {"sync": True, "real_time": False},
+    # What tools that launch rcssserver3d for training expect: sync, no real time and the
+    # training switches (See with mypos/myorien/ballpos); no gaitforge extension predicates.
+    "rcssserver3d": {"sync": True, "real_time": False, "training_fields": True},
 }
 
 #: Environment variable -> settings field. The port/host names are shared with agent clients.
@@ -124,6 +127,7 @@ ENV_VARS: dict[str, str] = {
     "GAITFORGE_SERVER_SEED": "seed",
     "GAITFORGE_SERVER_WORLD": "world_mode",
     "GAITFORGE_SERVER_GROUND_TRUTH": "ground_truth",
+    "GAITFORGE_SERVER_TRAINING_FIELDS": "training_fields",
     "GAITFORGE_SERVER_VISION_NOISE": "vision_noise",
     "GAITFORGE_SERVER_VIEW_CONE": "view_cone_deg",
     "GAITFORGE_SERVER_BEAM_NOISE": "beam_noise",
@@ -241,6 +245,9 @@ def build_parser(prog: str = "gaitforge-server") -> argparse.ArgumentParser:
                    help="one world for all robots (shared, default) or one per agent")
     p.add_argument("--ground-truth", action=bo,
                    help="send the (GT ...) ground-truth perceptor and See's mypos/myorien/ballpos (default off)")
+    p.add_argument("--training-fields", action=bo,
+                   help="See's mypos/myorien/ballpos only, SimSpark's training switches (default off; "
+                        "on in the rcssserver3d profile)")
     p.add_argument("--vision-noise", action=bo, help="SimSpark's vision noise (default on)")
     p.add_argument("--view-cone", dest="view_cone_deg", type=float, metavar="DEG",
                    help="full vision cone opening in degrees, up to 360 (default 120)")

@@ -78,6 +78,19 @@ def test_profile_from_environment_and_env_ports(server_factory):
     env = {"GAITFORGE_SERVER_PROFILE": "rcssserver3d", "GAITFORGE_AGENT_PORT": "0", "GAITFORGE_MONITOR_PORT": "0"}
     sp = server_factory(env=env, default_ports=False)
     assert "sync=on real-time=off" in sp.ready_line
+    # The training switches are on (mypos/myorien/ballpos in See), the gaitforge GT extension is not.
+    with sp.agent() as a:
+        a.handshake(0, team="Train")
+        seen = [a.exchange("(syn)") for _ in range(6)]
+    see_texts = [p.text for p in seen if "(See " in p.text]
+    assert see_texts and all("(mypos " in t and "(myorien " in t and "(ballpos " in t for t in see_texts)
+    assert all(p.ground_truth is None for p in seen)
+
+
+def test_training_fields_off_by_default_on_by_flag_and_in_rcssserver3d_profile():
+    assert load_settings([], env={}).training_fields is False
+    assert load_settings(["--training-fields"], env={}).training_fields is True
+    assert load_settings([], env={}, prog="rcssserver3d").training_fields is True
 
 
 def test_bad_setting_exits_with_code_2(tmp_path):
