@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from agent_client.agent import AgentConfig, NaoAgent
+from conftest import child_pids
 from agent_client.local_server import LocalServer
 from walk_engine import servo_velocities
 from walk_engine.nao_model import nao_model
@@ -90,19 +91,6 @@ def test_walk_engine_stands_without_falling(server):
     assert z > 0.25, f"torso at {z:.3f} m after 2 s of standing"
 
 
-def _children_of(pid: int) -> list[int]:
-    kids = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                stat = (entry / "stat").read_text()
-            except OSError:
-                continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
-                kids.append(int(entry.name))
-    return kids
-
-
 def _agent_cmd(port: int, *extra: str) -> list[str]:
     return [sys.executable, "-m", "agent_client", "--port", str(port), "--recv-timeout", "20", *extra]
 
@@ -127,7 +115,7 @@ def test_count_two_stops_both_on_signal(server, sig):
         while time.monotonic() < deadline and sum("beamed" in line for line in lines) < 2:
             time.sleep(0.1)  # wait until both agents are through the handshake and walking
         assert sum("beamed" in line for line in lines) == 2, "".join(lines)
-        kids = _children_of(proc.pid)
+        kids = child_pids(proc.pid)
         assert len(kids) == 2
         assert proc.poll() is None, "the launcher ended by itself"
         proc.send_signal(sig)

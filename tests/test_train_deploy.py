@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import free_port
+from conftest import child_pids, free_port
 
 REPO = Path(__file__).resolve().parent.parent
 READY = "gaitforge worker control listening:"
@@ -96,19 +96,6 @@ def two_robots(tmp_path: Path) -> Iterator[list[WorkerStack]]:
             s.stop()
 
 
-def _children(pid: int) -> set[int]:
-    found = set()
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                stat = (entry / "stat").read_text()
-            except OSError:
-                continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
-                found.add(int(entry.name))
-    return found
-
-
 def test_trainer_attaches_to_given_workers_and_spawns_nothing(tmp_path: Path, two_robots: list[WorkerStack]) -> None:
     workers = ", ".join(f'"{s.address}"' for s in two_robots)
     config = tmp_path / "attached.toml"
@@ -134,7 +121,7 @@ popsize = 4
     spawned: set[int] = set()
     try:
         while trainer.poll() is None:
-            spawned |= _children(trainer.pid)
+            spawned |= child_pids(trainer.pid)
             time.sleep(0.05)
         out, err = trainer.communicate(timeout=120)
     finally:
