@@ -2,9 +2,9 @@
 
 :class:`ControlEndpoint` binds (``tcp://127.0.0.1:0`` picks a free port), then
 answers every request with exactly one reply, whatever arrives: undecodable
-bodies, unknown methods, bad params and handler crashes all become error
-replies (:func:`control_protocol.schema.error_reply`) and the endpoint keeps
-serving. Codec and envelopes are :mod:`control_protocol`.
+bodies, multipart messages (a request is one frame), unknown methods, bad params
+and handler crashes all become error replies
+(:func:`control_protocol.schema.error_reply`) and the endpoint keeps serving. Codec and envelopes are :mod:`control_protocol`.
 """
 
 from __future__ import annotations
@@ -93,8 +93,14 @@ class ControlEndpoint:
         while not self.stop_requested and not (should_stop is not None and should_stop()):
             if not self._sock.poll(_POLL_MS, zmq.POLLIN):
                 continue
-            body = self._sock.recv()
-            self._sock.send(self.handle_body(body))
+            # All frames of the message: a REP socket must take every part before it may reply.
+            frames = self._sock.recv_multipart()
+            if len(frames) == 1:
+                reply = self.handle_body(frames[0])
+            else:
+                reply = encode(error_reply(None, ErrorKind.BAD_REQUEST,
+                                           f"a request is one message frame, got {len(frames)}"))
+            self._sock.send(reply)
             self.requests_served += 1
 
     def close(self, linger_ms: int = 0) -> None:

@@ -10,10 +10,12 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping
 
-SYN = "(syn)"
+from simwire.text import check_name
 
-#: Characters allowed in a team name: SimSpark atoms must not contain spaces or parentheses.
-_FORBIDDEN_NAME_CHARS = frozenset(" \t\r\n()")
+SYN = "(syn)"
+#: Highest uniform number (SimSpark: 11 players a team).
+MAX_UNUM = 11
+
 
 
 def scene_message(robot_type: int, use_nao_rsg: bool = False) -> str:
@@ -26,16 +28,14 @@ def scene_message(robot_type: int, use_nao_rsg: bool = False) -> str:
 
 
 def validate_team_name(team: str) -> str:
-    """Return ``team`` if it is a legal SimSpark atom, else raise ValueError."""
-    if not team or any(c in _FORBIDDEN_NAME_CHARS for c in team) or not team.isascii() or not team.isprintable():
-        raise ValueError(f"team name {team!r} must be non-empty printable ASCII without spaces or parentheses")
-    return team
+    """Return ``team`` if the server will take it (:func:`simwire.text.check_name`), else raise ValueError."""
+    return check_name(team, "team name")
 
 
 def init_message(unum: int, team: str) -> str:
     """``(init (unum N)(teamname T))``; unum 0 lets the server choose."""
-    if unum < 0:
-        raise ValueError(f"unum must be >= 0, got {unum}")
+    if not 0 <= unum <= MAX_UNUM:
+        raise ValueError(f"unum must be 0 (server picks) or 1..{MAX_UNUM}, got {unum}")
     return f"(init (unum {int(unum)})(teamname {validate_team_name(team)}))"
 
 

@@ -5,12 +5,17 @@ Each child is ``python -m agent_client`` with the same arguments and its own
 Ctrl-C reaches only the launcher, which then sends SIGTERM to every child,
 waits, and kills stragglers. On Linux the children also get SIGTERM if the
 launcher itself dies (``PR_SET_PDEATHSIG``).
+
+:func:`die_with_parent` is the one place every child process of gaitforge gets that rule
+(servers, workers, agents, bench helpers): pass it as ``preexec_fn`` to ``subprocess.Popen``,
+or call it first thing in a ``multiprocessing`` child.
 """
 
 from __future__ import annotations
 
 import ctypes
 import logging
+import os
 import signal
 import subprocess
 import sys
@@ -26,14 +31,21 @@ STOP_GRACE_S = 5.0
 def die_with_parent() -> None:
     """``preexec_fn`` for ``subprocess.Popen``: ask Linux to SIGTERM the child when its parent exits.
 
-    Best effort: does nothing where ``prctl(PR_SET_PDEATHSIG)`` is unavailable.
+    Also covers ``kill -9`` of the parent. If the parent is already gone by the time the rule is
+    set (it died between fork and prctl), the child ends itself at once. Note Linux's "parent"
+    is the thread that started the child: start long-lived children from a thread that outlives
+    them (gaitforge starts them from the main thread). Best effort: does nothing where
+    ``prctl(PR_SET_PDEATHSIG)`` is unavailable.
     """
+    parent = os.getppid()
     try:
         libc = ctypes.CDLL("libc.so.6", use_errno=True)
         pr_set_pdeathsig = 1
         libc.prctl(pr_set_pdeathsig, signal.SIGTERM)
     except OSError:
-        pass
+        return
+    if os.getppid() != parent:  # re-parented already: the signal will never come
+        os.kill(os.getpid(), signal.SIGTERM)
 
 
 class _Stop(Exception):

@@ -1,9 +1,10 @@
 """Start a gaitforge server subprocess on free ports (the OS picks them), and always stop it.
 
-Used by the walk test when no ``--host`` is given, and by tests. The server is
-``python -m server`` with the flags issue #2 defines; the process prints one
+Used by the walk test when no ``--host`` is given, the gym stack and the trainers, and by tests.
+The server is ``python -m server`` with the flags issue #2 defines; the process prints one
 line naming its addresses when it listens, which is what :meth:`LocalServer.start`
-waits for.
+waits for. The server gets SIGTERM when the process that started it dies, ``kill -9``
+included (:func:`agent_client.launcher.die_with_parent`).
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
+
+from agent_client.launcher import die_with_parent
 
 #: The server's ready line, e.g. "gaitforge server listening: agents 127.0.0.1:3100, monitor 127.0.0.1:3200 (...)".
 READY_LINE = re.compile(
@@ -66,7 +69,8 @@ class LocalServer:
 
     def start(self) -> LocalServer:
         self._proc = subprocess.Popen(
-            self.command, stdout=subprocess.PIPE, stderr=self._log, text=True, bufsize=1
+            self.command, stdout=subprocess.PIPE, stderr=self._log, text=True, bufsize=1,
+            preexec_fn=die_with_parent,  # noqa: PLW1509 - no orphan server after kill -9 of a trainer
         )
         threading.Thread(target=self._drain_stdout, daemon=True).start()
         deadline = time.monotonic() + self.start_timeout_s

@@ -236,10 +236,17 @@ class RobotWorker:
             if changes["team"] is None:
                 raise _bad("team must be a string")
         self._drop_agent()
-        self._config = dataclasses.replace(self._config, **changes)
-        self._base_params = load_params(self._config.params_path) if self._config.params_path else load_params()
-        self.engine = ActionEngine(self._config.robot_type, self._base_params)
-        self._start_agent(self._config)
+        config = dataclasses.replace(self._config, **changes)
+        base_params = load_params(config.params_path) if config.params_path else load_params()
+        old_engine, self.engine = self.engine, ActionEngine(config.robot_type, base_params)
+        try:
+            self._start_agent(config)
+        except BaseException:
+            # A failed Connect changes nothing: the next Connect {} uses the settings that worked before.
+            self._drop_agent()
+            self.engine = old_engine
+            raise
+        self._config, self._base_params = config, base_params
         model = nao_model(self._config.robot_type)
         assert self.agent is not None
         return {
@@ -425,7 +432,10 @@ class RobotWorker:
         assert self.engine is not None
         cycles = _int(params.get("cycles", 1), "cycles", 1, MAX_STEP_CYCLES)
         if "offsets_deg" in params:
-            offsets = np.asarray(params["offsets_deg"])
+            try:
+                offsets = np.asarray(params["offsets_deg"])
+            except (ValueError, TypeError) as exc:  # ragged or odd nesting: the trainer's mistake
+                raise _bad(f"offsets_deg must be {len(self._action_joints)} numbers: {exc}") from None
             if offsets.shape != (len(self._action_joints),) or offsets.dtype.kind not in "fiu":
                 raise _bad(f"offsets_deg must be {len(self._action_joints)} numbers (for {list(self._action_joints)}), "
                            f"got shape {offsets.shape} dtype {offsets.dtype}")

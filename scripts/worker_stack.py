@@ -29,6 +29,7 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 from agent_client.control import READY_PREFIX  # noqa: E402
+from agent_client.launcher import die_with_parent  # noqa: E402
 from agent_client.local_server import LocalServer, ServerStartError  # noqa: E402
 from gym_bridge.launch import TRAINING_SERVER_ARGS  # noqa: E402
 
@@ -69,7 +70,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             [sys.executable, "-m", "agent_client", "--host", server.host, "--port", str(server.agent_port),
              "--monitor-port", str(server.monitor_port), "--type", str(args.robot_type),
              "--reset-mode", args.reset_mode, "--control", args.control],
-            stdout=subprocess.PIPE, text=True, cwd=REPO)
+            stdout=subprocess.PIPE, text=True, cwd=REPO, preexec_fn=die_with_parent)  # noqa: PLW1509
         assert worker.stdout is not None
         for line in worker.stdout:
             if line.startswith(READY_PREFIX):

@@ -10,10 +10,14 @@ from __future__ import annotations
 
 import logging
 import socket
+import time
 from collections import deque
 from typing import TYPE_CHECKING, Any
 
+from server.limits import InputBudget
+from server.log_limit import LogLimiter
 from simwire import FrameDecoder
+from simwire.text import clip
 
 if TYPE_CHECKING:
     from server.effectors import Action, Problem
@@ -26,6 +30,12 @@ log = logging.getLogger("server.session")
 RECV_BYTES = 64 * 1024
 #: How many times one kind of bad input is logged per client before it is only counted.
 PROBLEM_LOG_LIMIT = 3
+#: Kinds of bad input logged per client; later kinds are only counted.
+PROBLEM_KINDS_LIMIT = 16
+#: Longest bad-input log text, characters.
+PROBLEM_TEXT_CHARS = 300
+#: Bad-input lines of all clients together (a client that reconnects gets a fresh per-client budget).
+BAD_INPUT_LOG = LogLimiter(burst=100, per_s=20.0)
 
 
 class ClientClosed(Exception):
@@ -38,7 +48,7 @@ class Connection:
     kind = "client"
 
     def __init__(self, conn_id: int, sock: socket.socket, addr: Any, max_frame_bytes: int,
-                 max_send_buffer_bytes: int) -> None:
+                 max_send_buffer_bytes: int, budget: InputBudget | None = None) -> None:
         self.id = conn_id
         self.sock = sock
         self.addr = addr
@@ -49,6 +59,15 @@ class Connection:
         self.max_send_buffer_bytes = max_send_buffer_bytes
         self.closed = False
         self._problem_counts: dict[str, int] = {}
+        #: What this connection may read and cost per window (server/limits.py).
+        self.budget = budget if budget is not None else InputBudget()
+        #: Reading is paused until the next budget window.
+        self.read_paused = False
+        #: The selector events the server registered for this socket (0: not registered).
+        self.events = 0
+        #: Monotonic time of connecting, and since when a frame has been left unfinished (None: none).
+        self.connected_at = time.monotonic()
+        self.partial_since: float | None = None
 
     @property
     def peer(self) -> str:
@@ -64,21 +83,31 @@ class Connection:
     def fileno(self) -> int:
         return self.sock.fileno()
 
+    @property
+    def handshaken(self) -> bool:
+        """The client finished its handshake (timeouts for unfinished ones do not apply)."""
+        return False
+
     def read_available(self) -> int:
-        """One recv into the decoder; returns the number of new complete frames.
+        """One recv (at most what the budget has left) into the decoder; returns the new complete frames.
 
         Raises ClientClosed on EOF, a socket error or a frame over the size limit.
         """
         try:
-            data = self.sock.recv(RECV_BYTES)
+            data = self.sock.recv(max(1, min(RECV_BYTES, self.budget.bytes_left)))
         except (BlockingIOError, InterruptedError):
             return 0
         except OSError as exc:
             raise ClientClosed(f"connection error: {exc.strerror or exc}") from None
         if not data:
             raise ClientClosed("connection closed by the peer")
+        self.budget.spend_bytes(len(data))
         frames = self.decoder.feed(data)  # FrameTooLarge propagates: the stream is untrustworthy
         self.inbox.extend(frames)
+        if self.decoder.pending_bytes == 0:
+            self.partial_since = None
+        elif self.partial_since is None or frames:
+            self.partial_since = time.monotonic()  # a new unfinished frame began
         return len(frames)
 
     def send_frame(self, frame: bytes) -> bool:
@@ -116,12 +145,23 @@ class Connection:
         return bool(self.outbuf)
 
     def report(self, problem: Problem) -> None:
-        """Log a bad-input problem, at most PROBLEM_LOG_LIMIT times per kind for this client."""
-        n = self._problem_counts.get(problem.key, 0) + 1
-        self._problem_counts[problem.key] = n
-        if n <= PROBLEM_LOG_LIMIT:
+        """Log a bad-input problem: at most PROBLEM_LOG_LIMIT times per kind and PROBLEM_KINDS_LIMIT kinds
+        for this client, and within :data:`BAD_INPUT_LOG` for all clients together."""
+        key = problem.key
+        if key not in self._problem_counts and len(self._problem_counts) >= PROBLEM_KINDS_LIMIT:
+            key = "(more kinds)"
+        n = self._problem_counts.get(key, 0) + 1
+        self._problem_counts[key] = n
+        if n > PROBLEM_LOG_LIMIT:
+            return
+        if key == "(more kinds)":
+            text = f"{PROBLEM_KINDS_LIMIT} kinds of bad input logged; later kinds are not logged"
+            more = ""
+            self._problem_counts[key] = PROBLEM_LOG_LIMIT  # that line once
+        else:
+            text = clip(problem.text, PROBLEM_TEXT_CHARS)
             more = "; further ones like it are not logged" if n == PROBLEM_LOG_LIMIT else ""
-            log.warning("%s: %s%s", self.label(), problem.text, more)
+        BAD_INPUT_LOG.log(log, logging.WARNING, "bad-input", "%s: %s%s", self.label(), text, more)
 
     def close(self) -> None:
         if not self.closed:
@@ -138,8 +178,8 @@ class AgentSession(Connection):
     kind = "agent"
 
     def __init__(self, conn_id: int, sock: socket.socket, addr: Any, max_frame_bytes: int,
-                 max_send_buffer_bytes: int) -> None:
-        super().__init__(conn_id, sock, addr, max_frame_bytes, max_send_buffer_bytes)
+                 max_send_buffer_bytes: int, budget: InputBudget | None = None) -> None:
+        super().__init__(conn_id, sock, addr, max_frame_bytes, max_send_buffer_bytes, budget)
         # -- robot (after scene) --
         self.robot_id: int | None = None
         self.robot_type: int | None = None
@@ -172,6 +212,11 @@ class AgentSession(Connection):
         #: The last accepted say of this cycle (for hearing, issue #3).
         self.said: str | None = None
 
+    @property
+    def handshaken(self) -> bool:
+        """An agent has finished its handshake once a valid ``(scene ...)`` was accepted."""
+        return self.scene_seen
+
     def label(self) -> str:
         who = f"{self.team_name} #{self.unum} ({self.side})" if self.unum is not None else "no team"
         return f"agent #{self.id} {self.peer} [{who}]"
@@ -183,6 +228,6 @@ class MonitorSession(Connection):
     kind = "monitor"
 
     def __init__(self, conn_id: int, sock: socket.socket, addr: Any, max_frame_bytes: int,
-                 max_send_buffer_bytes: int) -> None:
-        super().__init__(conn_id, sock, addr, max_frame_bytes, max_send_buffer_bytes)
+                 max_send_buffer_bytes: int, budget: InputBudget | None = None) -> None:
+        super().__init__(conn_id, sock, addr, max_frame_bytes, max_send_buffer_bytes, budget)
         self.commands_seen = 0

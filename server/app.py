@@ -30,15 +30,22 @@ from typing import Any
 
 from server.agent_session import AgentSession, ClientClosed, Connection, MonitorSession
 from server.config import ServerSettings, physics_settings
+from server import field as fld
 from server.effectors import (
     BeamRequest, InitRequest, JointVelocity, PassRequest, Problem, SayRequest, SceneRequest, SynRequest,
     parse_agent_message,
 )
 from server.game_state import BeamRejected, GameState, InitRejected
+from server.limits import (
+    ACCEPT_BACKOFF_S, AGENT_MAX_TOKENS, FLOOD_DROP_WINDOWS, MONITOR_CYCLE_BYTE_BUDGET, MONITOR_CYCLE_PARSE_BUDGET_S,
+    MONITOR_MAX_COMMANDS, MONITOR_MAX_TOKENS, InputBudget,
+)
+from server.log_limit import LogLimiter
 from server.monitor_port import MonitorPort
 from server.perception import GroundTruth, PerceptionFormatter, format_ground_truth, format_gs, format_time
 from server.referee import BasicReferee
 from server.senses import AgentSenses, vision_config
+from server.world_health import WorldHealth
 from simwire import FrameTooLarge, encode_frame, parse_sexp_tolerant
 from walk_engine.nao_model import nao_model
 
@@ -53,6 +60,10 @@ MAX_POLL_S = 0.5
 _LISTEN_BACKLOG = 64
 #: SO_SNDBUF of every client socket, bytes (about 100 perceptions).
 KERNEL_SEND_BUFFER_BYTES = 128 * 1024
+#: How often the handshake / partial-frame timeouts are looked at, s.
+TIMEOUT_CHECK_INTERVAL_S = 0.1
+#: accept() errors that mean "out of file descriptors or memory": the listeners pause a while.
+_RESOURCE_ERRNOS = frozenset({errno.EMFILE, errno.ENFILE, errno.ENOBUFS, errno.ENOMEM})
 
 _AGENT_LISTENER = "agent-listener"
 _MONITOR_LISTENER = "monitor-listener"
@@ -107,6 +118,13 @@ class SimServer:
         self.monitor_service = MonitorPort(self, self.send, self.drop_agent, seed=settings.seed)
         #: Goals and kick-offs in the shared world (no full referee).
         self.referee = BasicReferee()
+        #: NaN / escaped robots and balls after each step, and their repair (server/world_health.py).
+        self.health = WorldHealth()
+        #: Log lines any client can cause (connects, accept errors, internal errors), rate-limited.
+        self.log_limit = LogLimiter(burst=100, per_s=20.0)
+        #: accept() failed for lack of resources: listeners paused until this monotonic time.
+        self._accept_paused_until: float | None = None
+        self._next_timeout_check = 0.0
 
     # -- lifecycle -----------------------------------------------------------------------------
 
@@ -201,6 +219,7 @@ class SimServer:
 
     def run_cycle(self) -> None:
         """One full server cycle (see the module docstring)."""
+        self._new_budget_windows()
         if self.settings.sync and self.settings.world_mode == "per-agent":
             self._run_isolated_sync_cycle()
             return
@@ -285,8 +304,9 @@ class SimServer:
         for a in list(self.agents.values()):
             if a.queued and not a.closed:
                 self._guarded(a, self._run_queued, a)
-        for world in self._worlds():
+        for world in list(self._worlds()):
             world.step()
+            self._check_health(world)
         self.game.advance(self.cycle_s)
         if self._shared_world is not None:
             self.referee.update(self.game, self._shared_world, self.cycle_s)
@@ -322,6 +342,7 @@ class SimServer:
                 self._guarded(a, self._run_queued, a)
             if a.robot_id is not None and not a.closed:
                 a.world.step()
+                self._check_health(a.world)
         self.game.advance(self.cycle_s)
         self.cycle += 1
         self._pace()
@@ -361,6 +382,7 @@ class SimServer:
     # -- I/O -----------------------------------------------------------------------------------
 
     def _poll(self, timeout: float | None) -> None:
+        timeout = self._housekeeping(timeout)
         for key, mask in self._sel.select(timeout):
             tag = key.data
             if tag == _AGENT_LISTENER:
@@ -374,19 +396,132 @@ class SimServer:
                     pass
             else:
                 conn: Connection = tag
-                if mask & selectors.EVENT_READ and not conn.closed:
+                if mask & selectors.EVENT_READ and not conn.closed and not conn.read_paused:
                     try:
                         conn.read_available()
                     except ClientClosed as exc:
                         self._drop(conn, str(exc))
                     except FrameTooLarge as exc:
                         self._drop(conn, f"{exc}; the stream cannot be trusted", logging.WARNING)
+                    else:
+                        if not conn.budget.can_read:
+                            self._pause_reading(conn)
                 if mask & selectors.EVENT_WRITE and not conn.closed:
                     try:
                         if not conn.flush():
-                            self._sel.modify(conn.sock, selectors.EVENT_READ, conn)
+                            self._update_interest(conn)
                     except ClientClosed as exc:
                         self._drop(conn, str(exc), logging.WARNING)
+
+    # -- fairness: budgets, pauses, timeouts (server/limits.py) ------------------------------------
+
+    def _update_interest(self, conn: Connection) -> None:
+        """Register exactly the events the connection needs now: read unless paused, write while bytes wait."""
+        events = (0 if conn.read_paused else selectors.EVENT_READ) | (selectors.EVENT_WRITE if conn.outbuf else 0)
+        if events == conn.events or conn.closed:
+            return
+        if conn.events and events:
+            self._sel.modify(conn.sock, events, conn)
+        elif events:
+            self._sel.register(conn.sock, events, conn)
+        else:
+            self._sel.unregister(conn.sock)
+        conn.events = events
+
+    def _pause_reading(self, conn: Connection) -> None:
+        """The connection spent its budget for this window: read nothing more from it until the next one."""
+        if not conn.read_paused:
+            conn.read_paused = True
+            self._update_interest(conn)
+
+    def _new_budget_windows(self, now: float | None = None, only_expired: bool = False) -> None:
+        """Give connections a fresh budget (each cycle; a paused one also after cycle_s of wall time).
+
+        A connection that read half its byte budget or more in FLOOD_DROP_WINDOWS windows in a row is dropped.
+        """
+        now = time.monotonic() if now is None else now
+        for conn in [*self.agents.values(), *self.monitors.values()]:
+            if conn.closed or (only_expired and now - conn.budget.window_start < self.cycle_s):
+                continue
+            strikes = conn.budget.new_window(now)
+            if strikes >= FLOOD_DROP_WINDOWS:
+                self._drop(conn, f"flooding: sent {conn.budget.bytes_per_window // 2}+ bytes (its budget: "
+                                 f"{conn.budget.bytes_per_window}) in {strikes} cycles in a row", logging.WARNING)
+                continue
+            if strikes == 1 and conn.read_paused:
+                self.log_limit.log(log, logging.WARNING, "throttled",
+                                   "%s: over its input budget (%d bytes, %.1f ms per cycle); reading paused until "
+                                   "the next cycle", conn.label(), conn.budget.bytes_per_window,
+                                   1000 * conn.budget.parse_s_per_window)
+            if conn.read_paused:
+                conn.read_paused = False
+                self._update_interest(conn)
+
+    def _housekeeping(self, timeout: float | None) -> float | None:
+        """Before each select: expired budget windows, the accept pause, timeouts; returns the capped timeout."""
+        now = time.monotonic()
+        deadlines: list[float] = []
+        paused = [c.budget.window_start + self.cycle_s for c in [*self.agents.values(), *self.monitors.values()]
+                  if c.read_paused and not c.closed]
+        if paused:
+            if min(paused) <= now:
+                self._new_budget_windows(now, only_expired=True)
+            deadlines.append(max(now, min(paused)))
+        if self._accept_paused_until is not None:
+            if now >= self._accept_paused_until:
+                self._resume_accepting()
+            else:
+                deadlines.append(self._accept_paused_until)
+        if self._has_timeouts():
+            if now >= self._next_timeout_check:
+                self._next_timeout_check = now + TIMEOUT_CHECK_INTERVAL_S
+                self._drop_timed_out(now)
+            deadlines.append(self._next_timeout_check)
+        if deadlines:
+            wait = max(0.0, min(deadlines) - now)
+            timeout = wait if timeout is None else min(timeout, wait)
+        return timeout
+
+    def _has_timeouts(self) -> bool:
+        s = self.settings
+        if s.handshake_timeout_s > 0 and any(not a.handshaken for a in self.agents.values()):
+            return True
+        return s.partial_frame_timeout_s > 0 and any(
+            c.partial_since is not None for c in [*self.agents.values(), *self.monitors.values()])
+
+    def _drop_timed_out(self, now: float) -> None:
+        """Drop connections that never finished the handshake or a frame (never a handshaken agent)."""
+        s = self.settings
+        for conn in [*self.agents.values(), *self.monitors.values()]:
+            if conn.closed or (isinstance(conn, AgentSession) and conn.handshaken):
+                continue
+            if (isinstance(conn, AgentSession) and s.handshake_timeout_s > 0
+                    and now - conn.connected_at > s.handshake_timeout_s):
+                self._drop(conn, f"no valid (scene ...) within {s.handshake_timeout_s:g} s of connecting "
+                                 "(--handshake-timeout)", logging.WARNING)
+            elif (conn.partial_since is not None and s.partial_frame_timeout_s > 0
+                  and now - conn.partial_since > s.partial_frame_timeout_s):
+                self._drop(conn, f"a frame left unfinished for {s.partial_frame_timeout_s:g} s "
+                                 "(--partial-frame-timeout)", logging.WARNING)
+
+    def _pause_accepting(self, exc: OSError) -> None:
+        """Out of descriptors or memory: stop accepting for ACCEPT_BACKOFF_S instead of spinning on it."""
+        self.log_limit.log(log, logging.WARNING, "accept",
+                           "accept failed: %s; not accepting for %.1f s", exc, ACCEPT_BACKOFF_S)
+        self._accept_paused_until = time.monotonic() + ACCEPT_BACKOFF_S
+        for sock in self._listeners.values():
+            try:
+                self._sel.unregister(sock)
+            except (KeyError, ValueError):
+                pass
+
+    def _resume_accepting(self) -> None:
+        self._accept_paused_until = None
+        for tag, sock in self._listeners.items():
+            try:
+                self._sel.register(sock, selectors.EVENT_READ, tag)
+            except (KeyError, ValueError):
+                pass
 
     def _accept(self, cls: type[Connection], table: dict[int, Any], listener: Any) -> None:
         while True:
@@ -395,26 +530,31 @@ class SimServer:
             except (BlockingIOError, InterruptedError):
                 return
             except OSError as exc:
-                log.warning("accept failed: %s", exc)
+                if exc.errno in _RESOURCE_ERRNOS:
+                    self._pause_accepting(exc)
+                else:  # e.g. ECONNABORTED: that one client is gone, the next may be fine
+                    self.log_limit.log(log, logging.WARNING, "accept", "accept failed: %s", exc)
                 return
             sock.setblocking(False)
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             # A fixed kernel send buffer (instead of autotuning up to megabytes) keeps the
             # per-client limit on unsent data meaningful: a non-reading client is noticed soon.
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, KERNEL_SEND_BUFFER_BYTES)
+            budget = (InputBudget(MONITOR_CYCLE_BYTE_BUDGET, MONITOR_CYCLE_PARSE_BUDGET_S)
+                      if cls is MonitorSession else InputBudget())
             conn = cls(self._next_conn_id, sock, addr, self.settings.max_frame_bytes,
-                       self.settings.max_send_buffer_bytes)
+                       self.settings.max_send_buffer_bytes, budget)
             self._next_conn_id += 1
             table[conn.id] = conn
-            self._sel.register(sock, selectors.EVENT_READ, conn)
-            log.info("%s connected", conn.label())
+            self._update_interest(conn)
+            self.log_limit.log(log, logging.INFO, "connected", "%s connected", conn.label())
             if isinstance(conn, MonitorSession):
                 self._on_monitor_connected(conn)
 
     def _send(self, conn: Connection, frame: bytes) -> None:
         try:
             if conn.send_frame(frame):
-                self._sel.modify(conn.sock, selectors.EVENT_READ | selectors.EVENT_WRITE, conn)
+                self._update_interest(conn)
         except ClientClosed as exc:
             self._drop(conn, str(exc), logging.WARNING)
 
@@ -422,14 +562,17 @@ class SimServer:
         """Disconnect a client; an agent's robot and uniform go with it."""
         if conn.closed:
             return
-        log.log(level, "%s disconnected: %s", conn.label(), reason)
-        try:
-            self._sel.unregister(conn.sock)
-        except (KeyError, ValueError):
-            pass
+        self.log_limit.log(log, level, "disconnected", "%s disconnected: %s", conn.label(), reason)
+        if conn.events:
+            try:
+                self._sel.unregister(conn.sock)
+            except (KeyError, ValueError):
+                pass
+            conn.events = 0
         conn.close()
         if isinstance(conn, AgentSession):
             self.agents.pop(conn.id, None)
+            self.health.forget(conn.id)
             if conn.robot_id is not None:
                 self._on_robot_removed(conn)
                 conn.world.remove_robot(conn.robot_id)
@@ -453,20 +596,31 @@ class SimServer:
 
     def _process_all_agent_frames(self) -> None:
         for a in list(self.agents.values()):
-            while a.inbox and not a.closed:
-                frame = a.inbox.popleft()
-                self._guarded(a, self._handle_agent_frame, a, frame)
+            self._process_frames(a, self._handle_agent_frame)
         for m in list(self.monitors.values()):
-            while m.inbox and not m.closed:
-                frame = m.inbox.popleft()
-                self._guarded(m, self._handle_monitor_frame, m, frame)
+            self._process_frames(m, self._handle_monitor_frame)
+
+    def _process_frames(self, conn: Connection, handle: Callable[[Any, bytes], None]) -> None:
+        """Handle queued frames while the connection's handling-time budget lasts (the first one always)."""
+        budget = conn.budget
+        first = True
+        while conn.inbox and not conn.closed and (first or budget.can_parse):
+            first = False
+            frame = conn.inbox.popleft()
+            t0 = time.thread_time()  # CPU time: a loaded machine does not make a client look expensive
+            self._guarded(conn, handle, conn, frame)
+            budget.spend_time(time.thread_time() - t0)
+        if conn.inbox and not conn.closed:
+            self._pause_reading(conn)  # the rest waits for the next window
 
     def _guarded(self, conn: Connection, fn: Callable[..., None], *args: Any) -> None:
         """Run per-client work; an unexpected error drops that client, never the server."""
         try:
             fn(*args)
         except Exception:
-            log.exception("%s: internal error while serving it", conn.label())
+            # The traceback is rate-limited too: a client that trips the same bug in a loop cannot flood the log.
+            self.log_limit.log(log, logging.ERROR, "internal-error", "%s: internal error while serving it",
+                               conn.label(), exc_info=True)
             self._drop(conn, "internal server error (see the traceback above)", logging.ERROR)
 
     def _handle_agent_frame(self, a: AgentSession, frame: bytes) -> None:
@@ -475,7 +629,7 @@ class SimServer:
         except UnicodeDecodeError:
             a.report(Problem("non-ascii", "message has non-ASCII bytes; they were replaced"))
             text = frame.decode("ascii", errors="replace")
-        msg = parse_agent_message(text, a.hinge_effectors)
+        msg = parse_agent_message(text, a.hinge_effectors, max_tokens=AGENT_MAX_TOKENS)
         for problem in msg.problems:
             a.report(problem)
         for action in msg.actions:
@@ -581,7 +735,8 @@ class SimServer:
             parts.append(hear)
         vision = self._vision_text(a) if a.perceptor_cycle % VISION_INTERVAL_CYCLES == 0 else ""
         parts.append(a.formatter.body(sense.gyro_dps, sense.acc_mps2, sense.joint_deg, sense.frp, vision))
-        a.perception = encode_frame("".join(parts).encode("ascii"))
+        # Every client text in it passed the text rule; "replace" keeps a slip from dropping the agent.
+        a.perception = encode_frame("".join(parts).encode("ascii", errors="replace"))
 
     def _ground_truth_text(self, a: AgentSession) -> str:
         """The gaitforge ``(GT ...)`` perceptor, field frame (protocol.md)."""
@@ -593,6 +748,53 @@ class SimServer:
             pos, quat, lin, w.center_of_mass(rid), w.body_pose(rid, "lfoot")[0], w.body_pose(rid, "rfoot")[0]))
 
     # -- worlds --------------------------------------------------------------------------------
+
+    def _check_health(self, world: Any) -> None:
+        """After a step: repair NaN or escaped robots and balls instead of running on (server/world_health.py)."""
+        agents = self._world_agents(world)
+        report = self.health.inspect(world, {a.id: a.robot_id for a in agents}, self.cycle)
+        if report.healthy:
+            return
+        if report.broken:
+            self._rebuild_world(world, agents, "; ".join(report.broken[:3]))
+            return
+        by_id = {a.id: a for a in agents}
+        for key, reason in report.escaped.items():
+            a = by_id[key]
+            pos, yaw = self.health.safe_pose(a.id, a.side)
+            reset = getattr(world, "reset_robot", None)
+            if reset is not None:
+                reset(a.robot_id, pos, yaw, {})
+            else:
+                world.teleport(a.robot_id, pos, yaw)
+            self.health.robot_reset(a.id, self.cycle)
+            self.log_limit.log(log, logging.WARNING, "health", "world health: %s: %s; robot reset at (%.2f, %.2f)",
+                               a.label(), reason, pos[0], pos[1])
+        if report.ball is not None:
+            world.set_ball(fld.BALL_START_POS_M, (0.0, 0.0, 0.0))
+            self.log_limit.log(log, logging.WARNING, "health", "world health: %s; ball put back on the centre spot",
+                               report.ball)
+
+    def _rebuild_world(self, old: Any, agents: list[AgentSession], reason: str) -> None:
+        """Replace a poisoned world by a fresh one holding the same robots at their last healthy spots."""
+        new = self._new_world()
+        for attr in ("time_s", "cycle"):  # the world's own clock goes on (per-agent mode reports it)
+            if hasattr(old, attr):
+                setattr(new, attr, getattr(old, attr))
+        for a in agents:
+            self.senses.robot_removed(a)  # keyed by the old world
+            pos, yaw = self.health.safe_pose(a.id, a.side)
+            a.robot_id = new.add_robot(a.robot_type or 0, torso_pos_m=pos, model_yaw_deg=yaw)
+            a.world = new
+            self.senses.robot_created(a)
+            if a.side is not None:
+                self.senses.uniform_granted(a)
+            self.health.robot_reset(a.id, self.cycle)
+        if old is self._shared_world:
+            self._shared_world = new
+        old.close()
+        self.log_limit.log(log, logging.ERROR, "health", "world health: %s; the world was rebuilt with its %d "
+                           "robot(s) at their last healthy spots", reason, len(agents))
 
     def _new_world(self) -> Any:
         seed = self.settings.seed + self._worlds_created
@@ -646,9 +848,13 @@ class SimServer:
         a.report(Problem("pass", "(pass) ignored: pass mode is not implemented"))
 
     def _handle_monitor_frame(self, m: MonitorSession, frame: bytes) -> None:
-        exprs, error = parse_sexp_tolerant(frame.decode("ascii", errors="replace"))
+        exprs, error = parse_sexp_tolerant(frame.decode("ascii", errors="replace"), max_tokens=MONITOR_MAX_TOKENS)
         if error is not None:
             m.report(Problem("malformed", f"malformed S-expression ({error})"))
+        if len(exprs) > MONITOR_MAX_COMMANDS:
+            m.report(Problem("too-many", f"{len(exprs)} commands in one message: only the first "
+                                         f"{MONITOR_MAX_COMMANDS} are carried out"))
+            exprs = exprs[:MONITOR_MAX_COMMANDS]
         for expr in exprs:
             self._handle_monitor_command(m, expr)
 

@@ -28,8 +28,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from server.limits import HANDSHAKE_TIMEOUT_S, MAX_FRAME_BYTES, PARTIAL_FRAME_TIMEOUT_S
 from server.physics_settings import PhysicsSettings
-from simwire import DEFAULT_MAX_FRAME_BYTES
 
 log = logging.getLogger(__name__)
 
@@ -78,8 +78,13 @@ class ServerSettings:
     beam_noise: bool = True
     #: Enforce SimSpark's per-team robot-type limits on init (max 7 per type, ...).
     robot_type_limits: bool = True
-    #: Largest accepted frame payload on both ports, bytes; a longer one closes that connection.
-    max_frame_bytes: int = DEFAULT_MAX_FRAME_BYTES
+    #: Largest accepted frame payload on both ports, bytes; a longer one closes that connection
+    #: (sized from real traffic: server/limits.py).
+    max_frame_bytes: int = MAX_FRAME_BYTES
+    #: An agent that has not sent a valid scene this long after connecting is dropped, s (0 = never).
+    handshake_timeout_s: float = HANDSHAKE_TIMEOUT_S
+    #: A not-yet-handshaken agent or a monitor that leaves a frame unfinished this long is dropped, s (0 = never).
+    partial_frame_timeout_s: float = PARTIAL_FRAME_TIMEOUT_S
     #: Unsent bytes allowed to pile up for one client before it is disconnected as not reading.
     max_send_buffer_bytes: int = 4 << 20
     log_level: str = "INFO"
@@ -94,6 +99,10 @@ class ServerSettings:
                 raise ConfigError(f"{name} must be in 0..65535, got {port}")
         if not (math.isfinite(self.sync_timeout_s) and self.sync_timeout_s >= 0):
             raise ConfigError(f"sync_timeout_s must be a finite number >= 0, got {self.sync_timeout_s}")
+        for name in ("handshake_timeout_s", "partial_frame_timeout_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ConfigError(f"{name} must be a finite number >= 0, got {value}")
         if not (math.isfinite(self.view_cone_deg) and 0 < self.view_cone_deg <= 360):
             raise ConfigError(f"view_cone_deg must be in (0, 360], got {self.view_cone_deg}")
         if self.world_mode not in WORLD_MODES:
@@ -134,6 +143,8 @@ ENV_VARS: dict[str, str] = {
     "GAITFORGE_SERVER_ROBOT_TYPE_LIMITS": "robot_type_limits",
     "GAITFORGE_SERVER_MAX_FRAME_BYTES": "max_frame_bytes",
     "GAITFORGE_SERVER_MAX_SEND_BUFFER_BYTES": "max_send_buffer_bytes",
+    "GAITFORGE_SERVER_HANDSHAKE_TIMEOUT": "handshake_timeout_s",
+    "GAITFORGE_SERVER_PARTIAL_FRAME_TIMEOUT": "partial_frame_timeout_s",
     "GAITFORGE_SERVER_LOG_LEVEL": "log_level",
     # Comma-separated NAME=VALUE overrides of PhysicsSettings, e.g. "substeps=8,solver_iterations=80".
     "GAITFORGE_SERVER_PHYSICS": "physics",
@@ -253,7 +264,12 @@ def build_parser(prog: str = "gaitforge-server") -> argparse.ArgumentParser:
                    help="full vision cone opening in degrees, up to 360 (default 120)")
     p.add_argument("--beam-noise", action=bo, help="SimSpark's beam noise (default on)")
     p.add_argument("--robot-type-limits", action=bo, help="SimSpark's per-team robot-type limits (default on)")
-    p.add_argument("--max-frame-bytes", type=int, metavar="N", help="largest accepted frame payload")
+    p.add_argument("--max-frame-bytes", type=int, metavar="N",
+                   help="largest accepted frame payload, bytes, both ports (default 8192)")
+    p.add_argument("--handshake-timeout", dest="handshake_timeout_s", type=float, metavar="SECONDS",
+                   help="drop an agent without a valid scene this long after connecting (default 10, 0 = never)")
+    p.add_argument("--partial-frame-timeout", dest="partial_frame_timeout_s", type=float, metavar="SECONDS",
+                   help="drop a not-handshaken agent or a monitor stuck mid-frame this long (default 10, 0 = never)")
     p.add_argument("--max-send-buffer-bytes", type=int, metavar="N",
                    help="unsent bytes allowed per client before it is dropped as not reading (default 4 MiB)")
     p.add_argument("--physics", action="append", metavar="NAME=VALUE",

@@ -3,7 +3,11 @@
 One frame's text becomes a :class:`ParsedMessage`: the actions in message order plus a list
 of :class:`Problem` (one per bad predicate, each with a log text). A problem never stops
 the other predicates of the frame. Differences from SimSpark (documented in protocol.md):
-a non-numeric, NaN or infinite argument drops that predicate instead of becoming 0 / -max speed.
+a non-numeric, NaN or infinite argument drops that predicate instead of becoming 0 / -max speed;
+numbers go through :mod:`server.bounds` (beam x/y/rot, unum 0..11) and the team name through
+:func:`simwire.text.check_name`; a message reads at most ``max_tokens`` tokens and
+:data:`MAX_PREDICATES` predicates (honest ones have about 30), and stops at the
+:data:`MAX_PROBLEMS` th bad predicate, so hostile text costs bounded work.
 """
 
 from __future__ import annotations
@@ -15,12 +19,19 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Union
 
+from server import bounds
 from server.hearing import say_message_error
 from simwire import format_sexp, parse_sexp_tolerant
+from simwire.text import check_name, clip
 from walk_engine.nao_model import ROBOT_TYPES, nao_model
 
 #: The scene files gaitforge builds (path suffix -> needs a robot-type argument).
 SCENE_FILES = {"nao/nao.rsg": False, "nao/nao_hetero.rsg": True}
+#: Predicates read from one message; the rest are dropped with one problem. A full Nao message is
+#: 24 hinges + syn + say + beam.
+MAX_PREDICATES = 64
+#: Problems reported per message; the rest are counted in one more.
+MAX_PROBLEMS = 8
 #: A C-style decimal number (what atof reads fully), or nan/inf.
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
 
@@ -105,18 +116,30 @@ def _show(expr: object, limit: int = 60) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
-def parse_agent_message(text: str, hinge_effectors: Collection[str] | None = None) -> ParsedMessage:
+def parse_agent_message(text: str, hinge_effectors: Collection[str] | None = None,
+                        max_tokens: int | None = None) -> ParsedMessage:
     """Turn one frame's text into actions and problems.
 
     ``hinge_effectors`` are the hinge names this agent's robot has; default: every Nao type's.
+    ``max_tokens`` bounds the tokens read (None: all); the server passes its per-message limit.
     """
     hinges = all_hinge_effectors() if hinge_effectors is None else hinge_effectors
     out = ParsedMessage()
-    exprs, error = parse_sexp_tolerant(text)
+    exprs, error = parse_sexp_tolerant(text, max_tokens=max_tokens)
     if error is not None:
         kept = f"; the {len(exprs)} complete predicate(s) before it are used" if exprs else ""
         out.problems.append(Problem("malformed", f"malformed S-expression ({error}){kept}"))
-    for expr in exprs:
+    if len(exprs) > MAX_PREDICATES:
+        out.problems.append(Problem("too-many", f"{len(exprs)} predicates in one message: "
+                                                f"only the first {MAX_PREDICATES} are used"))
+        exprs = exprs[:MAX_PREDICATES]
+    before = len(out.problems)
+    for index, expr in enumerate(exprs):
+        if len(out.problems) - before >= MAX_PROBLEMS:
+            # Past the cap, stop reading: a flood of bad predicates must cost little to turn down.
+            out.problems.append(Problem("more-problems", f"{MAX_PROBLEMS} bad predicates in one message: "
+                                                         f"the {len(exprs) - index} after them were not read"))
+            break
         if not isinstance(expr, list) or not expr or not isinstance(expr[0], str):
             out.problems.append(Problem("no-name", f"predicate without a name ignored: {_show(expr)}"))
             continue
@@ -137,7 +160,8 @@ def parse_agent_message(text: str, hinge_effectors: Collection[str] | None = Non
             elif name == "pass":
                 out.actions.append(PassRequest())
             else:
-                out.problems.append(Problem(f"unknown:{name}", f"unknown effector {name!r} ignored"))
+                # One log budget for all unknown names: a client could invent a new one per predicate.
+                out.problems.append(Problem("unknown", f"unknown effector {clip(name, 40)!r} ignored"))
         except _BadPredicate as exc:
             out.problems.append(Problem(f"bad:{name}", f"bad ({name} ...) ignored: {exc}: {_show(expr)}"))
     return out
@@ -186,18 +210,29 @@ def _init(args: list) -> InitRequest:
             continue
         if sub[0] == "unum":
             value = _number_arg(sub, 1, "unum")
-            if not value.is_integer() or value < 0:
-                raise _BadPredicate(f"unum {sub[1]} is not a non-negative integer")
-            unum = int(value)
+            try:
+                unum = bounds.unum(value, "unum (0 = server picks)", allow_zero=True)
+            except bounds.OutOfBounds as exc:
+                raise _BadPredicate(str(exc)) from None
         elif sub[0] == "teamname":
             if len(sub) < 2 or not isinstance(sub[1], str):
                 raise _BadPredicate("teamname without a name")
-            team = sub[1]
+            try:
+                team = check_name(sub[1], "team name")
+            except ValueError as exc:
+                raise _BadPredicate(str(exc)) from None
     return InitRequest(unum, team)
 
 
 def _beam(args: list) -> BeamRequest:
-    return BeamRequest(_number_arg(args, 0, "x"), _number_arg(args, 1, "y"), _number_arg(args, 2, "rot"))
+    x, y, rot = _number_arg(args, 0, "x"), _number_arg(args, 1, "y"), _number_arg(args, 2, "rot")
+    try:
+        # x, y are clamped to the own half later (as in SimSpark); absurd ones are refused here.
+        return BeamRequest(bounds.number(x, "beam x", -bounds.MAX_POSITION_XY_M, bounds.MAX_POSITION_XY_M, "m"),
+                           bounds.number(y, "beam y", -bounds.MAX_POSITION_XY_M, bounds.MAX_POSITION_XY_M, "m"),
+                           bounds.angle_deg(rot, "beam rot"))
+    except bounds.OutOfBounds as exc:
+        raise _BadPredicate(str(exc)) from None
 
 
 def _say(args: list) -> SayRequest:

@@ -102,8 +102,8 @@ class GameState:
         """Grant ``unum`` (0 = next free) in team ``team_name``; raise InitRejected otherwise."""
         if not team_name:
             raise InitRejected("init without (teamname NAME)")
-        if unum < 0:
-            raise InitRejected(f"invalid unum {unum}")
+        if not 0 <= unum <= MAX_PLAYERS_PER_TEAM:
+            raise InitRejected(f"invalid unum {unum} (1..{MAX_PLAYERS_PER_TEAM}, 0 = next free)")
         side = self.team_side(team_name)
         if side is None:
             free = [s for s in SIDES if s not in self.teams]

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 from server.spatial import to_team_frame
 from simwire import fmt2
+from simwire.text import atom_error
 
 MAX_SAY_CHARS = 20
 HEARING_RANGE_M = 50.0
@@ -35,14 +36,7 @@ HEAR_MESSAGE_COST = 2
 
 def say_message_error(message: str) -> str | None:
     """Why ``message`` may not be said (``None`` if it may): empty, too long or an illegal character."""
-    if not message:
-        return "empty say message"
-    if len(message) > MAX_SAY_CHARS:
-        return f"say message longer than {MAX_SAY_CHARS} characters"
-    for ch in message:
-        if not (0x20 < ord(ch) <= 0x7E) or ch in "()":
-            return f"illegal character {ch!r} in say message"
-    return None
+    return atom_error(message, "say message", MAX_SAY_CHARS)
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from server import bounds
 from server import field as fld
 from server.effectors import Problem
 from server.game_state import TEAM_YAW_OFFSET_DEG
@@ -34,9 +35,10 @@ from server.monitor import MonitorClientView, MonitorGameState, MonitorRobot, Mo
 from server.trainer import (
     AgentCommand, BallCommand, DropBallCommand, GetAckCommand, KickOffCommand, KillCommand, KillSimCommand,
     PlayerRef, PlayModeCommand, ReposCommand, ReqFullStateCommand, ResetRobotCommand, ScoreCommand, SelectCommand,
-    TimeCommand, TrainerCommand, TrainerCommandError, parse_trainer_command,
+    TRAINER_COMMAND_NAMES, TimeCommand, TrainerCommand, TrainerCommandError, parse_trainer_command,
 )
 from simwire import encode_frame, format_sexp
+from simwire.text import clip
 from walk_engine.nao_model import BEAM_TORSO_HEIGHT_M
 
 log = logging.getLogger("server.monitor")
@@ -99,7 +101,8 @@ class MonitorPort:
         view = self._views.get(m.id)
         if view is None:
             view = self._views[m.id] = MonitorClientView()
-        self._send(m, encode_frame(view.message(snap).encode("ascii")))
+        # Names that reach a monitor passed the text rule (ASCII); "replace" keeps a slip from crashing.
+        self._send(m, encode_frame(view.message(snap).encode("ascii", errors="replace")))
 
     def snapshot(self) -> MonitorSnapshot:
         """The current scene: game state, ball and every robot's body poses."""
@@ -133,7 +136,9 @@ class MonitorPort:
         except (TrainerCommandError, KeyError, ValueError) as exc:
             text = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
             name = expr[0] if isinstance(expr, list) and expr and isinstance(expr[0], str) else "?"
-            m.report(Problem(f"trainer:{name}", f"trainer command {format_sexp(expr)[:120]} ignored: {text}"))
+            # One log budget per known command; every unknown name shares one (a client picks names).
+            key = f"trainer:{name}" if name in TRAINER_COMMAND_NAMES else "trainer:unknown"
+            m.report(Problem(key, f"trainer command {clip(format_sexp(expr), 120)} ignored: {clip(str(text), 200)}"))
 
     def apply(self, m: Any, cmd: TrainerCommand) -> None:
         """Carry out one parsed command (raises ValueError/KeyError with a reason)."""
@@ -175,9 +180,11 @@ class MonitorPort:
             joints: dict[str, float] = {}
             for name, deg in cmd.joint_deg.items():
                 try:
-                    joints[a.model.joint(name).perceptor] = deg
+                    joint = a.model.joint(name)
                 except KeyError:
-                    raise ValueError(f"unknown joint {name!r} for robot type {a.robot_type}") from None
+                    raise ValueError(f"unknown joint {clip(name, 20)!r} for robot type {a.robot_type}") from None
+                joints[joint.perceptor] = bounds.joint_deg(deg, f"joint {joint.perceptor}", joint.min_deg,
+                                                           joint.max_deg)
             a.world.reset_robot(a.robot_id, cmd.pos_m, cmd.model_yaw_deg, joints)
         elif isinstance(cmd, GetAckCommand):
             pass

@@ -33,7 +33,11 @@ degrees (perceptor or effector names; joints not listed go to 0), every body's
 linear and angular velocity and every motor command zero.
 
 Unlike SimSpark, which logs and skips bad trainer input, :func:`parse_trainer_commands`
-reports every dropped command with the reason; the other commands still run.
+reports every dropped command with the reason; the other commands still run. Every number
+goes through :mod:`server.bounds` here, where it enters: finite and physically bounded
+(positions, ball speeds, angles, time, scores, battery, uniform numbers), so nothing absurd
+reaches the world. Joint angles of ``gfReset`` are checked against the robot's own joint
+ranges where the robot is known (:class:`server.monitor_port.MonitorPort`).
 """
 
 from __future__ import annotations
@@ -43,8 +47,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Union
 
+from server import bounds
 from server.game_state import PLAY_MODES
 from simwire import format_sexp, parse_sexp_tolerant
+from simwire.text import clip
 from simwire.sexp import SExp
 
 Vec3 = tuple[float, float, float]
@@ -173,7 +179,7 @@ def parse_trainer_commands(text: str) -> tuple[list[TrainerCommand], list[str]]:
         try:
             commands.append(parse_trainer_command(expr))
         except TrainerCommandError as exc:
-            errors.append(f"{format_sexp(expr)[:200]}: {exc}")
+            errors.append(f"{clip(format_sexp(expr))}: {exc}")
     return commands, errors
 
 
@@ -184,7 +190,7 @@ def parse_trainer_command(expr: SExp) -> TrainerCommand:
     name, args = expr[0], expr[1:]
     parser = _PARSERS.get(name)
     if parser is None:
-        raise TrainerCommandError(f"unknown trainer command {name!r}")
+        raise TrainerCommandError(f"unknown trainer command {clip(name, 40)!r}")
     return parser(args)
 
 
@@ -196,28 +202,36 @@ def _options(args: list[SExp]) -> dict[str, list[SExp]]:
     out: dict[str, list[SExp]] = {}
     for a in args:
         if not isinstance(a, list) or not a or not isinstance(a[0], str):
-            raise TrainerCommandError(f"expected an option list like (name value), got {format_sexp(a)!r}")
+            raise TrainerCommandError(f"expected an option list like (name value), got {clip(format_sexp(a))!r}")
         out[a[0]] = a[1:]
     return out
 
 
 def _number(token: SExp, what: str) -> float:
     if not isinstance(token, str):
-        raise TrainerCommandError(f"{what} must be a number, got {format_sexp(token)!r}")
+        raise TrainerCommandError(f"{what} must be a number, got {clip(format_sexp(token))!r}")
     try:
         value = float(token)
     except ValueError:
-        raise TrainerCommandError(f"{what} must be a number, got {token!r}") from None
+        raise TrainerCommandError(f"{what} must be a number, got {clip(token)!r}") from None
     if not math.isfinite(value):
-        raise TrainerCommandError(f"{what} must be finite, got {token!r}")
+        raise TrainerCommandError(f"{what} must be finite, got {clip(token)!r}")
     return value
 
 
-def _integer(token: SExp, what: str) -> int:
-    value = _number(token, what)
-    if value != int(value):
-        raise TrainerCommandError(f"{what} must be an integer, got {token!r}")
-    return int(value)
+def _bounded(check: Callable[..., float], token: SExp, what: str) -> float:
+    """A number through one of :mod:`server.bounds`' checks (TrainerCommandError when out of range)."""
+    try:
+        return check(_number(token, what), what)
+    except bounds.OutOfBounds as exc:
+        raise TrainerCommandError(str(exc)) from None
+
+
+def _vector(check: Callable[..., tuple[float, ...]], values: list[SExp], what: str) -> tuple[float, ...]:
+    try:
+        return check(_numbers(values, 3, what), what)
+    except bounds.OutOfBounds as exc:
+        raise TrainerCommandError(str(exc)) from None
 
 
 def _numbers(values: list[SExp], n: int, what: str) -> tuple[float, ...]:
@@ -231,7 +245,7 @@ def _team(values: list[SExp]) -> str:
         raise TrainerCommandError("team needs one name: Left, Right or None")
     side = _TEAMS.get(values[0].lower())
     if side is None:
-        raise TrainerCommandError(f"unknown team {values[0]!r}; expected Left, Right or None")
+        raise TrainerCommandError(f"unknown team {clip(values[0])!r}; expected Left, Right or None")
     return side
 
 
@@ -246,7 +260,7 @@ def _player(opts: dict[str, list[SExp]], required: bool) -> PlayerRef | None:
     unum_values = opts["unum"]
     if len(unum_values) != 1:
         raise TrainerCommandError("unum needs one integer")
-    return PlayerRef(_integer(unum_values[0], "unum"), _team(opts["team"]))
+    return PlayerRef(int(_bounded(bounds.unum, unum_values[0], "unum")), _team(opts["team"]))
 
 
 def _no_args(name: str, args: list[SExp]) -> None:
@@ -266,14 +280,20 @@ def _single_atom(name: str, args: list[SExp]) -> str:
 def _parse_agent(args: list[SExp]) -> AgentCommand:
     opts = _options(args)
     player = _player(opts, required=False)
-    pos = _numbers(opts["pos"], 3, "pos") if "pos" in opts else None
-    move = _numbers(opts["move"], 4, "move") if "move" in opts else None
-    battery = _number(_single_atom("battery", opts["battery"]), "battery") if "battery" in opts else None
-    temp = (_number(_single_atom("temperature", opts["temperature"]), "temperature")
+    pos = _vector(bounds.position, opts["pos"], "pos") if "pos" in opts else None
+    move = None
+    if "move" in opts:
+        values = opts["move"]
+        if len(values) != 4:
+            raise TrainerCommandError(f"move needs 4 numbers, got {len(values)}")
+        move = (*_vector(bounds.position, values[:3], "move"), _bounded(bounds.angle_deg, values[3], "move yaw"))
+    battery = (_bounded(bounds.battery, _single_atom("battery", opts["battery"]), "battery")
+               if "battery" in opts else None)
+    temp = (_bounded(bounds.battery, _single_atom("temperature", opts["temperature"]), "temperature")
             if "temperature" in opts else None)
     unknown = set(opts) - {"unum", "team", "pos", "move", "battery", "temperature"}
     if unknown:
-        raise TrainerCommandError(f"unknown agent option(s) {sorted(unknown)}")
+        raise TrainerCommandError(f"unknown agent option(s) {clip(str(sorted(unknown)))}")
     return AgentCommand(player, pos, move, battery, temp)  # type: ignore[arg-type]
 
 
@@ -281,18 +301,18 @@ def _parse_ball(args: list[SExp]) -> BallCommand:
     opts = _options(args)
     unknown = set(opts) - {"pos", "vel"}
     if unknown:
-        raise TrainerCommandError(f"unknown ball option(s) {sorted(unknown)}")
+        raise TrainerCommandError(f"unknown ball option(s) {clip(str(sorted(unknown)))}")
     if not opts:
         raise TrainerCommandError("ball needs (pos x y z) and/or (vel vx vy vz)")
-    pos = _numbers(opts["pos"], 3, "pos") if "pos" in opts else None
-    vel = _numbers(opts["vel"], 3, "vel") if "vel" in opts else None
+    pos = _vector(bounds.position, opts["pos"], "ball pos") if "pos" in opts else None
+    vel = _vector(bounds.ball_velocity, opts["vel"], "ball vel") if "vel" in opts else None
     return BallCommand(pos, vel)  # type: ignore[arg-type]
 
 
 def _parse_play_mode(args: list[SExp]) -> PlayModeCommand:
     mode = _single_atom("playMode", args)
     if mode not in PLAY_MODES:
-        raise TrainerCommandError(f"unknown play mode {mode!r}")
+        raise TrainerCommandError(f"unknown play mode {clip(mode)!r}")
     return PlayModeCommand(mode)
 
 
@@ -307,7 +327,7 @@ def _parse_drop_ball(args: list[SExp]) -> DropBallCommand:
 
 def _parse_select(args: list[SExp]) -> SelectCommand:
     opts = _options(args)
-    if set(opts) == {"unum"} and len(opts["unum"]) == 1 and _integer(opts["unum"][0], "unum") == -1:
+    if set(opts) == {"unum"} and len(opts["unum"]) == 1 and _number(opts["unum"][0], "unum") == -1:
         return SelectCommand(clear=True)
     return SelectCommand(_player(opts, required=False))
 
@@ -321,20 +341,15 @@ def _parse_repos(args: list[SExp]) -> ReposCommand:
 
 
 def _parse_time(args: list[SExp]) -> TimeCommand:
-    t = _number(_single_atom("time", args), "time")
-    if t < 0:
-        raise TrainerCommandError(f"time must be >= 0, got {t}")
-    return TimeCommand(t)
+    return TimeCommand(_bounded(lambda v, _what: bounds.game_time_s(v), _single_atom("time", args), "time"))
 
 
 def _parse_score(args: list[SExp]) -> ScoreCommand:
     opts = _options(args)
     if set(opts) != {"left", "right"}:
         raise TrainerCommandError("score needs both (left N) and (right N)")
-    left = _integer(_single_atom("left", opts["left"]), "left score")
-    right = _integer(_single_atom("right", opts["right"]), "right score")
-    if left < 0 or right < 0:
-        raise TrainerCommandError("scores must be >= 0")
+    left = int(_bounded(bounds.score, _single_atom("left", opts["left"]), "left score"))
+    right = int(_bounded(bounds.score, _single_atom("right", opts["right"]), "right score"))
     return ScoreCommand(left, right)
 
 
@@ -342,19 +357,19 @@ def _parse_reset(args: list[SExp]) -> ResetRobotCommand:
     opts = _options(args)
     unknown = set(opts) - {"unum", "team", "pos", "yaw", "joints"}
     if unknown:
-        raise TrainerCommandError(f"unknown gfReset option(s) {sorted(unknown)}")
+        raise TrainerCommandError(f"unknown gfReset option(s) {clip(str(sorted(unknown)))}")
     player = _player(opts, required=True)
     assert player is not None
     if "pos" not in opts:
         raise TrainerCommandError("gfReset needs (pos x y z)")
-    pos = _numbers(opts["pos"], 3, "pos")
-    yaw = _number(_single_atom("yaw", opts["yaw"]), "yaw") if "yaw" in opts else 0.0
+    pos = _vector(bounds.position, opts["pos"], "pos")
+    yaw = _bounded(bounds.angle_deg, _single_atom("yaw", opts["yaw"]), "yaw") if "yaw" in opts else 0.0
     joints: dict[str, float] = {}
     for entry in opts.get("joints", []):
         if (not isinstance(entry, list) or len(entry) != 2 or not isinstance(entry[0], str)
                 or not isinstance(entry[1], str)):
-            raise TrainerCommandError(f"joints entries are (name degrees), got {format_sexp(entry)!r}")
-        joints[entry[0]] = _number(entry[1], f"joint {entry[0]}")
+            raise TrainerCommandError(f"joints entries are (name degrees), got {clip(format_sexp(entry))!r}")
+        joints[entry[0]] = _number(entry[1], f"joint {clip(entry[0], 20)}")
     return ResetRobotCommand(player, pos, yaw, joints)  # type: ignore[arg-type]
 
 
@@ -387,3 +402,5 @@ _PARSERS = {
     "getAck": _simple("getAck", GetAckCommand),
     RESET_COMMAND: _parse_reset,
 }
+#: Every trainer command name this server knows.
+TRAINER_COMMAND_NAMES = frozenset(_PARSERS)

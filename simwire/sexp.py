@@ -15,34 +15,47 @@ SExp = Union[str, list["SExp"]]
 
 #: An S-expression token: a parenthesis or a run of anything but parentheses and whitespace.
 _TOKEN = re.compile(r"[()]|[^()\s]+")
+#: Deepest list nesting read by default. SimSpark's perceptions nest 4 levels, gaitforge's monitor
+#: messages 6; a deeper list is hostile input (and would make recursive consumers overflow).
+MAX_DEPTH = 64
 
 
 class SExpError(ValueError):
     """The text is not a well-formed sequence of S-expressions."""
 
 
-def parse_sexp(text: str) -> list[SExp]:
+def parse_sexp(text: str, max_depth: int = MAX_DEPTH) -> list[SExp]:
     """Parse every top-level expression of ``text``; raise :class:`SExpError` if malformed."""
-    exprs, error = parse_sexp_tolerant(text)
+    exprs, error = parse_sexp_tolerant(text, max_depth=max_depth)
     if error is not None:
         raise SExpError(error)
     return exprs
 
 
-def parse_sexp_tolerant(text: str) -> tuple[list[SExp], str | None]:
+def parse_sexp_tolerant(text: str, *, max_depth: int = MAX_DEPTH,
+                        max_tokens: int | None = None) -> tuple[list[SExp], str | None]:
     """Parse ``text`` the way SimSpark's server does and report what went wrong.
 
     Returns ``(expressions, error)``. Expressions complete before a problem are
     kept; an unmatched ``)`` aborts the rest of the text; an unterminated list
     at the end is dropped. ``error`` is ``None`` for well-formed text.
+
+    Limits (each aborts the rest of the text with an error, like an unmatched ``)``):
+    lists nested deeper than ``max_depth``, and more than ``max_tokens`` tokens
+    (parentheses and atoms; ``None`` = no limit), so hostile text costs a bounded
+    amount of work.
     """
     result: list[SExp] = []
     stack: list[list[SExp]] = []
     # One regex pass over the text is ~2x faster than walking it character by character,
     # and the perception parser runs every 20 ms in every agent.
-    for match in _TOKEN.finditer(text):
+    for count, match in enumerate(_TOKEN.finditer(text), 1):
+        if max_tokens is not None and count > max_tokens:
+            return result, f"more than {max_tokens} tokens; the rest of the message is ignored"
         token = match.group()
         if token == "(":
+            if len(stack) >= max_depth:
+                return result, f"lists nested deeper than {max_depth} levels at offset {match.start()}"
             new: list[SExp] = []
             if stack:
                 stack[-1].append(new)

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import pytest
 
+from agent_client.launcher import die_with_parent
 from helpers_agent import RawAgent
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -50,6 +51,37 @@ def child_pids(pid: int) -> set[int]:
             if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
                 found.add(int(entry.name))
     return found
+
+
+def _child_setup(extra: Callable[[], None] | None) -> Callable[[], None]:
+    """The ``preexec_fn`` of test servers: die with the test process, then ``extra``."""
+    def setup() -> None:
+        die_with_parent()
+        if extra is not None:
+            extra()
+    return setup
+
+
+def process_gone(pid: int) -> bool:
+    """True once ``pid`` no longer runs (absent, or a zombie waiting for its new parent)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split(") ", 1)[1].startswith("Z")
+    except (FileNotFoundError, IndexError):
+        return True
+
+
+def wait_gone(pids: "set[int] | list[int]", timeout_s: float = 20.0) -> set[int]:
+    """Wait up to ``timeout_s`` for every pid to be gone; return those still running (then killed)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and not all(process_gone(p) for p in pids):
+        time.sleep(0.05)
+    alive = {p for p in pids if not process_gone(p)}
+    for p in alive:
+        try:
+            os.kill(p, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    return alive
 
 
 @dataclass
@@ -95,8 +127,12 @@ class ServerProcess:
 
 def start_server(args: Sequence[str], stderr_path: Path, env: Mapping[str, str] | None = None,
                  ready_timeout_s: float = READY_TIMEOUT_S, default_ports: bool = True,
-                 expect_ready: bool = True, program: Sequence[str] | None = None) -> ServerProcess:
-    """Start the server; with ``expect_ready`` wait for its ready line (else just start it)."""
+                 expect_ready: bool = True, program: Sequence[str] | None = None,
+                 preexec: Callable[[], None] | None = None) -> ServerProcess:
+    """Start the server; with ``expect_ready`` wait for its ready line (else just start it).
+
+    ``preexec`` runs in the child before the server starts (e.g. to lower a resource limit).
+    """
     argv = list(program or [sys.executable, "-m", "server"])
     if default_ports:
         argv += ["--agent-port", "0", "--monitor-port", "0"]
@@ -108,7 +144,8 @@ def start_server(args: Sequence[str], stderr_path: Path, env: Mapping[str, str] 
     full_env.update(env or {})
     stderr_file = open(stderr_path, "wb")
     proc = subprocess.Popen(argv, cwd=REPO_ROOT, env=full_env, stdout=subprocess.PIPE, stderr=stderr_file,
-                            stdin=subprocess.DEVNULL, text=True)
+                            stdin=subprocess.DEVNULL, text=True,
+                            preexec_fn=_child_setup(preexec))  # noqa: PLW1509
     stderr_file.close()
     sp = ServerProcess(proc, stderr_path)
 

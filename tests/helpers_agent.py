@@ -165,6 +165,18 @@ def drive_until_answered(driver: RawAgent, other: RawAgent, text: str | bytes, m
     raise AssertionError(f"no answer to {text!r} within {max_cycles} cycles")
 
 
+def assert_disconnected(agent: RawAgent, timeout_s: float = 5.0) -> None:
+    """Read (and discard) until the server closes the connection (socket.timeout if it does not)."""
+    agent.sock.settimeout(timeout_s)
+    while True:
+        try:
+            data = agent.sock.recv(1 << 16)
+        except ConnectionResetError:
+            return
+        if not data:
+            return
+
+
 def wait_until(predicate, timeout_s: float = 5.0, interval_s: float = 0.02) -> bool:
     """Poll ``predicate()`` until true or the timeout passes; return its last value."""
     deadline = time.monotonic() + timeout_s

@@ -7,8 +7,12 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
+import zmq
 
+from conftest import free_port
 from control_protocol import ControlClient, RemoteError
+from control_protocol.codec import decode, encode
+from control_protocol.schema import make_request
 from gym_bridge.launch import LocalStack
 from walk_engine.nao_model import nao_model
 
@@ -73,6 +77,8 @@ def test_offsets_move_the_joints(worker: tuple[LocalStack, ControlClient]) -> No
 
 @pytest.mark.parametrize("method, params, kind", [
     ("Step", {"offsets_deg": np.zeros(3)}, "bad_params"),
+    ("Step", {"offsets_deg": [[1.0, 2.0], [3.0], 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]}, "bad_params"),  # ragged
+    ("Step", {"offsets_deg": [{"a": 1}] * 8}, "bad_params"),
     ("Step", {"offsets_deg": np.array([np.nan] * 8)}, "bad_params"),
     ("Step", {"cycles": 0}, "bad_params"),
     ("Step", {"cycles": "ten"}, "bad_params"),
@@ -85,6 +91,7 @@ def test_offsets_move_the_joints(worker: tuple[LocalStack, ControlClient]) -> No
     ("Reset", {"base": "crawl"}, "bad_params"),
     ("Connect", {"robot_type": 7}, "bad_params"),
     ("Connect", {"team": "two words"}, "bad_params"),
+    ("Connect", {"team": "T" * 33}, "bad_params"),
     ("Dance", {}, "bad_method"),
 ])
 def test_bad_params_get_errors_and_the_worker_keeps_serving(worker: tuple[LocalStack, ControlClient], method: str,
@@ -117,6 +124,34 @@ def test_trainer_reset_is_exact_whatever_happened_before(worker: tuple[LocalStac
         for key in keys:
             np.testing.assert_array_equal(sa[key], sb[key], err_msg=key)
             np.testing.assert_array_equal(sa[key], sc[key], err_msg=key)
+
+
+def test_a_failed_connect_keeps_the_settings_that_worked(worker: tuple[LocalStack, ControlClient]) -> None:
+    _, client = worker
+    client.call("Connect")
+    with pytest.raises(RemoteError) as info:
+        client.call("Connect", {"port": free_port()})  # nothing listens there
+    assert info.value.kind == "sim_error"
+    info_again = client.call("Connect")  # not the failed port: the server that worked before
+    assert info_again["unum"] >= 1 and client.call("Ping") == {"connected": True}
+
+
+@pytest.mark.parametrize("socket_type", [zmq.REQ, zmq.DEALER])
+def test_a_multipart_request_gets_an_error_and_the_worker_keeps_serving(worker: tuple[LocalStack, ControlClient],
+                                                                        socket_type: int) -> None:
+    stack, client = worker
+    body = encode(make_request(1, "Ping"))
+    with zmq.Context.instance().socket(socket_type) as sock:
+        sock.setsockopt(zmq.LINGER, 0)
+        sock.setsockopt(zmq.RCVTIMEO, 10_000)
+        sock.connect(stack.endpoints[0].address)
+        # A DEALER adds REP's empty delimiter itself; the request then has two body frames either way.
+        sock.send_multipart([body, body] if socket_type == zmq.REQ else [b"", body, body])
+        frames = sock.recv_multipart()
+    reply = decode(frames[-1])
+    assert reply["ok"] is False and reply["error"]["kind"] == "bad_request"
+    assert "one message frame, got 2" in reply["error"]["message"]
+    assert stack.workers[0].alive() and "connected" in client.call("Ping")
 
 
 def test_close_with_exit_ends_the_worker(worker: tuple[LocalStack, ControlClient]) -> None:

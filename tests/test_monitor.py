@@ -227,7 +227,7 @@ def test_reset_extension_parses() -> None:
     ("(agent (unum 3) (team Left) (pos 1 2 nan))", "finite"),
     ("(ball)", "pos"),
     ("(playMode Halftime)", "unknown play mode"),
-    ("(time -1)", ">= 0"),
+    ("(time -1)", "outside [0,"),
     ("(score (left 1))", "both"),
     ("(score (left 1.5) (right 2))", "integer"),
     ("(dance)", "unknown trainer command"),

@@ -179,7 +179,7 @@ def test_bad_trainer_commands_are_reported_and_the_rest_runs(server):
         unum = 1
         p = trainer(mon, a, "(agent (unum 99) (team Left) (pos 0 0 1))(dance 1)(score (left 7) (right 1))")
         assert p.gs["sl"] == "7"
-        assert server.wait_for_log(r"trainer command \(agent \(unum 99\).*ignored: no player 99 on team Left")
+        assert server.wait_for_log(r"trainer command \(agent \(unum 99\).*ignored: unum 99 is outside \[1, 11\]")
         assert server.wait_for_log(r"trainer command \(dance 1\) ignored: unknown trainer command")
         # Accepted without effect on the wire: battery/temperature (no Nao perceptor), getAck.
         trainer(mon, a, f"(agent (unum {unum}) (team Left) (battery 50) (temperature 40))(getAck)"

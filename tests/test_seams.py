@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 import gym_bridge
+from conftest import process_gone
 from agent_client.agent import BEAM_LANDING_CYCLES, CYCLE_S, AgentConfig, NaoAgent
 from agent_client.local_server import LocalServer
 from agent_client.perception import Perception
@@ -103,14 +104,6 @@ def test_after_teleport_holds_the_torso_level_then_trusts_the_filter_again() -> 
 
 # -- launcher.die_with_parent and LocalServer.pid ------------------------------------------------
 
-def _gone(pid: int) -> bool:
-    """True once ``pid`` no longer runs (absent, or a zombie waiting for its new parent)."""
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().split(") ", 1)[1].startswith("Z")
-    except (FileNotFoundError, IndexError):
-        return True
-
-
 def test_die_with_parent_ends_the_child_when_its_parent_exits() -> None:
     parent = ("import subprocess, sys\nfrom agent_client.launcher import die_with_parent\n"
               "child = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'], "
@@ -119,11 +112,11 @@ def test_die_with_parent_ends_the_child_when_its_parent_exits() -> None:
     child_pid = int(out.stdout.strip())
     try:
         deadline = time.monotonic() + 20.0
-        while not _gone(child_pid) and time.monotonic() < deadline:
+        while not process_gone(child_pid) and time.monotonic() < deadline:
             time.sleep(0.05)
-        assert _gone(child_pid)
+        assert process_gone(child_pid)
     finally:
-        if not _gone(child_pid):
+        if not process_gone(child_pid):
             os.kill(child_pid, signal.SIGKILL)
 
 
@@ -133,11 +126,11 @@ def test_local_server_pid_names_the_server_process() -> None:
     try:
         server.start()
         pid = server.pid
-        assert pid is not None and not _gone(pid)
+        assert pid is not None and not process_gone(pid)
         assert Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")[1:3] == [b"-m", b"server"]
     finally:
         server.stop()
-    assert server.pid == pid and _gone(pid)
+    assert server.pid == pid and process_gone(pid)
 
 
 # -- the time limit through config= ---------------------------------------------------------------

@@ -14,7 +14,7 @@ from collections.abc import Iterator
 import pytest
 
 from conftest import ServerProcess, start_server
-from helpers_agent import Perception, RawAgent, drive_until_answered
+from helpers_agent import Perception, RawAgent, assert_disconnected, drive_until_answered
 from simwire import encode_frame
 
 MAX_FRAME_BYTES = 4096
@@ -56,18 +56,6 @@ def bad_agent(server: ServerProcess, good: RawAgent, team: str = "Bad") -> RawAg
     drive_until_answered(good, b, "(scene rsg/agent/nao/nao_hetero.rsg 2)")
     drive_until_answered(good, b, f"(init (unum 0)(teamname {team}))")
     return b
-
-
-def assert_disconnected(agent: RawAgent, timeout_s: float = 5.0) -> None:
-    """Read (and discard) until the server closes the connection."""
-    agent.sock.settimeout(timeout_s)
-    while True:
-        try:
-            data = agent.sock.recv(1 << 16)
-        except ConnectionResetError:
-            return
-        if not data:
-            return
 
 
 def send_bad(server: ServerProcess, good: RawAgent, bad: RawAgent, text: str | bytes,

@@ -59,7 +59,9 @@ def test_one_bad_predicate_does_not_stop_the_others():
 
 def test_robot_specific_hinges():
     type0 = frozenset(nao_model(0).effector_names)
-    assert parse_agent_message("(lle7 1)", type0).problems[0].key == "unknown:lle7"
+    problem = parse_agent_message("(lle7 1)", type0).problems[0]
+    # Every unknown name shares one log budget (a client can invent a new name per predicate).
+    assert problem.key == "unknown" and "'lle7'" in problem.text
     assert parse_agent_message("(lle7 1)").actions == [JointVelocity("lle7", 1.0)]
 
 
