@@ -2,7 +2,8 @@
 
 For each agent count the bench starts ``python -m server --sync --no-real-time`` on free
 ports, connects that many raw agents (robot types 0..4 in turn, one team) that answer every
-perception at once with ``(syn)``, and measures over a window of cycles:
+perception at once with a velocity for every joint (0 rad/s: the robots stand) and ``(syn)``,
+the loop of a real agent, and measures over a window of cycles:
 
 - server cycles/s (wall clock) and server CPU ms/cycle (utime + stime of the server process
   from /proc, so it includes pybullet);
@@ -10,8 +11,15 @@ perception at once with ``(syn)``, and measures over a window of cycles:
   ``sense()`` of every robot (the physics work the server cannot avoid);
 - the difference, i.e. what sockets, parsing and perception text cost the server.
 
-Usage: ``.venv/bin/python bench/server_throughput.py [--agents 1 4 11] [--cycles 400] [--repeat 3]``
-(Linux only: it reads /proc/PID/stat). Prints a table; asserts nothing.
+``--reference CMD`` runs the same agent loop against another SimSpark server in the same run,
+for each agent count, right after gaitforge's, and prints both CPU figures and their ratio.
+``CMD`` is a shell command with ``{agent_port}`` and ``{monitor_port}`` placeholders that
+starts that server in sync mode without real time, in the foreground (its process, or the
+process it ``exec``s, is the one measured), e.g. a reference rcssserver3d build's wrapper:
+``--reference '/path/run_rcssserver3d.sh {agent_port} {monitor_port}'``.
+
+Usage: ``.venv/bin/python bench/server_throughput.py [--agents 1 4 11] [--cycles 400] [--repeat 3]
+[--reference CMD]`` (Linux only: it reads /proc/PID/stat). Prints tables; asserts nothing.
 """
 
 from __future__ import annotations
@@ -36,6 +44,13 @@ from simwire import FrameDecoder, encode_frame, read_frame  # noqa: E402
 
 READY_RE = re.compile(r"listening: agents (\S+):(\d+),")
 SYN = encode_frame(b"(syn)")
+
+
+def agent_reply(robot_type: int) -> bytes:
+    """One cycle of a standing agent: every joint's velocity (0 rad/s) and ``(syn)``, framed."""
+    from walk_engine.nao_model import nao_model
+
+    return encode_frame(("".join(f"({j.effector} 0.00)" for j in nao_model(robot_type).joints) + "(syn)").encode())
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 
@@ -128,21 +143,72 @@ def start_server(null_world: bool = False, extra_args: tuple[str, ...] = ()) -> 
     return proc, int(m.group(2))
 
 
+#: id() of agent sockets whose last perception is still unanswered (run_agents answers them first).
+_OWES_REPLY: set[int] = set()
+#: Per agent socket (by id()): its frame decoder, kept across calls so no partial frame is lost, and
+#: frames read ahead while it joined (rcssserver3d sends two perceptions after (scene)).
+_DECODERS: dict[int, FrameDecoder] = {}
+_BACKLOG: dict[int, list[bytes]] = {}
+
+
+def _decoder(s: socket.socket) -> FrameDecoder:
+    return _DECODERS.setdefault(id(s), FrameDecoder())
+
+
+def _wait_frame(new: socket.socket, joined: list[socket.socket], timeout_s: float = 30.0) -> bytes:
+    """Read one frame from ``new`` while the ``joined`` agents keep answering theirs.
+
+    A SimSpark server in sync mode steps only when every connected agent sent (syn), so it may
+    answer a joining agent's message only after the others went on playing.
+    """
+    backlog = _BACKLOG.setdefault(id(new), [])
+    if backlog:
+        return backlog.pop(0)
+    sel = selectors.DefaultSelector()
+    for i, s in enumerate([new, *joined]):
+        s.setblocking(False)
+        sel.register(s, selectors.EVENT_READ, i - 1)
+        if s is not new and id(s) in _OWES_REPLY:
+            s.sendall(agent_reply((i - 1) % 5))
+            _OWES_REPLY.discard(id(s))
+    try:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            for key, _ in sel.select(1.0):
+                s = key.fileobj
+                data = s.recv(1 << 16)
+                if not data:
+                    raise ConnectionError("the server closed an agent connection while agents joined")
+                frames = _decoder(s).feed(data)
+                if s is new and frames:
+                    backlog.extend(frames[1:])
+                    return frames[0]
+                for _ in frames:
+                    s.sendall(agent_reply(key.data % 5))
+                    _OWES_REPLY.discard(id(s))
+        raise TimeoutError(f"no answer to a joining agent in {timeout_s:.0f} s")
+    finally:
+        sel.close()
+        for s in [new, *joined]:
+            s.setblocking(True)
+
+
 def connect_agents(port: int, n: int) -> list[socket.socket]:
-    """n agents with robots and uniforms, not yet synced (each answered one perception per message)."""
-    socks = []
+    """n agents with robots and uniforms, joined one by one (each got one perception per message)."""
+    socks: list[socket.socket] = []
     for i in range(n):
         s = socket.create_connection(("127.0.0.1", port), timeout=30)
         s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         for msg in (f"(scene rsg/agent/nao/nao_hetero.rsg {i % 5})", "(init (unum 0)(teamname Bench))"):
             s.sendall(encode_frame(msg.encode()))
-            read_frame(s)
+            _wait_frame(s, socks)
+        _OWES_REPLY.add(id(s))
         socks.append(s)
     return socks
 
 
 def run_agents(socks: list[socket.socket], cycles: int, count_all: bool = False) -> float:
-    """Every agent answers each of its perceptions at once with (syn) until ``cycles`` were seen.
+    """Every agent answers each of its perceptions at once (joint velocities + syn) until ``cycles`` were seen.
 
     ``count_all=False``: until agent 0 saw ``cycles`` perceptions (a lockstep server). ``count_all=True``:
     until all agents together saw ``cycles`` robot-cycles; nobody waits for agent 0, so with
@@ -150,20 +216,31 @@ def run_agents(socks: list[socket.socket], cycles: int, count_all: bool = False)
     """
     sel = selectors.DefaultSelector()
     decoders = {}
-    for s in socks:
+    replies = {}
+    for i, s in enumerate(socks):
         s.setblocking(False)
         sel.register(s, selectors.EVENT_READ)
-        decoders[s] = FrameDecoder()
+        decoders[s] = _decoder(s)
+        _BACKLOG.pop(id(s), None)  # read ahead while joining; the first reply below answers them
+        replies[s] = agent_reply(i % 5)
     seen = 0
     t0 = time.perf_counter()
     for s in socks:
-        s.sendall(SYN)
+        if id(s) in _OWES_REPLY:
+            s.sendall(replies[s])
+            _OWES_REPLY.discard(id(s))
     while seen < cycles:
-        for key, _ in sel.select(10.0):
+        events = sel.select(30.0)
+        if not events:
+            raise TimeoutError("no perception for 30 s")
+        for key, _ in events:
             s = key.fileobj
-            frames = decoders[s].feed(s.recv(1 << 16))
+            data = s.recv(1 << 16)
+            if not data:
+                raise ConnectionError("the server closed an agent connection")
+            frames = decoders[s].feed(data)
             for _ in frames:
-                s.sendall(SYN)
+                s.sendall(replies[s])
             if count_all or s is socks[0]:
                 seen += len(frames)
     wall = time.perf_counter() - t0
@@ -218,6 +295,83 @@ def bench_in_process(n: int, cycles: int, warmup: int) -> dict[str, float]:
     return {"step_ms": 1000 * step_only / cycles, "step_sense_ms": 1000 * with_sense / cycles}
 
 
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start_reference(cmd: str) -> tuple[subprocess.Popen, int]:
+    """Start ``cmd`` (placeholders {agent_port}, {monitor_port}); wait until its agent port accepts."""
+    agent_port, monitor_port = free_port(), free_port()
+    proc = subprocess.Popen(cmd.format(agent_port=agent_port, monitor_port=monitor_port), shell=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + 60.0
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError(f"reference server exited with {proc.returncode}: {cmd}")
+        try:
+            socket.create_connection(("127.0.0.1", agent_port), timeout=1.0).close()
+            time.sleep(0.5)  # the probe connection must be gone before the agents join
+            return proc, agent_port
+        except OSError:
+            time.sleep(0.2)
+    stop_reference(proc)
+    raise RuntimeError(f"reference server did not open port {agent_port} in 60 s: {cmd}")
+
+
+def stop_reference(proc: subprocess.Popen) -> None:
+    """SIGKILL the reference's process group (rcssserver3d ignores SIGTERM)."""
+    import signal
+
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    proc.wait(10)
+
+
+def server_pid(proc: subprocess.Popen) -> int:
+    """The process to measure: ``proc`` itself, or its only child when ``proc`` is a shell that did not exec."""
+    try:
+        with open(f"/proc/{proc.pid}/task/{proc.pid}/children") as f:
+            children = [int(c) for c in f.read().split()]
+    except OSError:
+        children = []
+    return children[0] if len(children) == 1 else proc.pid
+
+
+def bench_reference(cmd: str, n: int, cycles: int, warmup: int) -> dict[str, float]:
+    """The agent loop of bench_server against the reference server started by ``cmd``."""
+    proc, port = start_reference(cmd)
+    try:
+        socks = connect_agents(port, n)
+        run_agents(socks, warmup)
+        pid = server_pid(proc)
+        cpu0 = process_cpu_s(pid)
+        wall = run_agents(socks, cycles)
+        cpu = process_cpu_s(pid) - cpu0
+        for s in socks:
+            s.close()
+    finally:
+        stop_reference(proc)
+    return {"cycles_per_s": cycles / wall, "server_cpu_ms": 1000 * cpu / cycles}
+
+
+def print_reference(cmd: str, agent_counts: list[int], cycles: int, warmup: int, repeat: int) -> None:
+    """Table: gaitforge and the reference, same agent loop, one after the other per agent count."""
+    print(f"\nside by side with the reference ({cmd}); sync mode, no real time, shared world; ms CPU per cycle")
+    print(f"{'agents':>6} | {'gaitforge CPU':>13} | {'reference CPU':>13} | {'ratio':>6} | "
+          f"{'gaitforge cyc/s':>15} | {'reference cyc/s':>15}")
+    print("-" * 84)
+    for n in agent_counts:
+        ours = median_of(repeat, lambda: bench_server(n, cycles, warmup))
+        ref = median_of(repeat, lambda: bench_reference(cmd, n, cycles, warmup))
+        print(f"{n:>6} | {ours['server_cpu_ms']:>13.2f} | {ref['server_cpu_ms']:>13.2f} | "
+              f"{ours['server_cpu_ms'] / max(ref['server_cpu_ms'], 1e-9):>5.1f}x | {ours['cycles_per_s']:>15.0f} | "
+              f"{ref['cycles_per_s']:>15.0f}", flush=True)
+
+
 def median_of(repeat: int, run: Callable[[], dict[str, float]]) -> dict[str, float]:
     """Run ``repeat`` times; the median of every measured value."""
     results = [run() for _ in range(max(1, repeat))]
@@ -263,7 +417,15 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1, help="runs per measurement; the table shows medians")
     ap.add_argument("--serve-null-world", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--world-modes-only", action="store_true", help="only the shared vs per-agent table")
+    ap.add_argument("--reference", metavar="CMD", help="also run the agent loop against this server command "
+                    "({agent_port}/{monitor_port} placeholders) and print the CPU ratios")
+    ap.add_argument("--reference-only", action="store_true", help="only the side-by-side table (needs --reference)")
     args = ap.parse_args()
+    if args.reference_only:
+        if not args.reference:
+            ap.error("--reference-only needs --reference CMD")
+        print_reference(args.reference, args.agents, args.cycles, args.warmup, args.repeat)
+        return
     if args.serve_null_world:
         serve_null_world()
         return
@@ -283,6 +445,8 @@ def main() -> None:
               f"{inp['step_sense_ms']:>18.2f} | {null['cycles_per_s']:>23.0f} | {null['server_cpu_ms']:>21.3f} | "
               f"{srv['client_cpu_ms']:>16.2f}", flush=True)
     print_world_modes(args.agents, args.cycles, args.warmup)
+    if args.reference:
+        print_reference(args.reference, args.agents, args.cycles, args.warmup, args.repeat)
 
 
 if __name__ == "__main__":

@@ -11,16 +11,28 @@ import math
 from dataclasses import dataclass, fields
 
 
+#: Names of the constraint solvers ``PhysicsSettings.solver`` accepts.
+SOLVERS = ("dantzig", "pgs")
+
+
 @dataclass
 class PhysicsSettings:
     """Simulation constants of one :class:`server.world.World`."""
 
     #: One server cycle, s (SimSpark's simulation step). ``time_s`` advances by this per ``step()``.
     cycle_s: float = 0.02
-    #: pybullet steps per cycle; pybullet's fixed time step is ``cycle_s / substeps``.
-    substeps: int = 4
-    #: Constraint solver iterations per pybullet step (contacts, joint limits, motors).
-    solver_iterations: int = 50
+    #: Constraint solver: "dantzig" solves motors, stops and contacts exactly as one LCP (SimSpark's
+    #: ``dWorldStep`` is ODE's big-matrix solver too); "pgs" is Bullet's iterative sequential impulse,
+    #: which needs substeps and the motor drift correction below to hold a standing robot.
+    solver: str = "dantzig"
+    #: pybullet steps per cycle; pybullet's fixed time step is ``cycle_s / substeps``. SimSpark: 1.
+    substeps: int = 1
+    #: Iterations of the iterative solver per pybullet step: the whole solve for "pgs", the fallback
+    #: Bullet uses for "dantzig" when the direct solve fails.
+    solver_iterations: int = 10
+    #: Constraint force mixing of joints, motors and friction rows (ODE's world CFM, SimSpark 1e-5).
+    #: It regularises the redundant contact rows of two flat feet: with 0 the direct solver fails.
+    global_cfm: float = 1e-5
     #: Gravity magnitude, m/s^2 (acts along world -z).
     gravity_mps2: float = 9.81
 
@@ -30,10 +42,11 @@ class PhysicsSettings:
     #: Torsional friction coefficient of robot bodies, m (resists a foot spinning about the normal).
     robot_spinning_friction: float = 0.0
     #: Contact spring of every robot body, N/m per contact point; 0 = rigid contact with contact_erp.
-    #: SimSpark's foot-ground ERP 0.4 / CFM 1e-4 at 20 ms is k = ERP / (dt CFM) = 2e5 N/m.
-    robot_contact_stiffness_npm: float = 1e4
+    #: SimSpark's foot-ground ERP 0.4 / CFM 1e-4 at 20 ms is k = ERP / (dt CFM) = 2e5 N/m
+    #: (Bullet turns k and d back into the same ERP and CFM at a 20 ms step).
+    robot_contact_stiffness_npm: float = 2e5
     #: Contact damper of every robot body, N*s/m per point; SimSpark's (1 - ERP) / CFM = 6000.
-    robot_contact_damping_nspm: float = 300.0
+    robot_contact_damping_nspm: float = 6000.0
     #: Contact error reduction per pybullet step, 0..1, for contacts without a spring (the ball).
     contact_erp: float = 0.2
     #: Friction anchors: a contact remembers where it started and friction pulls it back there, so a
@@ -66,9 +79,10 @@ class PhysicsSettings:
     ball_linear_drag: float = 0.01
     ball_angular_drag: float = 5e-5
 
-    #: Motor drift correction: share of the error to the integrated reference angle removed per
-    #: pybullet step (POSITION_CONTROL positionGain; 0 = pure velocity motor, which creeps under load).
-    motor_position_gain: float = 0.1
+    #: Motor drift correction for the iterative solver: share of the error to the integrated reference
+    #: angle removed per pybullet step (POSITION_CONTROL positionGain). 0 = SimSpark's pure velocity
+    #: motor, exact with "dantzig"; with "pgs" it creeps under load unless this is about 0.1.
+    motor_position_gain: float = 0.0
     #: The most solver error the motor undoes: the tracked reference angle stays within this of the
     #: actual angle, degrees.
     motor_max_lag_deg: float = 5.0
@@ -93,12 +107,14 @@ class PhysicsSettings:
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
-            if isinstance(value, bool):
+            if isinstance(value, (bool, str)):
                 continue
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
                 raise ValueError(f"{f.name} must be a finite number >= 0, got {value!r}")
         if not self.cycle_s > 0:
             raise ValueError(f"cycle_s must be > 0 s, got {self.cycle_s!r}")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
         for name in ("substeps", "solver_iterations"):
             value = getattr(self, name)
             if int(value) != value or value < 1:
@@ -106,6 +122,11 @@ class PhysicsSettings:
         for name in ("contact_erp", "friction_erp", "joint_stop_erp", "motor_position_gain", "motor_saturation_share"):
             if not 0 <= getattr(self, name) <= 1:
                 raise ValueError(f"{name} must be within 0..1, got {getattr(self, name)!r}")
+
+    @property
+    def tracked_motors(self) -> bool:
+        """Whether motors track an integrated reference angle (drift correction) instead of pure velocity."""
+        return self.motor_position_gain > 0
 
     @property
     def time_step_s(self) -> float:

@@ -32,6 +32,8 @@ from walk_engine.nao_model import MAX_MOTOR_TORQUE_NM, Body, NaoModel
 
 Vec3 = tuple[float, float, float]
 TORSO_LINK = -1
+#: pybullet upper joint limit that never binds, rad (see pybullet_joint_sign).
+_NO_UPPER_LIMIT_RAD = 1000.0
 
 
 @dataclass(frozen=True)
@@ -54,10 +56,26 @@ class BuiltRobot:
     stop_max_rad: np.ndarray
     #: Joint speed limits in model.joints order, rad/s, shape (n_joints,).
     joint_max_speed_rps: np.ndarray
+    #: +1 or -1 per joint, model.joints order: pybullet's joint angle is ``joint_sign * HJ angle`` (the
+    #: pybullet axis is ``joint_sign * Joint.axis``). See ``pybullet_joint_sign``.
+    joint_sign: np.ndarray
+    #: True where a joint's far stop (the one pybullet does not hold) is its max, (n_joints,) bool.
+    far_stop_is_max: np.ndarray
 
 
 def _sub(a: Vec3, b: Vec3) -> Vec3:
     return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def pybullet_joint_sign(min_rad: float, max_rad: float) -> int:
+    """-1 when a joint's upper stop is nearer its build pose (0) than its lower stop, else +1.
+
+    pybullet's joint-limit constraint holds its lower bound exactly but loses its upper bound
+    against a motor or an impact (a joint driven at 3 rad/s runs 30 deg through it). Turning the
+    joint's axis round turns its nearer stop, the one walking and standing press against (the
+    knee's 1 deg, the hips' 1 deg), into a lower bound.
+    """
+    return -1 if abs(max_rad) < abs(min_rad) else 1
 
 
 def _collision_shape(client: int, body: Body, frame_offset_m: Vec3) -> int:
@@ -115,7 +133,8 @@ def build_robot(client: int, model: NaoModel, torso_pos_m: Vec3, torso_orn_xyzw:
         inertial_pos.append(offset)
         # pybullet parent index: 0 = base, k = link k-1.
         parents.append(link_of_body[j.parent] + 1)
-        axes.append(j.axis)
+        sign = pybullet_joint_sign(j.min_rad, j.max_rad)
+        axes.append(tuple(sign * a for a in j.axis))
     n_links = len(masses)
     identity = [(0.0, 0.0, 0.0, 1.0)] * n_links
     body_id = pb.createMultiBody(
@@ -163,8 +182,9 @@ def build_robot(client: int, model: NaoModel, torso_pos_m: Vec3, torso_orn_xyzw:
         # Separate call: joint limits combined with other options in one call are ignored (bullet3 #4133).
         # The stop sits a little inside the range: a joint driven into it rests strictly inside (SimSpark's
         # bouncing ODE stop does the same), so the "ignore commands at the stop" rule cannot lock it forever.
-        pb.changeDynamics(body_id, idx, jointLowerLimit=j.min_rad + inset_rad, jointUpperLimit=j.max_rad - inset_rad,
-                          physicsClientId=client)
+        sign = pybullet_joint_sign(j.min_rad, j.max_rad)
+        lo, hi = sorted((sign * (j.min_rad + inset_rad), sign * (j.max_rad - inset_rad)))
+        pb.changeDynamics(body_id, idx, jointLowerLimit=lo, jointUpperLimit=_NO_UPPER_LIMIT_RAD, physicsClientId=client)
         if settings.joint_limit_torque_nm > 0:
             pb.changeDynamics(body_id, idx, jointLimitForce=settings.joint_limit_torque_nm, physicsClientId=client)
     n_joints = len(joint_indices)
@@ -182,4 +202,6 @@ def build_robot(client: int, model: NaoModel, torso_pos_m: Vec3, torso_orn_xyzw:
         stop_min_rad=np.array([j.min_rad + inset_rad for j in model.joints]),
         stop_max_rad=np.array([j.max_rad - inset_rad for j in model.joints]),
         joint_max_speed_rps=np.array([j.max_speed_rps for j in model.joints]),
+        joint_sign=np.array([float(pybullet_joint_sign(j.min_rad, j.max_rad)) for j in model.joints]),
+        far_stop_is_max=np.array([pybullet_joint_sign(j.min_rad, j.max_rad) > 0 for j in model.joints]),
     )

@@ -22,7 +22,12 @@ the same value from its settings.
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import math
+import os
+import sys
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Iterable, Sequence
 
@@ -34,6 +39,13 @@ from server.robot_builder import TORSO_LINK, BuiltRobot, build_robot
 from walk_engine.nao_model import BODY_DRAG, MAX_MOTOR_TORQUE_NM, NaoModel, nao_model
 
 __all__ = ["BALL_MASS_KG", "BALL_RADIUS_M", "PhysicsSettings", "RobotSense", "World"]
+
+#: Drag is not applied to a body whose every velocity component is below this, m/s and rad/s
+#: (the force would be under BODY_DRAG * 1e-3 = 1e-5 N).
+_DRAG_MIN_SPEED = 1e-3
+
+#: PhysicsSettings.solver -> pybullet constraint solver.
+_SOLVER_TYPES = {"dantzig": pb.CONSTRAINT_SOLVER_LCP_DANTZIG, "pgs": pb.CONSTRAINT_SOLVER_LCP_SI}
 
 #: SimSpark ball (ball.rsg): radius m, mass kg.
 BALL_RADIUS_M = 0.042
@@ -53,6 +65,30 @@ class RobotSense:
     #: FRP name -> (c_m (3,), f_n (3,)) in that foot body's frame, c relative to the box centre, m and N.
     #: Only names whose body currently touches something.
     frp: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+
+
+@contextlib.contextmanager
+def _quiet_stdout() -> Iterator[None]:
+    """Silence C-level stdout for a moment: pybullet prints "switched solver" there when the solver
+    changes, and the server's stdout carries its one ready line for the tools that start it."""
+    sys.stdout.flush()
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # no real stdout (e.g. captured): nothing to guard
+        yield
+        return
+    libc = ctypes.CDLL(None)
+    saved = os.dup(fd)
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), fd)
+            try:
+                yield
+            finally:
+                libc.fflush(None)
+                os.dup2(saved, fd)
+    finally:
+        os.close(saved)
 
 
 def _yaw_quat(yaw_deg: float) -> tuple[float, float, float, float]:
@@ -93,7 +129,9 @@ class _Robot:
         self.effector_index = {j.effector: k for k, j in enumerate(built.model.joints)}
         #: Commanded joint velocities, rad/s, (n,); sticky until changed.
         self.cmd_rps = np.zeros(n)
-        #: Reference angles the motors track, rad, (n,) (see module docstring).
+        #: What pybullet's motors hold now: (target velocity rad/s (n,), strong-stop mask (n,)); None = resend.
+        self.sent_rps: tuple[np.ndarray, np.ndarray] | None = None
+        #: Reference angles the tracked motors follow, rad, (n,) (see module docstring).
         self.ref_rad = np.zeros(n)
         #: Joint angles after the last step, rad, (n,); None = must be read from pybullet.
         self.q_cache: np.ndarray | None = None
@@ -104,6 +142,7 @@ class _Robot:
         masses = [b.mass_kg for b in built.model.bodies]
         self.masses_kg = np.asarray(masses)
         self.frp_links = {name: built.link_of_body[body] for name, body in built.model.frp_bodies.items()}
+        self.frp_link_set = frozenset(self.frp_links.values())
         self.links = list(built.all_links[1:])
         self.joint_list = list(built.joint_indices)
         self.position_gains = [settings.motor_position_gain] * n
@@ -132,19 +171,25 @@ class World:
         self._cid = pb.connect(pb.DIRECT)
         c = self._cid
         pb.setGravity(0.0, 0.0, -s.gravity_mps2, physicsClientId=c)
-        pb.setPhysicsEngineParameter(
-            fixedTimeStep=s.time_step_s,
-            numSubSteps=0,
-            numSolverIterations=s.solver_iterations,
-            erp=s.joint_stop_erp,
-            contactERP=s.contact_erp,
-            frictionERP=s.friction_erp,
-            contactSlop=s.contact_slop_m,
-            contactBreakingThreshold=s.contact_breaking_threshold_m,
-            restitutionVelocityThreshold=s.restitution_velocity_threshold_mps,
-            deterministicOverlappingPairs=1,
-            physicsClientId=c,
-        )
+        # Pure velocity motors hold still over a cycle, so pybullet substeps internally (one call per
+        # cycle); tracked motors move their reference every substep, so World.step loops instead.
+        tracked = s.tracked_motors
+        with _quiet_stdout():
+            pb.setPhysicsEngineParameter(
+                fixedTimeStep=s.time_step_s if tracked else s.cycle_s,
+                numSubSteps=0 if tracked else s.substeps,
+                numSolverIterations=s.solver_iterations,
+                constraintSolverType=_SOLVER_TYPES[s.solver],
+                globalCFM=s.global_cfm,
+                erp=s.joint_stop_erp,
+                contactERP=s.contact_erp,
+                frictionERP=s.friction_erp,
+                contactSlop=s.contact_slop_m,
+                contactBreakingThreshold=s.contact_breaking_threshold_m,
+                restitutionVelocityThreshold=s.restitution_velocity_threshold_mps,
+                deterministicOverlappingPairs=1,
+                physicsClientId=c,
+            )
         if s.ground_box:
             half = s.ground_half_size_m
             ground = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=(half, half, 0.5), physicsClientId=c)
@@ -287,7 +332,7 @@ class World:
         b = robot.built.body_id
         pb.resetBasePositionAndOrientation(b, pos, orn, physicsClientId=c)
         pb.resetBaseVelocity(b, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), physicsClientId=c)
-        pb.resetJointStatesMultiDof(b, robot.joint_list, [[float(x)] for x in q_rad],
+        pb.resetJointStatesMultiDof(b, robot.joint_list, [[float(x)] for x in robot.built.joint_sign * q_rad],
                                     targetVelocities=[[0.0]] * len(robot.joint_list), physicsClientId=c)
         robot.q_cache = np.array(q_rad, dtype=float)
         robot.ref_rad = robot.q_cache.copy()
@@ -296,15 +341,63 @@ class World:
     def step(self) -> None:
         """Advance one cycle (``settings.cycle_s``) in ``settings.substeps`` pybullet steps, with drag."""
         self._check_open()
+        for robot in self._robots.values():
+            self._update_acc(robot)
+        if self.settings.body_drag:
+            self._apply_drag()
+        if self.settings.tracked_motors:
+            self._step_tracked_motors()
+        else:
+            self._step_velocity_motors()
+        self.cycle += 1
+        self.time_s = self.cycle * self.settings.cycle_s
+
+    def _step_velocity_motors(self) -> None:
+        """SimSpark's motor: the sticky velocity command, at most MAX_MOTOR_TORQUE_NM, solved with the step.
+
+        Stops: pybullet holds only a joint's lower limit (see ``pybullet_joint_sign``), so the
+        builder gives it each joint's nearer stop. Both stops are also kept in the motor: the
+        velocity sent is cut so that the joint ends the cycle at a stop rather than past it, and
+        a joint pushed past its far stop (by an impact) is driven back like an ODE stop, with
+        ``joint_stop_erp`` of the overshoot per cycle and up to ``joint_limit_torque_nm``.
+        pybullet keeps a motor's target until it changes, so only changed targets are sent.
+        """
+        s = self.settings
+        c = self._cid
+        dt = s.cycle_s
+        for robot in self._robots.values():
+            b = robot.built
+            q = self._joint_rad(robot)
+            target_rps = np.clip(robot.cmd_rps, (b.stop_min_rad - q) / dt, (b.stop_max_rad - q) / dt)
+            over_rad = np.where(b.far_stop_is_max, q - b.stop_max_rad, b.stop_min_rad - q)
+            past_far = over_rad > 0
+            forces_nm = robot.max_torques_nm
+            if past_far.any():
+                # Back into the range at least this fast (a command inward that is faster stays).
+                back_rps = s.joint_stop_erp * over_rad / dt
+                target_rps = np.where(past_far & b.far_stop_is_max, np.minimum(target_rps, -back_rps), target_rps)
+                target_rps = np.where(past_far & ~b.far_stop_is_max, np.maximum(target_rps, back_rps), target_rps)
+                forces_nm = np.where(past_far, max(s.joint_limit_torque_nm, MAX_MOTOR_TORQUE_NM), forces_nm)
+            sent = (target_rps, past_far)
+            if robot.sent_rps is None or not (np.array_equal(robot.sent_rps[0], target_rps)
+                                              and np.array_equal(robot.sent_rps[1], past_far)):
+                pb.setJointMotorControlArray(b.body_id, robot.joint_list, pb.VELOCITY_CONTROL,
+                                             targetVelocities=b.joint_sign * target_rps, forces=forces_nm,
+                                             physicsClientId=c)
+                robot.sent_rps = sent
+            robot.q_cache = None
+        pb.stepSimulation(physicsClientId=c)
+
+    def _step_tracked_motors(self) -> None:
+        """The iterative solver's motor: velocity plus a drift-correcting reference angle, per substep."""
         s = self.settings
         c = self._cid
         dt = s.time_step_s
         lag = math.radians(s.motor_max_lag_deg)
         saturated_nm = s.motor_saturation_share * MAX_MOTOR_TORQUE_NM
         for robot in self._robots.values():
-            self._update_acc(robot)
             states = pb.getJointStates(robot.built.body_id, robot.joint_list, physicsClientId=c)
-            q = np.fromiter((st[0] for st in states), float, len(states))
+            q = robot.built.joint_sign * np.fromiter((st[0] for st in states), float, len(states))
             torque_nm = np.fromiter((st[3] for st in states), float, len(states))
             # A motor at its torque limit really lags (ODE's would too): its reference follows the joint.
             # Otherwise the reference only undoes solver error, at most motor_max_lag_deg of it.
@@ -312,10 +405,8 @@ class World:
             np.copyto(ref, q, where=np.abs(torque_nm) >= saturated_nm)
             np.clip(ref, q - lag, q + lag, out=ref)
             robot.q_cache = None
-        if s.body_drag:
-            self._apply_drag()
-        n_sub = s.substeps
-        for _ in range(n_sub):
+            robot.sent_rps = None
+        for _ in range(s.substeps):
             for robot in self._robots.values():
                 b = robot.built
                 ref = robot.ref_rad
@@ -327,15 +418,13 @@ class World:
                 target_rps = np.where(pushing_out, 0.0, robot.cmd_rps)
                 pb.setJointMotorControlArray(
                     b.body_id, robot.joint_list, pb.POSITION_CONTROL,
-                    targetPositions=ref, targetVelocities=target_rps,
+                    targetPositions=b.joint_sign * ref, targetVelocities=b.joint_sign * target_rps,
                     positionGains=robot.position_gains, velocityGains=robot.velocity_gains,
                     forces=robot.max_torques_nm, physicsClientId=c)
                 # pybullet's target velocity is v + gain * (target - q) / dt: the target is where the
                 # joint should be now, so it advances after the step.
                 ref += target_rps * dt
             pb.stepSimulation(physicsClientId=c)
-        self.cycle += 1
-        self.time_s = self.cycle * s.cycle_s
 
     def _update_acc(self, robot: _Robot) -> None:
         """SimSpark accelerometer: (v_now - v_prev) / cycle - g, in the torso frame, before the physics step."""
@@ -351,33 +440,35 @@ class World:
     def _apply_drag(self) -> None:
         """Drag force -k v and torque -k w on every body, as one constant force over the whole cycle.
 
-        SimSpark adds it once per cycle before its single 20 ms step. pybullet clears
-        external forces after each of its steps, so the force is applied in the first
-        substep scaled by ``substeps``: the same impulse over the cycle.
+        SimSpark adds it once per cycle before its single 20 ms step. pybullet keeps an
+        external force over the substeps of one ``stepSimulation`` call and clears it after;
+        when World.step loops over substeps itself (tracked motors) the force is applied in
+        the first one, scaled by ``substeps``: the same impulse over the cycle.
         """
         c = self._cid
-        k = BODY_DRAG * self.settings.substeps
+        scale = self.settings.substeps if self.settings.tracked_motors else 1
+        k = BODY_DRAG * scale
+        slow = _DRAG_MIN_SPEED
         for robot in self._robots.values():
             b = robot.built.body_id
             lin, ang = pb.getBaseVelocity(b, physicsClientId=c)
             pos, _ = pb.getBasePositionAndOrientation(b, physicsClientId=c)
-            pb.applyExternalForce(b, TORSO_LINK, (-k * lin[0], -k * lin[1], -k * lin[2]), pos, pb.WORLD_FRAME,
-                                  physicsClientId=c)
-            pb.applyExternalTorque(b, TORSO_LINK, (-k * ang[0], -k * ang[1], -k * ang[2]), pb.WORLD_FRAME,
-                                   physicsClientId=c)
             states = pb.getLinkStates(b, robot.links, computeLinkVelocity=1, physicsClientId=c)
-            for link, st in zip(robot.links, states):
-                lin = st[6]
-                ang = st[7]
-                pb.applyExternalForce(b, link, (-k * lin[0], -k * lin[1], -k * lin[2]), st[0], pb.WORLD_FRAME,
-                                      physicsClientId=c)
-                pb.applyExternalTorque(b, link, (-k * ang[0], -k * ang[1], -k * ang[2]), pb.WORLD_FRAME,
-                                       physicsClientId=c)
+            bodies = [(TORSO_LINK, pos, lin, ang)] + [(link, st[0], st[6], st[7]) for link, st in zip(robot.links, states)]
+            # A body slower than _DRAG_MIN_SPEED would get under 1e-5 N: skipping it spares two
+            # pybullet calls per body while a robot stands.
+            for link, where, lin, ang in bodies:
+                if abs(lin[0]) > slow or abs(lin[1]) > slow or abs(lin[2]) > slow:
+                    pb.applyExternalForce(b, link, (-k * lin[0], -k * lin[1], -k * lin[2]), where, pb.WORLD_FRAME,
+                                          physicsClientId=c)
+                if abs(ang[0]) > slow or abs(ang[1]) > slow or abs(ang[2]) > slow:
+                    pb.applyExternalTorque(b, link, (-k * ang[0], -k * ang[1], -k * ang[2]), pb.WORLD_FRAME,
+                                           physicsClientId=c)
         s = self.settings
         lin, ang = pb.getBaseVelocity(self._ball, physicsClientId=c)
         pos, _ = pb.getBasePositionAndOrientation(self._ball, physicsClientId=c)
-        kl = s.ball_linear_drag * s.substeps
-        ka = s.ball_angular_drag * s.substeps
+        kl = s.ball_linear_drag * scale
+        ka = s.ball_angular_drag * scale
         pb.applyExternalForce(self._ball, -1, (-kl * lin[0], -kl * lin[1], -kl * lin[2]), pos, pb.WORLD_FRAME,
                               physicsClientId=c)
         pb.applyExternalTorque(self._ball, -1, (-ka * ang[0], -ka * ang[1], -ka * ang[2]), pb.WORLD_FRAME,
@@ -388,7 +479,7 @@ class World:
         """(n,) joint angles in model.joints order, rad (cached until the next step)."""
         if robot.q_cache is None:
             states = pb.getJointStates(robot.built.body_id, robot.joint_list, physicsClientId=self._cid)
-            robot.q_cache = np.fromiter((st[0] for st in states), float, len(states))
+            robot.q_cache = robot.built.joint_sign * np.fromiter((st[0] for st in states), float, len(states))
         return robot.q_cache
 
     def sense(self, robot_id: int) -> RobotSense:
@@ -402,31 +493,53 @@ class World:
         q_deg = np.degrees(self._joint_rad(robot))
         joint_deg = {j.perceptor: float(a) for j, a in zip(robot.built.model.joints, q_deg)}
         frp: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        touching: dict[int, list] = {}
+        # One query for the whole robot, sorted by link: cheaper than one query per foot.
+        for cp in pb.getContactPoints(bodyA=b, physicsClientId=c):
+            if cp[3] in robot.frp_link_set and (cp[8] <= 0.0 or cp[9] > 0.0):
+                touching.setdefault(cp[3], []).append(cp)
         for name, link in robot.frp_links.items():
-            reading = self._foot_force(b, link)
-            if reading is not None:
-                frp[name] = reading
+            if link in touching:
+                frp[name] = self._foot_force(b, link, touching[link])
         return RobotSense(gyro_dps=gyro_dps, acc_mps2=robot.acc_mps2.copy(), joint_deg=joint_deg, frp=frp)
 
-    def _foot_force(self, body_id: int, link: int) -> tuple[np.ndarray, np.ndarray] | None:
-        """(c_m, f_n) of one FRP body in its own frame, or None when it touches nothing."""
-        c = self._cid
-        points = [cp for cp in pb.getContactPoints(bodyA=body_id, linkIndexA=link, physicsClientId=c)
-                  if cp[8] <= 0.0 or cp[9] > 0.0]
-        if not points:
-            return None
+    def _foot_force(self, body_id: int, link: int, points: list) -> tuple[np.ndarray, np.ndarray]:
+        """(c_m, f_n) of one FRP body in its own frame from its contact points (pybullet tuples).
+
+        Plain float arithmetic: with 1-8 points per foot, numpy's per-call overhead dominated.
+        """
         # Force on A (the foot): normal along contactNormalOnB (B -> A); pybullet's friction
         # directions are those of the force on B, hence the minus (checked by a test on a tilted gravity).
-        forces = np.array([np.multiply(cp[9], cp[7]) - np.multiply(cp[10], cp[11]) - np.multiply(cp[12], cp[13])
-                           for cp in points])
-        where = np.array([cp[5] for cp in points])
-        weights = np.linalg.norm(forces, axis=1)
-        total = weights.sum()
-        centre_world = where.mean(axis=0) if total <= 0.0 else weights @ where / total
-        st = pb.getLinkState(body_id, link, computeForwardKinematics=1, physicsClientId=c)
-        rot = _rot(st[1], c)
-        c_m = rot.T @ (centre_world - np.asarray(st[0]))
-        f_n = rot.T @ forces.sum(axis=0)
+        fx = fy = fz = 0.0
+        wx = wy = wz = 0.0
+        mx = my = mz = 0.0
+        total = 0.0
+        for cp in points:
+            n, f1, f2 = cp[7], cp[11], cp[13]
+            pn, p1, p2 = cp[9], cp[10], cp[12]
+            ix = pn * n[0] - p1 * f1[0] - p2 * f2[0]
+            iy = pn * n[1] - p1 * f1[1] - p2 * f2[1]
+            iz = pn * n[2] - p1 * f1[2] - p2 * f2[2]
+            fx += ix
+            fy += iy
+            fz += iz
+            weight = math.sqrt(ix * ix + iy * iy + iz * iz)
+            at = cp[5]
+            total += weight
+            wx += weight * at[0]
+            wy += weight * at[1]
+            wz += weight * at[2]
+            mx += at[0]
+            my += at[1]
+            mz += at[2]
+        if total > 0.0:
+            centre = (wx / total, wy / total, wz / total)
+        else:
+            centre = (mx / len(points), my / len(points), mz / len(points))
+        pos, orn = pb.getLinkState(body_id, link, computeForwardKinematics=1, physicsClientId=self._cid)[:2]
+        rot = _rot(orn, self._cid)
+        c_m = rot.T @ np.array((centre[0] - pos[0], centre[1] - pos[1], centre[2] - pos[2]))
+        f_n = rot.T @ np.array((fx, fy, fz))
         return c_m, f_n
 
     # ------------------------------------------------------------------ poses

@@ -67,6 +67,39 @@ def test_standing_type0_feet_carry_half_the_weight_and_imu_reads_rest(world):
 
 
 @pytest.mark.parametrize("robot_type", ROBOT_TYPES)
+@pytest.mark.parametrize("model_yaw_deg", [0.0, -90.0, -37.0])
+def test_at_rest_joints_hold_and_feet_split_the_weight_evenly(world, robot_type, model_yaw_deg):
+    # rcssserver3d at rest with zero commands: joints 0.000, both feet 22.593 N (type 0). The direct
+    # solver gives the same at any yaw; the old iterative one split 21.4 / 23.8 N and let joints sag.
+    rid = world.add_robot(robot_type, SPOT, model_yaw_deg)
+    run(world, 3 * CYCLES_PER_S)
+    s = world.sense(rid)
+    assert max(abs(v) for v in s.joint_deg.values()) < 0.05
+    right, left = s.frp["rf"][1][2], s.frp["lf"][1][2]
+    assert abs(right - left) < 0.02 * max(right, left)
+    assert np.abs(s.gyro_dps).max() < 0.05
+    assert s.acc_mps2 == pytest.approx([0.0, 0.0, 9.81], abs=0.01)
+
+
+@pytest.mark.parametrize("joint, effector, start_deg, velocity_rps", [
+    ("rlj4", "rle4", -10.0, 3.0),   # the knee into its 1 deg upper stop (pybullet's upper limit row would lose)
+    ("rlj4", "rle4", -120.0, -3.0),  # and into its -130 deg far stop
+    ("llj1", "lle1", -40.0, 3.0),   # hip yaw-pitch into its 1 deg stop
+    ("laj2", "lae2", 80.0, 3.0),    # a +-(-1, 95) arm joint into its far stop
+])
+def test_motors_never_drive_a_joint_through_a_stop(world, joint, effector, start_deg, velocity_rps):
+    rid = world.add_robot(0, AIR, 0.0)
+    world.reset_robot(rid, AIR, 0.0, {joint: start_deg})
+    world.set_joint_velocity(rid, effector, velocity_rps)
+    j = world.robot_model(rid).joint(effector)
+    for _ in range(20):
+        world.step()
+        angle = world.sense(rid).joint_deg[joint]
+        assert j.min_deg - 0.01 < angle < j.max_deg + 0.01
+    assert angle == pytest.approx(j.max_deg - 0.1 if velocity_rps > 0 else j.min_deg + 0.1, abs=0.05)
+
+
+@pytest.mark.parametrize("robot_type", ROBOT_TYPES)
 def test_every_type_builds_and_stands_two_seconds(world, robot_type):
     rid = world.add_robot(robot_type, SPOT, 0.0)
     model = world.robot_model(rid)
