@@ -143,8 +143,9 @@ def _child_args(args: argparse.Namespace, unum: int, index: int) -> list[str]:
     return out
 
 
-class _Terminated(Exception):
-    pass
+class _Terminated(BaseException):
+    """SIGTERM, raised wherever the agent is. A BaseException like KeyboardInterrupt, so that no
+    ``except Exception`` on the way (the perception parser keeps going after odd input) swallows it."""
 
 
 def run_single(args: argparse.Namespace) -> int:

@@ -5,7 +5,8 @@ The bench starts ``python -m server --sync --no-real-time`` on free ports
 perception at once with ``(syn)``) and measures its percepts/s for ``--seconds`` alone. Then a
 flooder process connects to the same agent port and sends maximum-size frames (the server's
 ``--max-frame-bytes``) as fast as the socket takes them for ``--seconds``, reconnecting whenever the
-server drops it, while the healthy agent is measured again. The flood payload is the most
+server drops it, while the healthy agent is measured again; then alone once more. The ratio is
+the flooded rate over the mean of the two rates alone (the machine's own load drifts). The flood payload is the most
 expensive kind for the server's parser by default: ``(x)(x)(x)...``, an unknown effector per 3 bytes.
 
 Usage: ``.venv/bin/python bench/agent_flood.py [--seconds 10] [--payload unknown|hinge|garbage]``.
@@ -108,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         (healthy,) = connect_agents(port, 1)
         healthy_rate(healthy, 1.0)  # warm-up
-        alone = healthy_rate(healthy, args.seconds)
+        alone_before = healthy_rate(healthy, args.seconds)
         results: multiprocessing.Queue[dict] = multiprocessing.Queue()
         flooder = multiprocessing.Process(target=flood, args=(port, args.frame_bytes, PAYLOADS[args.payload],
                                                               args.seconds + 1.0, results), daemon=True)
@@ -117,6 +118,7 @@ def main(argv: list[str] | None = None) -> int:
         flooded = healthy_rate(healthy, args.seconds)
         stats = results.get(timeout=30)
         flooder.join(10)
+        alone_after = healthy_rate(healthy, args.seconds)
         healthy.close()
         log_lines = [line for line in server.log_tail(400).splitlines()
                      if "budget" in line or "flooding" in line]
@@ -124,7 +126,8 @@ def main(argv: list[str] | None = None) -> int:
         server.stop()
     if args.server_log:
         print("\n".join(log_lines[:10]))
-    print(f"healthy agent alone:          {alone:8.1f} percepts/s")
+    alone = (alone_before + alone_after) / 2
+    print(f"healthy agent alone:          {alone:8.1f} percepts/s (before {alone_before:.1f}, after {alone_after:.1f})")
     print(f"healthy agent under flood:    {flooded:8.1f} percepts/s")
     print(f"ratio:                        {flooded / alone:8.2f} (target >= 0.80)")
     mb = stats["bytes_sent"] / 1e6

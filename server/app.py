@@ -60,6 +60,9 @@ MAX_POLL_S = 0.5
 _LISTEN_BACKLOG = 64
 #: SO_SNDBUF of every client socket, bytes (about 100 perceptions).
 KERNEL_SEND_BUFFER_BYTES = 128 * 1024
+#: SO_RCVBUF of the listeners (inherited by every client socket), bytes: 8 maximum-size frames. An
+#: honest client sends < 1 KiB a cycle; a flooder cannot park megabytes in the kernel per connection.
+KERNEL_RECV_BUFFER_BYTES = 64 * 1024
 #: How often the handshake / partial-frame timeouts are looked at, s.
 TIMEOUT_CHECK_INTERVAL_S = 0.1
 #: accept() errors that mean "out of file descriptors or memory": the listeners pause a while.
@@ -156,6 +159,7 @@ class SimServer:
         # SO_REUSEADDR allows restarting over TIME_WAIT, but (on Linux) still refuses a port
         # that another socket listens on, so a taken port is reported.
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, KERNEL_RECV_BUFFER_BYTES)  # before listen: inherited
         try:
             sock.bind(sockaddr)
             sock.listen(_LISTEN_BACKLOG)

@@ -30,8 +30,8 @@ from dataclasses import dataclass, field
 
 #: Largest frame payload accepted on either port by default, bytes (``--max-frame-bytes``).
 MAX_FRAME_BYTES = 8 * 1024
-#: Tokens read from one agent message (the largest honest one has ~110).
-AGENT_MAX_TOKENS = 256
+#: Tokens read from one agent message (the largest honest one has 109, a handshake in the same frame ~15 more).
+AGENT_MAX_TOKENS = 160
 #: Tokens read from one monitor-port message (a whole team's gfResets with every joint: ~1300).
 MONITOR_MAX_TOKENS = 4096
 #: Bytes one connection may hand the server per window (one maximum-size frame).

@@ -18,6 +18,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -51,6 +52,27 @@ def child_pids(pid: int) -> set[int]:
             if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
                 found.add(int(entry.name))
     return found
+
+
+@contextmanager
+def running_server(args: Sequence[str], stderr_path: Path) -> Iterator[ServerProcess]:
+    """A server for a ``with`` block (a module fixture's body); killed at the end whatever happened."""
+    sp = start_server(args, stderr_path)
+    try:
+        yield sp
+    finally:
+        sp.stop(signal.SIGKILL, timeout_s=5)
+
+
+@contextmanager
+def good_agent(server: ServerProcess) -> Iterator[RawAgent]:
+    """The well-behaved synced agent of the bad-input tests: team Good, #1, beamed to (-3, 0)."""
+    a = server.agent()
+    a.handshake(0, team="Good", unum=1, beam=(-3.0, 0.0, 0.0))
+    try:
+        yield a
+    finally:
+        a.close()
 
 
 def _child_setup(extra: Callable[[], None] | None) -> Callable[[], None]:

@@ -21,30 +21,25 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO_ROOT, ServerProcess, child_pids, start_server, wait_gone
-from helpers_agent import RawAgent, assert_disconnected, drive_until_answered, wait_until
+from conftest import (
+    REPO_ROOT, ServerProcess, child_pids, good_agent, running_server, start_server, wait_gone,
+)
+from helpers_agent import RawAgent, assert_disconnected, drive_until_answered
 from server.limits import FLOOD_DROP_WINDOWS, MAX_FRAME_BYTES
 from simwire import encode_frame, read_frame
 
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServerProcess]:
-    path = tmp_path_factory.mktemp("hardening") / "server.log"
-    sp = start_server(["--sync", "--no-real-time", "--no-beam-noise", "--ground-truth", "--sync-timeout", "30"], path)
-    try:
+    args = ["--sync", "--no-real-time", "--no-beam-noise", "--ground-truth", "--sync-timeout", "30"]
+    with running_server(args, tmp_path_factory.mktemp("hardening") / "server.log") as sp:
         yield sp
-    finally:
-        sp.stop(signal.SIGKILL, timeout_s=5)
 
 
 @pytest.fixture(scope="module")
 def good(server: ServerProcess) -> Iterator[RawAgent]:
-    a = server.agent()
-    a.handshake(0, team="Good", unum=1, beam=(-3.0, 0.0, 0.0))
-    try:
+    with good_agent(server) as a:
         yield a
-    finally:
-        a.close()
 
 
 def cycles(good: RawAgent, n: int) -> list[str]:

@@ -6,14 +6,13 @@ not synced (so the server never waits for it) and is answered one perception per
 
 from __future__ import annotations
 
-import signal
 import socket
 import struct
 from collections.abc import Iterator
 
 import pytest
 
-from conftest import ServerProcess, start_server
+from conftest import ServerProcess, good_agent, running_server
 from helpers_agent import Perception, RawAgent, assert_disconnected, drive_until_answered
 from simwire import encode_frame
 
@@ -22,23 +21,15 @@ MAX_FRAME_BYTES = 4096
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServerProcess]:
-    path = tmp_path_factory.mktemp("bad_input") / "server.log"
-    sp = start_server(["--sync", "--no-real-time", "--no-beam-noise", "--max-frame-bytes", str(MAX_FRAME_BYTES),
-                       "--sync-timeout", "20"], path)
-    try:
+    with running_server(["--sync", "--no-real-time", "--no-beam-noise", "--max-frame-bytes", str(MAX_FRAME_BYTES),
+                          "--sync-timeout", "20"], tmp_path_factory.mktemp("bad_input") / "server.log") as sp:
         yield sp
-    finally:
-        sp.stop(signal.SIGKILL, timeout_s=5)
 
 
 @pytest.fixture(scope="module")
 def good(server: ServerProcess) -> Iterator[RawAgent]:
-    a = server.agent()
-    a.handshake(0, team="Good", unum=1, beam=(-3.0, 0.0, 0.0))
-    try:
+    with good_agent(server) as a:
         yield a
-    finally:
-        a.close()
 
 
 def assert_good_still_served(good: RawAgent) -> None:
