@@ -6,10 +6,12 @@ perception at once with ``(syn)``) and measures its percepts/s for ``--seconds``
 flooder process connects to the same agent port and sends maximum-size frames (the server's
 ``--max-frame-bytes``) as fast as the socket takes them for ``--seconds``, reconnecting whenever the
 server drops it, while the healthy agent is measured again; then alone once more. The ratio is
-the flooded rate over the mean of the two rates alone (the machine's own load drifts). The flood payload is the most
+the flooded rate over the mean of the two rates alone. On a machine shared with other work the
+load drifts within 30 s; ``--segment-s 1`` alternates 1 s alone and 1 s flooded instead (the
+flooder disconnects between its segments), which cancels the drift. The flood payload is the most
 expensive kind for the server's parser by default: ``(x)(x)(x)...``, an unknown effector per 3 bytes.
 
-Usage: ``.venv/bin/python bench/agent_flood.py [--seconds 10] [--payload unknown|hinge|garbage]``.
+Usage: ``.venv/bin/python bench/agent_flood.py [--seconds 10] [--segment-s 1] [--payload unknown|hinge|garbage]``.
 Prints both rates, their ratio, and what the flooder managed (bytes sent, connections, drops);
 asserts nothing. The issue-14 target: ratio >= 0.80.
 """
@@ -66,24 +68,26 @@ def healthy_rate(sock: socket.socket, seconds: float) -> float:
     return seen / wall
 
 
-def flood(port: int, frame_bytes: int, payload: bytes, seconds: float, out: "multiprocessing.Queue[dict]") -> None:
-    """Send max-size frames for ``seconds``, reconnecting after every drop; report what got through."""
+def flood(port: int, frame_bytes: int, payload: bytes, on: "multiprocessing.synchronize.Event",
+          stop: "multiprocessing.synchronize.Event", out: "multiprocessing.Queue[dict]") -> None:
+    """While ``on`` is set, send max-size frames, reconnecting after every drop; report what got through."""
     die_with_parent()  # a multiprocessing child: the same rule as every other child process
     body = (payload * (frame_bytes // len(payload) + 1))[:frame_bytes]
     frame = encode_frame(body)
     chunk = frame * max(1, (256 * 1024) // len(frame))
     sent = connections = drops = 0
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
+    while not stop.is_set():
+        if not on.wait(0.05):
+            continue
         try:
             s = socket.create_connection(("127.0.0.1", port), timeout=1.0)
         except OSError:
             time.sleep(0.01)
             continue
         connections += 1
-        s.settimeout(0.2)
+        s.settimeout(0.05)
         try:
-            while time.monotonic() < end:
+            while on.is_set() and not stop.is_set():
                 try:
                     sent += s.send(chunk)
                 except socket.timeout:
@@ -97,7 +101,9 @@ def flood(port: int, frame_bytes: int, payload: bytes, seconds: float, out: "mul
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seconds", type=float, default=10.0, help="length of each measurement, s (default 10)")
+    ap.add_argument("--seconds", type=float, default=10.0, help="flood time and time alone, s each (default 10)")
+    ap.add_argument("--segment-s", type=float, default=0.0,
+                    help="alternate alone / flood in segments this long (default 0: alone, flood, alone)")
     ap.add_argument("--payload", choices=sorted(PAYLOADS), default="unknown", help="what the flood frames hold")
     ap.add_argument("--frame-bytes", type=int, default=MAX_FRAME_BYTES,
                     help="flood frame payload size, bytes (default: the server's agent-port limit)")
@@ -106,33 +112,52 @@ def main(argv: list[str] | None = None) -> int:
 
     server = LocalServer(sync=True, real_time=False, extra_args=["--no-beam-noise"]).start()
     port = server.agent_port
+    on, stop = multiprocessing.Event(), multiprocessing.Event()
+    results: multiprocessing.Queue[dict] = multiprocessing.Queue()
+    flooder = multiprocessing.Process(target=flood, args=(port, args.frame_bytes, PAYLOADS[args.payload], on, stop,
+                                                          results), daemon=True)
     try:
         (healthy,) = connect_agents(port, 1)
-        healthy_rate(healthy, 1.0)  # warm-up
-        alone_before = healthy_rate(healthy, args.seconds)
-        results: multiprocessing.Queue[dict] = multiprocessing.Queue()
-        flooder = multiprocessing.Process(target=flood, args=(port, args.frame_bytes, PAYLOADS[args.payload],
-                                                              args.seconds + 1.0, results), daemon=True)
         flooder.start()
-        time.sleep(0.5)  # the flood is under way before the window starts
-        flooded = healthy_rate(healthy, args.seconds)
+        healthy_rate(healthy, 1.0)  # warm-up
+        if args.segment_s > 0:
+            # Alternating short segments: the machine's own load drifts alike for both rates.
+            n = max(1, round(args.seconds / args.segment_s))
+            alone_parts, flood_parts = [], []
+            for _ in range(n):
+                alone_parts.append(healthy_rate(healthy, args.segment_s))
+                on.set()
+                time.sleep(0.05)  # the flood is under way before the segment starts
+                flood_parts.append(healthy_rate(healthy, args.segment_s))
+                on.clear()
+            alone, flooded = sum(alone_parts) / n, sum(flood_parts) / n
+            how = f"{n} alternating segments of {args.segment_s:g} s"
+        else:
+            alone_before = healthy_rate(healthy, args.seconds)
+            on.set()
+            time.sleep(0.5)  # the flood is under way before the window starts
+            flooded = healthy_rate(healthy, args.seconds)
+            on.clear()
+            alone_after = healthy_rate(healthy, args.seconds)
+            alone = (alone_before + alone_after) / 2
+            how = f"alone before {alone_before:.1f}, after {alone_after:.1f}"
+        stop.set()
         stats = results.get(timeout=30)
         flooder.join(10)
-        alone_after = healthy_rate(healthy, args.seconds)
         healthy.close()
         log_lines = [line for line in server.log_tail(400).splitlines()
                      if "budget" in line or "flooding" in line]
     finally:
+        stop.set()
         server.stop()
     if args.server_log:
         print("\n".join(log_lines[:10]))
-    alone = (alone_before + alone_after) / 2
-    print(f"healthy agent alone:          {alone:8.1f} percepts/s (before {alone_before:.1f}, after {alone_after:.1f})")
+    print(f"healthy agent alone:          {alone:8.1f} percepts/s ({how})")
     print(f"healthy agent under flood:    {flooded:8.1f} percepts/s")
     print(f"ratio:                        {flooded / alone:8.2f} (target >= 0.80)")
     mb = stats["bytes_sent"] / 1e6
-    print(f"flooder ({args.payload}, {args.frame_bytes} B frames): {mb:.1f} MB accepted by the kernel in "
-          f"{args.seconds + 1.0:g} s over {stats['connections']} connection(s), {stats['drops']} dropped by the server")
+    print(f"flooder ({args.payload}, {args.frame_bytes} B frames, {args.seconds:g} s): {mb:.1f} MB into its socket "
+          f"over {stats['connections']} connection(s), {stats['drops']} dropped by the server")
     return 0
 
 

@@ -441,16 +441,21 @@ class SimServer:
     def _new_budget_windows(self, now: float | None = None, only_expired: bool = False) -> None:
         """Give connections a fresh budget (each cycle; a paused one also after cycle_s of wall time).
 
-        A connection that read half its byte budget or more in FLOOD_DROP_WINDOWS windows in a row is dropped.
+        A connection that reads half its byte budget or more in consecutive windows rests between reads, ever
+        longer; after FLOOD_DROP_WINDOWS such windows in a row it is dropped.
         """
         now = time.monotonic() if now is None else now
         for conn in [*self.agents.values(), *self.monitors.values()]:
             if conn.closed or (only_expired and now - conn.budget.window_start < self.cycle_s):
                 continue
+            if conn.budget.resting(now):  # a flooder: read ever less often (server/limits.py)
+                self._pause_reading(conn)
+                continue
             strikes = conn.budget.new_window(now)
             if strikes >= FLOOD_DROP_WINDOWS:
                 self._drop(conn, f"flooding: sent {conn.budget.bytes_per_window // 2}+ bytes (its budget: "
-                                 f"{conn.budget.bytes_per_window}) in {strikes} cycles in a row", logging.WARNING)
+                                 f"{conn.budget.bytes_per_window}) in {strikes} of its cycles in a row",
+                           logging.WARNING)
                 continue
             if strikes == 1 and conn.read_paused:
                 self.log_limit.log(log, logging.WARNING, "throttled",

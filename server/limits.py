@@ -13,8 +13,9 @@ Sized from real traffic (protocol.md, "Limits and bad input"; bench/agent_flood.
   :data:`CYCLE_PARSE_BUDGET_S` of handling time. Once either is spent, the server stops reading
   that socket until the next window (TCP flow control then slows the sender down) and leaves
   its unhandled frames queued. An honest agent uses a twentieth of it.
-- A connection that sends at least half its byte budget in :data:`FLOOD_DROP_WINDOWS` windows in a
-  row is flooding and is dropped. Handling time is measured as CPU time of the server thread, so a
+- A connection that sends at least half its byte budget in consecutive windows is read ever less
+  often (it rests 1, 3, 7, then 15 windows between reads), and after :data:`FLOOD_DROP_WINDOWS` such
+  windows in a row it is flooding and is dropped. Handling time is measured as CPU time of the server thread, so a
   loaded machine does not make an honest agent look expensive.
 - A connection that has not finished its handshake (an agent without an accepted ``scene``) is
   dropped when it has been silent for ``--handshake-timeout`` seconds since connecting, and any
@@ -45,7 +46,10 @@ MONITOR_CYCLE_BYTE_BUDGET = MAX_FRAME_BYTES
 MONITOR_CYCLE_PARSE_BUDGET_S = 0.02
 MONITOR_MAX_COMMANDS = 128
 #: Consecutive windows with at least half the byte budget read before a connection is dropped as a flood.
-FLOOD_DROP_WINDOWS = 100
+FLOOD_DROP_WINDOWS = 20
+#: A connection that keeps sending that much is read ever less often: after its n-th such window in a
+#: row it rests 2**(n-1) - 1 windows, at most this many, before it is read again.
+MAX_REST_WINDOWS = 15
 #: Default seconds a connection may stay without a handshake (agents) / mid-frame (all).
 HANDSHAKE_TIMEOUT_S = 10.0
 PARTIAL_FRAME_TIMEOUT_S = 10.0
@@ -67,6 +71,8 @@ class InputBudget:
     exhausted: bool = field(init=False, default=False)
     #: Consecutive windows in which at least half the byte budget was read.
     strikes: int = field(init=False, default=0)
+    #: Windows still to skip before this connection is read again.
+    rest: int = field(init=False, default=0)
 
     def __post_init__(self) -> None:
         self.bytes_left = self.bytes_per_window
@@ -100,6 +106,7 @@ class InputBudget:
         read = self.bytes_per_window - self.bytes_left
         if read * 2 >= self.bytes_per_window:
             self.strikes += 1
+            self.rest = min(2 ** (self.strikes - 1) - 1, MAX_REST_WINDOWS)
         elif read > 0:
             self.strikes = 0
         self.exhausted = False
@@ -107,3 +114,11 @@ class InputBudget:
         self.parse_s_left = self.parse_s_per_window
         self.window_start = now
         return self.strikes
+
+    def resting(self, now: float) -> bool:
+        """True (and one rest window used up) while the connection must stay unread."""
+        if self.rest <= 0:
+            return False
+        self.rest -= 1
+        self.window_start = now
+        return True

@@ -188,7 +188,7 @@ def test_flooding_connection_is_throttled_then_dropped(server, good):
     thread = threading.Thread(target=flooder, daemon=True)
     thread.start()
     try:
-        for _ in range(FLOOD_DROP_WINDOWS * 20):
+        for _ in range(FLOOD_DROP_WINDOWS * 40):  # it rests ever longer between reads before the drop
             good.exchange("(syn)")
             if dropped.is_set() and server.wait_for_log("disconnected: flooding", 0):
                 break
