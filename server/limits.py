@@ -3,11 +3,10 @@
 Sized from real traffic (protocol.md, "Limits and bad input"; bench/agent_flood.py):
 
 - The largest honest agent message is a type-4 Nao's 24 hinge velocities plus ``(syn)``,
-  ``(say ..)`` and ``(beam ..)``: about 400 bytes and 110 tokens; the handshake messages are
-  under 100 bytes. FC Portugal's agent reads into an 8 KiB buffer. So a frame may carry at most
+  ``(say ..)`` and ``(beam ..)``: 398 bytes and 109 tokens; scene + init are 83 bytes. FC Portugal's agent reads into an 8 KiB buffer. So a frame may carry at most
   :data:`MAX_FRAME_BYTES` (8 KiB, 20x the largest honest message) on both ports, and an agent
   message is read for at most :data:`AGENT_MAX_TOKENS` tokens. A trainer's ``gfReset`` with every
-  joint is about 500 bytes, so 8 KiB also holds resets for a whole team in one frame.
+  joint is 398 bytes, so 8 KiB also holds resets for a whole team in one frame.
 - Each connection gets an :class:`InputBudget` per server cycle (or per ``cycle_s`` of wall time
   while a sync-mode cycle waits): :data:`CYCLE_BYTE_BUDGET` bytes read and
   :data:`CYCLE_PARSE_BUDGET_S` of handling time. Once either is spent, the server stops reading
@@ -15,8 +14,8 @@ Sized from real traffic (protocol.md, "Limits and bad input"; bench/agent_flood.
   its unhandled frames queued. An honest agent uses a twentieth of it.
 - A connection that sends at least half its byte budget in consecutive windows is read ever less
   often (it rests 1, 3, 7, then 15 windows between reads), and after :data:`FLOOD_DROP_WINDOWS` such
-  windows in a row it is flooding and is dropped. Handling time is measured as CPU time of the server thread, so a
-  loaded machine does not make an honest agent look expensive.
+  windows in a row it is flooding and is dropped. Handling time is measured as CPU time of the
+  server thread, so a loaded machine does not make an honest agent look expensive.
 - A connection that has not finished its handshake (an agent without an accepted ``scene``) is
   dropped when it has been silent for ``--handshake-timeout`` seconds since connecting, and any
   such connection (or a monitor, which has no handshake) holding an unfinished frame for
