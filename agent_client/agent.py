@@ -134,6 +134,9 @@ class NaoAgent:
     ) -> None:
         self.config = config
         self.model = nao_model(config.robot_type)
+        # The walk engine's own servo applies the parameter set's servo_gain / servo_prediction, as
+        # bench/tune_walk.py does when it tunes them; a passed servo or --servo-gain overrides it.
+        self._engine_servo = engine is None and servo is None
         if engine is None:
             engine, default_servo, default_command = _load_walk_engine(config.robot_type, config.params_path)
             servo = servo or default_servo
@@ -289,6 +292,10 @@ class NaoAgent:
             right_force_n=right_n,
         )
         targets_deg = self.engine.step(self.command, sensors)
+        if self._engine_servo and self.config.servo_gain is None and not self.config.servo_predict:
+            velocities_rps = self.engine.servo(targets_deg, self._joint_deg)
+            self.last_velocities_rps = velocities_rps
+            return velocities_rps
         servo_options: dict[str, Any] = {}
         if self.config.servo_gain is not None:
             servo_options["gain"] = self.config.servo_gain

@@ -4,6 +4,7 @@ Prints measurements only (no pass/fail). Usage::
 
     .venv/bin/python bench/physics_tuning.py                      # defaults
     .venv/bin/python bench/physics_tuning.py --set substeps=8 --set solver_iterations=30
+    .venv/bin/python bench/physics_tuning.py --set solver=pgs --set substeps=4 --set solver_iterations=50 --set motor_position_gain=0.1  # the old iterative setting
     .venv/bin/python bench/physics_tuning.py --only timing --robots 1 4 11
 
 Each ``--set NAME=VALUE`` overrides one ``PhysicsSettings`` field (value parsed as a
@@ -178,7 +179,10 @@ def _settings(overrides: list[str]) -> PhysicsSettings:
         name, _, value = item.partition("=")
         if name not in names:
             raise SystemExit(f"unknown setting {name!r}; one of {sorted(names)}")
-        kw[name] = ast.literal_eval(value)
+        try:
+            kw[name] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):  # a bare word, e.g. solver=pgs
+            kw[name] = value
     return PhysicsSettings(**kw)
 
 

@@ -5,7 +5,8 @@ Precedence, lowest first:
 1. built-in defaults (SimSpark's: real time on, agent sync off);
 2. the profile: ``rcssserver3d`` (chosen by ``--profile``, by the environment variable
    ``GAITFORGE_SERVER_PROFILE`` or by running the server under the program name
-   ``rcssserver3d``) makes sync mode on and real time off, as training tools expect;
+   ``rcssserver3d`` or ``simspark``) makes sync mode on, real time off and the sync timeout
+   infinite (rcssserver3d's behaviour), as training tools expect;
 3. a TOML config file (``--config FILE`` or ``GAITFORGE_SERVER_CONFIG``): keys are the
    :class:`ServerSettings` field names, plus an optional ``[physics]`` table;
 4. environment variables (:data:`ENV_VARS`);
@@ -38,7 +39,7 @@ WORLD_MODES = ("shared", "per-agent")
 PROFILE_ENV = "GAITFORGE_SERVER_PROFILE"
 CONFIG_ENV = "GAITFORGE_SERVER_CONFIG"
 #: Program names that select the rcssserver3d profile (a symlink named like this works).
-RCSSSERVER3D_NAMES = ("rcssserver3d",)
+RCSSSERVER3D_NAMES = ("rcssserver3d", "simspark")  # FC Portugal's gyms start their test server as simspark
 
 
 class ConfigError(ValueError):
@@ -122,7 +123,9 @@ PROFILE_DEFAULTS: dict[str, dict[str, Any]] = {
     "default": {},
     # What tools that launch rcssserver3d for training expect: sync, no real time and the
     # training switches (See with mypos/myorien/ballpos); no gaitforge extension predicates.
-    "rcssserver3d": {"sync": True, "real_time": False, "training_fields": True},
+    # rcssserver3d waits for a silent agent for ever (FC Portugal's gyms leave their evaluation agent
+    # idle for minutes), so the drop-in never drops one either.
+    "rcssserver3d": {"sync": True, "real_time": False, "training_fields": True, "sync_timeout_s": 0.0},
 }
 
 #: Environment variable -> settings field. The port/host names are shared with agent clients.

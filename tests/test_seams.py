@@ -236,3 +236,24 @@ def test_pinning_the_workers_own_set_changes_nothing_and_another_set_does(stack:
             env.close()
     np.testing.assert_array_equal(runs[0], runs[1])
     assert not np.array_equal(runs[0], runs[2])  # the pinned set does reach the worker
+
+
+# -- NaoAgent servo: the parameter set's own settings ---------------------------------------------
+
+def test_agent_servo_uses_the_parameter_sets_gain_like_the_tuning_bench(tmp_path) -> None:
+    # bench/tune_walk.py tunes servo_gain / servo_prediction through WalkEngine.servo; an agent that
+    # used the plain UT gain instead walked the 2026-12-17 default at half the tuned speed.
+    from walk_engine import load_params, save_params
+
+    params = load_params().replace(servo_gain=0.3, servo_prediction=0.0)
+    path = tmp_path / "gain.toml"
+    save_params(params, path)
+    perception = Perception(gyro_dps=np.zeros(3), acc_mps2=np.array([0.0, 0.0, 9.81]))
+    agent = NaoAgent(AgentConfig(params_path=str(path)))
+    first = agent.compute_velocities(perception)
+    overridden = NaoAgent(AgentConfig(params_path=str(path), servo_gain=0.15)).compute_velocities(perception)
+    vmax = {j.effector: j.max_speed_rps for j in agent.model.joints}
+    moving = [e for e, v in overridden.items() if 1e-6 < abs(v) < 0.45 * vmax[e]]  # unclamped at twice the gain
+    assert moving, "the stand pose should move some joints from the build pose"
+    for effector in moving:
+        assert first[effector] == pytest.approx(2.0 * overridden[effector])

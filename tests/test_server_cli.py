@@ -113,6 +113,16 @@ def test_defaults_are_simspark_defaults():
     assert s.sync_timeout_s == 10.0
 
 
+@pytest.mark.parametrize("prog", ["/usr/local/bin/rcssserver3d", "/tmp/shims/simspark"])
+def test_rcssserver3d_and_simspark_names_get_the_drop_in_profile(prog):
+    # FC Portugal's gyms start training servers as rcssserver3d and their test server as simspark, and
+    # leave an evaluation agent idle for minutes: rcssserver3d waits for it, so the drop-in does too.
+    s = load_settings(["--agent-port", "3300", "--server-port", "3400"], env={}, prog=prog)
+    assert s.profile == "rcssserver3d"
+    assert (s.sync, s.real_time, s.training_fields, s.sync_timeout_s) == (True, False, True, 0.0)
+    assert load_settings(["--sync-timeout", "5"], env={}, prog=prog).sync_timeout_s == 5.0  # still settable
+
+
 def test_precedence_profile_file_env_argv(tmp_path):
     cfg = tmp_path / "server.toml"
     cfg.write_text('agent_port = 4000\nmonitor_port = 4001\nseed = 3\nreal_time = true\n'
