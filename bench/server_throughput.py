@@ -39,6 +39,7 @@ from pathlib import Path
 REPO_ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO_ROOT))
 
+from agent_client.launcher import die_with_parent  # noqa: E402
 from server.game_state import GameState  # noqa: E402
 from simwire import FrameDecoder, encode_frame, read_frame  # noqa: E402
 
@@ -133,7 +134,8 @@ def serve_null_world() -> None:
 def start_server(null_world: bool = False, extra_args: tuple[str, ...] = ()) -> tuple[subprocess.Popen, int]:
     cmd = [sys.executable, __file__, "--serve-null-world"] if null_world else \
         [sys.executable, "-m", "server", *SERVER_ARGS, *extra_args]
-    proc = subprocess.Popen(cmd, cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    proc = subprocess.Popen(cmd, cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+                            preexec_fn=die_with_parent)
     assert proc.stdout is not None
     line = proc.stdout.readline()
     m = READY_RE.search(line)
@@ -305,7 +307,8 @@ def start_reference(cmd: str) -> tuple[subprocess.Popen, int]:
     """Start ``cmd`` (placeholders {agent_port}, {monitor_port}); wait until its agent port accepts."""
     agent_port, monitor_port = free_port(), free_port()
     proc = subprocess.Popen(cmd.format(agent_port=agent_port, monitor_port=monitor_port), shell=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+                            preexec_fn=_sigkill_with_parent)
     deadline = time.monotonic() + 60.0
     while time.monotonic() < deadline:
         if proc.poll() is not None:
@@ -318,6 +321,17 @@ def start_reference(cmd: str) -> tuple[subprocess.Popen, int]:
             time.sleep(0.2)
     stop_reference(proc)
     raise RuntimeError(f"reference server did not open port {agent_port} in 60 s: {cmd}")
+
+
+def _sigkill_with_parent() -> None:
+    """``preexec_fn``: SIGKILL the reference when the bench dies (rcssserver3d ignores SIGTERM).
+
+    The rule survives the wrapper's ``exec``; a child the wrapper forks instead does not get it.
+    """
+    import ctypes
+    import signal
+
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
 
 
 def stop_reference(proc: subprocess.Popen) -> None:
