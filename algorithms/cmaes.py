@@ -50,6 +50,9 @@ class CMAESConfig:
     x0: tuple[float, ...] = ()  # start point in env (action) units; empty: see start_from_obs
     start_from_obs: bool = True  # empty x0: start at the reset observation if it fits, else the centre
     eval_repeats: int = 1  # evaluations averaged per candidate (noisy simulator)
+    # The start point is one of the first generation's candidates, so the best found is never worse
+    # than where the search began (a tuned walk whose every neighbour falls stays the best).
+    evaluate_start: bool = True
     predict_uses: str = "best"  # "best": best evaluated candidate; "mean": the distribution mean
 
     def __post_init__(self) -> None:
@@ -131,6 +134,8 @@ class CMAES(Algorithm):
         es = cma.CMAEvolutionStrategy(np.asarray(self.x0_norm).tolist(), float(self.config.sigma0), opts)
         if int(es.popsize) != self.popsize:
             raise RuntimeError(f"cma chose popsize {es.popsize}, expected {self.popsize}")
+        if self.config.evaluate_start:
+            es.inject([np.asarray(self.x0_norm, dtype=np.float64).tolist()], force=True)  # in the first ask
         return es
 
     # ------------------------------------------------------------------ evaluation

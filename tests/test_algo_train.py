@@ -282,6 +282,21 @@ def test_cmaes_starts_at_x0_and_works_on_a_single_env() -> None:
         registry.get("cmaes")(env, algorithms.CMAESConfig(x0=(0.0, 1.0)), seed=0)
 
 
+def test_cmaes_evaluates_its_start_point_first_so_the_best_is_never_worse() -> None:
+    x0 = (0.3, -0.2, 0.1, 0.4)
+    env = QuadraticParams()
+    algo = registry.get("cmaes")(env, algorithms.CMAESConfig(x0=x0, sigma0=0.5, popsize=6), seed=0)
+    run(algo, 6)
+    first_generation = algo.scaler.to_env(algo._history_x[0])
+    assert np.abs(first_generation - np.asarray(x0)).max(axis=1).min() < 1e-6  # float32 actions
+    start_reward = float(env.step(np.asarray(x0, np.float32))[1])
+    assert algo.best()["score"] >= start_reward - 0.05  # the env adds 0.01-sigma noise
+    off = registry.get("cmaes")(QuadraticParams(), algorithms.CMAESConfig(x0=x0, sigma0=0.5, popsize=6,
+                                                                          evaluate_start=False), seed=0)
+    run(off, 6)
+    assert np.abs(off.scaler.to_env(off._history_x[0]) - np.asarray(x0)).max(axis=1).min() > 1e-6
+
+
 class StartObsParams(QuadraticParams):
     """Like QuadraticParams but the observation is a start point in action units (as GaitParams-v0)."""
 
