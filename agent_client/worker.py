@@ -47,6 +47,7 @@ import math
 import signal
 import socket
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -60,7 +61,7 @@ from agent_client.perception import Perception
 from control_protocol.schema import DEFAULT_ACTION_JOINTS, ErrorKind, RequestError
 from simwire import encode_frame
 from simwire.framing import FrameDecoder, FrameTooLarge
-from walk_engine import SensorInput, WalkCommand, WalkEngine, WalkParams, load_params, servo_velocities
+from walk_engine import SensorInput, WalkCommand, WalkEngine, WalkParams, load_params
 from walk_engine.nao_model import BEAM_TORSO_HEIGHT_M, nao_model
 from walk_engine.params import PARAM_SPECS
 
@@ -143,6 +144,10 @@ class ActionEngine:
 
     def reset(self) -> None:
         self.engine.reset()
+
+    def servo(self, targets_deg: Mapping[str, float], measured_deg: Mapping[str, float]) -> dict[str, float]:
+        """Joint velocities, rad/s, with the parameter set's servo (WalkEngine.servo)."""
+        return self.engine.servo(targets_deg, measured_deg)
 
     def step(self, command: WalkCommand, sensors: SensorInput) -> dict[str, float]:
         walk_targets = self.engine.step(command, sensors)  # keeps the phase clock running in both bases
@@ -258,7 +263,7 @@ class RobotWorker:
     def _start_agent(self, config: AgentConfig) -> None:
         """Connect, handshake (beam included) and receive the first perception to answer."""
         assert self.engine is not None
-        agent = NaoAgent(config, engine=self.engine, servo=servo_velocities, make_command=WalkCommand)
+        agent = NaoAgent(config, engine=self.engine, make_command=WalkCommand)  # the engine's own servo
         self.agent = agent
         agent.connect()
         agent.handshake()
@@ -394,7 +399,7 @@ class RobotWorker:
             agent.connection.send(SYN)
             perception = agent.receive(skip_stale=False)
         assert perception is not None
-        fresh = NaoAgent(self._config, engine=self.engine, servo=servo_velocities, make_command=WalkCommand)
+        fresh = NaoAgent(self._config, engine=self.engine, make_command=WalkCommand)
         fresh.connection, fresh.unum, fresh.side = agent.connection, agent.unum, agent.side
         agent.connection = None
         self.agent = fresh

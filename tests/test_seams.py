@@ -257,3 +257,22 @@ def test_agent_servo_uses_the_parameter_sets_gain_like_the_tuning_bench(tmp_path
     assert moving, "the stand pose should move some joints from the build pose"
     for effector in moving:
         assert first[effector] == pytest.approx(2.0 * overridden[effector])
+
+
+def test_worker_engine_drives_joints_with_its_sets_servo() -> None:
+    # The gym workers' NaoAgent gets no servo of its own: ActionEngine.servo is the parameter set's
+    # (WalkEngine.servo), so GaitParams-v0's start point walks exactly like the default walk.
+    from agent_client.worker import ActionEngine
+    from walk_engine import WalkCommand, load_params
+
+    engine = ActionEngine(0, load_params().replace(servo_gain=0.3, servo_prediction=0.0))
+    agent = NaoAgent(AgentConfig(), engine=engine, make_command=WalkCommand)
+    perception = Perception(gyro_dps=np.zeros(3), acc_mps2=np.array([0.0, 0.0, 9.81]))
+    velocities = agent.compute_velocities(perception)
+    # The same targets through the plain servo at the set's gain (joints still at the build pose, 0):
+    from walk_engine import servo_velocities
+
+    by_hand = servo_velocities(engine.last_targets_deg, {n: 0.0 for n in agent.model.joint_names}, 0, gain=0.3)
+    assert velocities == pytest.approx(by_hand)
+    assert velocities != pytest.approx(servo_velocities(engine.last_targets_deg,
+                                                        {n: 0.0 for n in agent.model.joint_names}, 0))
