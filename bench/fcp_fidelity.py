@@ -562,20 +562,9 @@ def main() -> int:
         _driver(opts)
         return 0
 
-    def _term(signum, _frame):
-        raise KeyboardInterrupt(f"signal {signum}")
+    from stoppable import run_stoppable  # bench/ is on sys.path when this file runs as a script
 
-    signal.signal(signal.SIGINT, signal.default_int_handler)  # also when started in the background
-    signal.signal(signal.SIGTERM, _term)
-    signal.signal(signal.SIGHUP, _term)
-    try:
-        return _main(opts)
-    except KeyboardInterrupt:
-        print("\n[fcp_fidelity] interrupted; stopping everything it started", file=sys.stderr)
-        return 130
-    finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        Proc.stop_all()
+    return run_stoppable("fcp_fidelity", lambda: _main(opts), Proc.stop_all)
 
 
 if __name__ == "__main__":

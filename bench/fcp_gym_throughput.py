@@ -598,21 +598,9 @@ def main() -> int:
     opts = _parser().parse_args()
     _become_subreaper()
 
-    def _term(signum, _frame):
-        raise KeyboardInterrupt(f"signal {signum}")
+    from stoppable import run_stoppable  # bench/ is on sys.path when this file runs as a script
 
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    signal.signal(signal.SIGTERM, _term)
-    signal.signal(signal.SIGHUP, _term)
-    try:
-        return _main(opts)
-    except KeyboardInterrupt:
-        print("\n[fcp_gym_throughput] interrupted; stopping everything it started", file=sys.stderr)
-        return 130
-    finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        FcpRun.stop_all()
+    return run_stoppable("fcp_gym_throughput", lambda: _main(opts), FcpRun.stop_all)
 
 
 if __name__ == "__main__":

@@ -8,7 +8,9 @@ Frame layout (why the hinge angle equals SimSpark's HJ angle):
   torso frame in the build pose, so pybullet's revolute joint rotates the body
   about the anchor, about ``Joint.axis`` (right-hand rule), with angle 0 in the
   build pose. That is exactly ODE's hinge angle of body1 (child) relative to
-  body2 (parent).
+  body2 (parent) -- times ``BuiltRobot.joint_sign``: joints whose upper stop is the
+  nearer one are built about ``-Joint.axis`` (see ``pybullet_joint_sign``), and the
+  World converts every angle, velocity and motor target it exchanges with pybullet.
 * The inertial frame and the collision shape of a link are offset from its link
   frame by ``body centre - anchor`` (collision shapes are placed relative to the
   link frame, the inertia relative to the link frame too), with identity
