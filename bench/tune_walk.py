@@ -18,9 +18,9 @@ Examples::
 
     .venv/bin/python bench/tune_walk.py --distance 15 --trials 10
     .venv/bin/python bench/tune_walk.py --params walk_engine/params/default.toml --type 1 --distance 5
-    .venv/bin/python bench/tune_walk.py --distance 15 --trials 1 --physics '{"solver_iterations": 40}'
-    nice -n 10 .venv/bin/python bench/tune_walk.py --cma 100 --cma-seconds 10 --cma-seeds 1 \\
-        --cma-physics '[{}, {"solver_iterations": 40}, {"solver_iterations": 70}]' --cma-out /tmp/tuned.toml
+    .venv/bin/python bench/tune_walk.py --distance 15 --trials 1 --physics '{"robot_lateral_friction": 1.0}'
+    nice -n 10 .venv/bin/python bench/tune_walk.py --cma 120 --cma-seconds 6 --cma-seeds 4 \\
+        --cma-physics '[{}, {"robot_lateral_friction": 1.0}]' --cma-out /tmp/tuned.toml
 """
 
 from __future__ import annotations
@@ -243,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cma-seeds", type=int, default=2, help="trials per physics variant per evaluation")
     ap.add_argument("--cma-physics", default="[{}]",
                     help='JSON list of PhysicsSettings overrides averaged per evaluation, e.g. '
-                         '\'[{}, {"solver_iterations": 40}]\'')
+                         '\'[{}, {"robot_lateral_friction": 1.0}]\'')
     ap.add_argument("--physics", default="{}", help="JSON PhysicsSettings overrides for the measured trials")
     a = ap.parse_args(argv)
     params = load_params(a.params)
