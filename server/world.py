@@ -135,6 +135,8 @@ class _Robot:
         self.ref_rad = np.zeros(n)
         #: Joint angles after the last step, rad, (n,); None = must be read from pybullet.
         self.q_cache: np.ndarray | None = None
+        #: Joint velocities read with q_cache, rad/s, (n,); None when q_cache was set otherwise.
+        self.qd_cache: np.ndarray | None = None
         #: Torso linear velocity seen at the previous ACC update, world m/s, (3,).
         self.acc_prev_vel_mps = np.zeros(3)
         #: Last ACC value, torso frame m/s^2, (3,). SimSpark's very first reading is (0, 0, 0).
@@ -335,16 +337,25 @@ class World:
         pb.resetJointStatesMultiDof(b, robot.joint_list, [[float(x)] for x in robot.built.joint_sign * q_rad],
                                     targetVelocities=[[0.0]] * len(robot.joint_list), physicsClientId=c)
         robot.q_cache = np.array(q_rad, dtype=float)
+        robot.qd_cache = np.zeros_like(robot.q_cache)
         robot.ref_rad = robot.q_cache.copy()
 
     # ------------------------------------------------------------------- step
     def step(self) -> None:
         """Advance one cycle (``settings.cycle_s``) in ``settings.substeps`` pybullet steps, with drag."""
         self._check_open()
+        c = self._cid
+        drag = self.settings.body_drag
         for robot in self._robots.values():
-            self._update_acc(robot)
-        if self.settings.body_drag:
-            self._apply_drag()
+            # One query of the torso state serves the accelerometer and the drag.
+            b = robot.built.body_id
+            lin, ang = pb.getBaseVelocity(b, physicsClientId=c)
+            pos, orn = pb.getBasePositionAndOrientation(b, physicsClientId=c)
+            self._update_acc(robot, lin, orn)
+            if drag:
+                self._apply_robot_drag(robot, pos, lin, ang)
+        if drag:
+            self._apply_ball_drag()
         if self.settings.tracked_motors:
             self._step_tracked_motors()
         else:
@@ -426,45 +437,53 @@ class World:
                 ref += target_rps * dt
             pb.stepSimulation(physicsClientId=c)
 
-    def _update_acc(self, robot: _Robot) -> None:
+    def _update_acc(self, robot: _Robot, torso_vel_mps: Sequence[float], torso_orn_xyzw: Sequence[float]) -> None:
         """SimSpark accelerometer: (v_now - v_prev) / cycle - g, in the torso frame, before the physics step."""
-        c = self._cid
-        b = robot.built.body_id
-        v_now = np.asarray(pb.getBaseVelocity(b, physicsClientId=c)[0])
-        _, orn = pb.getBasePositionAndOrientation(b, physicsClientId=c)
+        v_now = np.asarray(torso_vel_mps, dtype=float)
         acc_world = (v_now - robot.acc_prev_vel_mps) / self.settings.cycle_s
         acc_world[2] += self.settings.gravity_mps2
-        robot.acc_mps2 = _rot(orn, c).T @ acc_world
+        robot.acc_mps2 = _rot(torso_orn_xyzw, self._cid).T @ acc_world
         robot.acc_prev_vel_mps = v_now
 
-    def _apply_drag(self) -> None:
-        """Drag force -k v and torque -k w on every body, as one constant force over the whole cycle.
+    def _drag_scale(self) -> int:
+        """Drag is one constant force over the whole cycle, as SimSpark adds it once before its single
+        20 ms step. pybullet keeps an external force over the substeps of one ``stepSimulation`` call
+        and clears it after; when World.step loops over substeps itself (tracked motors) the force is
+        applied in the first one, scaled by ``substeps``: the same impulse over the cycle."""
+        return self.settings.substeps if self.settings.tracked_motors else 1
 
-        SimSpark adds it once per cycle before its single 20 ms step. pybullet keeps an
-        external force over the substeps of one ``stepSimulation`` call and clears it after;
-        when World.step loops over substeps itself (tracked motors) the force is applied in
-        the first one, scaled by ``substeps``: the same impulse over the cycle.
+    def _apply_robot_drag(self, robot: _Robot, torso_pos_m: Sequence[float], lin: Sequence[float],
+                          ang: Sequence[float]) -> None:
+        """Drag force -k v and torque -k w on every body of one robot (k = BODY_DRAG).
+
+        A body slower than _DRAG_MIN_SPEED would get under 1e-5 N and is skipped; a robot whose
+        torso and joints are all that slow (at rest) skips the link query too (its links then
+        move under 0.02 m/s: under 2e-4 N of drag).
         """
         c = self._cid
-        scale = self.settings.substeps if self.settings.tracked_motors else 1
-        k = BODY_DRAG * scale
+        k = BODY_DRAG * self._drag_scale()
         slow = _DRAG_MIN_SPEED
-        for robot in self._robots.values():
-            b = robot.built.body_id
-            lin, ang = pb.getBaseVelocity(b, physicsClientId=c)
-            pos, _ = pb.getBasePositionAndOrientation(b, physicsClientId=c)
+        b = robot.built.body_id
+        bodies = [(TORSO_LINK, torso_pos_m, lin, ang)]
+        self._joint_rad(robot)  # fills qd_cache too
+        at_rest = (max(abs(lin[0]), abs(lin[1]), abs(lin[2]), abs(ang[0]), abs(ang[1]), abs(ang[2])) <= slow
+                   and robot.qd_cache is not None and float(np.abs(robot.qd_cache).max()) <= slow)
+        if not at_rest:
             states = pb.getLinkStates(b, robot.links, computeLinkVelocity=1, physicsClientId=c)
-            bodies = [(TORSO_LINK, pos, lin, ang)] + [(link, st[0], st[6], st[7]) for link, st in zip(robot.links, states)]
-            # A body slower than _DRAG_MIN_SPEED would get under 1e-5 N: skipping it spares two
-            # pybullet calls per body while a robot stands.
-            for link, where, lin, ang in bodies:
-                if abs(lin[0]) > slow or abs(lin[1]) > slow or abs(lin[2]) > slow:
-                    pb.applyExternalForce(b, link, (-k * lin[0], -k * lin[1], -k * lin[2]), where, pb.WORLD_FRAME,
-                                          physicsClientId=c)
-                if abs(ang[0]) > slow or abs(ang[1]) > slow or abs(ang[2]) > slow:
-                    pb.applyExternalTorque(b, link, (-k * ang[0], -k * ang[1], -k * ang[2]), pb.WORLD_FRAME,
-                                           physicsClientId=c)
+            bodies += [(link, st[0], st[6], st[7]) for link, st in zip(robot.links, states)]
+        for link, where, v, w in bodies:
+            if abs(v[0]) > slow or abs(v[1]) > slow or abs(v[2]) > slow:
+                pb.applyExternalForce(b, link, (-k * v[0], -k * v[1], -k * v[2]), where, pb.WORLD_FRAME,
+                                      physicsClientId=c)
+            if abs(w[0]) > slow or abs(w[1]) > slow or abs(w[2]) > slow:
+                pb.applyExternalTorque(b, link, (-k * w[0], -k * w[1], -k * w[2]), pb.WORLD_FRAME,
+                                       physicsClientId=c)
+
+    def _apply_ball_drag(self) -> None:
+        """The ball's drag (SimSpark ball.rsg): -ball_linear_drag v and -ball_angular_drag w."""
+        c = self._cid
         s = self.settings
+        scale = self._drag_scale()
         lin, ang = pb.getBaseVelocity(self._ball, physicsClientId=c)
         pos, _ = pb.getBasePositionAndOrientation(self._ball, physicsClientId=c)
         kl = s.ball_linear_drag * scale
@@ -480,6 +499,7 @@ class World:
         if robot.q_cache is None:
             states = pb.getJointStates(robot.built.body_id, robot.joint_list, physicsClientId=self._cid)
             robot.q_cache = robot.built.joint_sign * np.fromiter((st[0] for st in states), float, len(states))
+            robot.qd_cache = robot.built.joint_sign * np.fromiter((st[1] for st in states), float, len(states))
         return robot.q_cache
 
     def sense(self, robot_id: int) -> RobotSense:
