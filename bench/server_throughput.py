@@ -145,125 +145,129 @@ def start_server(null_world: bool = False, extra_args: tuple[str, ...] = ()) -> 
     return proc, int(m.group(2))
 
 
-#: id() of agent sockets whose last perception is still unanswered (run_agents answers them first).
-_OWES_REPLY: set[int] = set()
-#: Per agent socket (by id()): its frame decoder, kept across calls so no partial frame is lost, and
-#: frames read ahead while it joined (rcssserver3d sends two perceptions after (scene)).
-_DECODERS: dict[int, FrameDecoder] = {}
-_BACKLOG: dict[int, list[bytes]] = {}
+class BenchAgents:
+    """Raw agents of one server: every agent answers each perception at once (joint velocities + syn).
 
-
-def _decoder(s: socket.socket) -> FrameDecoder:
-    return _DECODERS.setdefault(id(s), FrameDecoder())
-
-
-def _wait_frame(new: socket.socket, joined: list[socket.socket], timeout_s: float = 30.0) -> bytes:
-    """Read one frame from ``new`` while the ``joined`` agents keep answering theirs.
-
-    A SimSpark server in sync mode steps only when every connected agent sent (syn), so it may
-    answer a joining agent's message only after the others went on playing.
+    Each socket keeps its frame decoder (no partial frame is lost between calls), the frames read
+    ahead while it joined (rcssserver3d sends two perceptions after ``(scene)``), and whether its
+    last perception is still unanswered.
     """
-    backlog = _BACKLOG.setdefault(id(new), [])
-    if backlog:
-        return backlog.pop(0)
-    sel = selectors.DefaultSelector()
-    for i, s in enumerate([new, *joined]):
-        s.setblocking(False)
-        sel.register(s, selectors.EVENT_READ, i - 1)
-        if s is not new and id(s) in _OWES_REPLY:
-            s.sendall(agent_reply((i - 1) % 5))
-            _OWES_REPLY.discard(id(s))
-    try:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            for key, _ in sel.select(1.0):
+
+    def __init__(self) -> None:
+        self.socks: list[socket.socket] = []
+        self._replies: dict[socket.socket, bytes] = {}
+        self._decoders: dict[socket.socket, FrameDecoder] = {}
+        self._owes_reply: set[socket.socket] = set()
+
+    def join(self, port: int, n: int) -> BenchAgents:
+        """n agents with robots and uniforms, joined one by one (each got one perception per message)."""
+        for _ in range(n):
+            k = len(self.socks)
+            s = socket.create_connection(("127.0.0.1", port), timeout=30)
+            s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            self._replies[s] = agent_reply(k % 5)
+            self._decoders[s] = FrameDecoder()
+            backlog: list[bytes] = []
+            for msg in (f"(scene rsg/agent/nao/nao_hetero.rsg {k % 5})", "(init (unum 0)(teamname Bench))"):
+                s.sendall(encode_frame(msg.encode()))
+                if backlog:
+                    backlog.pop(0)
+                else:
+                    backlog = self._wait_frame(s)[1:]
+            self._owes_reply.add(s)  # frames read ahead are answered by that one reply
+            self.socks.append(s)
+        return self
+
+    def _wait_frame(self, new: socket.socket, timeout_s: float = 30.0) -> list[bytes]:
+        """The first frames from ``new`` while the joined agents keep answering theirs.
+
+        A SimSpark server in sync mode steps only when every connected agent sent (syn), so it may
+        answer a joining agent's message only after the others went on playing.
+        """
+        self._answer_owed()
+        sel = selectors.DefaultSelector()
+        for s in [new, *self.socks]:
+            s.setblocking(False)
+            sel.register(s, selectors.EVENT_READ)
+        try:
+            deadline = time.monotonic() + timeout_s
+            while time.monotonic() < deadline:
+                for key, _ in sel.select(1.0):
+                    s = key.fileobj
+                    frames = self._read(s)
+                    if s is new and frames:
+                        return frames
+                    for _ in frames:
+                        s.sendall(self._replies[s])
+            raise TimeoutError(f"no answer to a joining agent in {timeout_s:.0f} s")
+        finally:
+            sel.close()
+            for s in [new, *self.socks]:
+                s.setblocking(True)
+
+    def _read(self, s: socket.socket) -> list[bytes]:
+        data = s.recv(1 << 16)
+        if not data:
+            raise ConnectionError("the server closed an agent connection")
+        return self._decoders[s].feed(data)
+
+    def _answer_owed(self) -> None:
+        for s in self._owes_reply:
+            s.sendall(self._replies[s])
+        self._owes_reply.clear()
+
+    def run(self, cycles: int, count_all: bool = False) -> float:
+        """Answer perceptions until ``cycles`` were seen; the wall time in s.
+
+        ``count_all=False``: until agent 0 saw ``cycles`` perceptions (a lockstep server). ``count_all=True``:
+        until all agents together saw ``cycles`` robot-cycles; nobody waits for agent 0, so with
+        ``--world per-agent`` each agent runs at its own pace.
+        """
+        sel = selectors.DefaultSelector()
+        for s in self.socks:
+            s.setblocking(False)
+            sel.register(s, selectors.EVENT_READ)
+        seen = 0
+        t0 = time.perf_counter()
+        self._answer_owed()
+        while seen < cycles:
+            events = sel.select(30.0)
+            if not events:
+                raise TimeoutError("no perception for 30 s")
+            for key, _ in events:
                 s = key.fileobj
-                data = s.recv(1 << 16)
-                if not data:
-                    raise ConnectionError("the server closed an agent connection while agents joined")
-                frames = _decoder(s).feed(data)
-                if s is new and frames:
-                    backlog.extend(frames[1:])
-                    return frames[0]
+                frames = self._read(s)
                 for _ in frames:
-                    s.sendall(agent_reply(key.data % 5))
-                    _OWES_REPLY.discard(id(s))
-        raise TimeoutError(f"no answer to a joining agent in {timeout_s:.0f} s")
-    finally:
+                    s.sendall(self._replies[s])
+                if count_all or s is self.socks[0]:
+                    seen += len(frames)
+        wall = time.perf_counter() - t0
         sel.close()
-        for s in [new, *joined]:
+        for s in self.socks:
             s.setblocking(True)
+        return wall
+
+    def close(self) -> None:
+        for s in self.socks:
+            s.close()
 
 
 def connect_agents(port: int, n: int) -> list[socket.socket]:
-    """n agents with robots and uniforms, joined one by one (each got one perception per message)."""
-    socks: list[socket.socket] = []
-    for i in range(n):
-        s = socket.create_connection(("127.0.0.1", port), timeout=30)
-        s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        for msg in (f"(scene rsg/agent/nao/nao_hetero.rsg {i % 5})", "(init (unum 0)(teamname Bench))"):
-            s.sendall(encode_frame(msg.encode()))
-            _wait_frame(s, socks)
-        _OWES_REPLY.add(id(s))
-        socks.append(s)
-    return socks
-
-
-def run_agents(socks: list[socket.socket], cycles: int, count_all: bool = False) -> float:
-    """Every agent answers each of its perceptions at once (joint velocities + syn) until ``cycles`` were seen.
-
-    ``count_all=False``: until agent 0 saw ``cycles`` perceptions (a lockstep server). ``count_all=True``:
-    until all agents together saw ``cycles`` robot-cycles; nobody waits for agent 0, so with
-    ``--world per-agent`` each agent runs at its own pace. Returns the wall time in s.
-    """
-    sel = selectors.DefaultSelector()
-    decoders = {}
-    replies = {}
-    for i, s in enumerate(socks):
-        s.setblocking(False)
-        sel.register(s, selectors.EVENT_READ)
-        decoders[s] = _decoder(s)
-        _BACKLOG.pop(id(s), None)  # read ahead while joining; the first reply below answers them
-        replies[s] = agent_reply(i % 5)
-    seen = 0
-    t0 = time.perf_counter()
-    for s in socks:
-        if id(s) in _OWES_REPLY:
-            s.sendall(replies[s])
-            _OWES_REPLY.discard(id(s))
-    while seen < cycles:
-        events = sel.select(30.0)
-        if not events:
-            raise TimeoutError("no perception for 30 s")
-        for key, _ in events:
-            s = key.fileobj
-            data = s.recv(1 << 16)
-            if not data:
-                raise ConnectionError("the server closed an agent connection")
-            frames = decoders[s].feed(data)
-            for _ in frames:
-                s.sendall(replies[s])
-            if count_all or s is socks[0]:
-                seen += len(frames)
-    wall = time.perf_counter() - t0
-    sel.close()
-    for s in socks:
-        s.setblocking(True)
-    return wall
+    """The sockets of ``n`` joined agents (see BenchAgents.join); the caller answers their perceptions."""
+    return BenchAgents().join(port, n).socks
 
 
 def bench_server(n: int, cycles: int, warmup: int, null_world: bool = False) -> dict[str, float]:
     proc, port = start_server(null_world)
     try:
-        socks = connect_agents(port, n)
-        run_agents(socks, warmup)
+        agents = BenchAgents().join(port, n)
+        agents.run(warmup)
         cpu0 = process_cpu_s(proc.pid)
         me0 = time.process_time()
-        wall = run_agents(socks, cycles)
+        wall = agents.run(cycles)
         cpu = process_cpu_s(proc.pid) - cpu0
         me = time.process_time() - me0
-        for s in socks:
-            s.close()
+        agents.close()
     finally:
         proc.terminate()
         proc.wait(10)
@@ -359,14 +363,13 @@ def bench_reference(cmd: str, n: int, cycles: int, warmup: int) -> dict[str, flo
     """The agent loop of bench_server against the reference server started by ``cmd``."""
     proc, port = start_reference(cmd)
     try:
-        socks = connect_agents(port, n)
-        run_agents(socks, warmup)
+        agents = BenchAgents().join(port, n)
+        agents.run(warmup)
         pid = server_pid(proc)
         cpu0 = process_cpu_s(pid)
-        wall = run_agents(socks, cycles)
+        wall = agents.run(cycles)
         cpu = process_cpu_s(pid) - cpu0
-        for s in socks:
-            s.close()
+        agents.close()
     finally:
         stop_reference(proc)
     return {"cycles_per_s": cycles / wall, "server_cpu_ms": 1000 * cpu / cycles}
@@ -396,13 +399,12 @@ def bench_world_mode(n: int, cycles: int, warmup: int, world_mode: str) -> dict[
     """Robot-cycles/s (all agents together) and server CPU per robot-cycle, ``--world world_mode``, sync mode."""
     proc, port = start_server(extra_args=("--world", world_mode))
     try:
-        socks = connect_agents(port, n)
-        run_agents(socks, warmup * n, count_all=True)
+        agents = BenchAgents().join(port, n)
+        agents.run(warmup * n, count_all=True)
         cpu0 = process_cpu_s(proc.pid)
-        wall = run_agents(socks, cycles * n, count_all=True)
+        wall = agents.run(cycles * n, count_all=True)
         cpu = process_cpu_s(proc.pid) - cpu0
-        for s in socks:
-            s.close()
+        agents.close()
     finally:
         proc.terminate()
         proc.wait(10)
