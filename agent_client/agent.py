@@ -107,12 +107,12 @@ class AgentStats:
         return 1000.0 * self.compute_s_total / self.cycles if self.cycles else math.nan
 
 
-def _load_walk_engine(robot_type: int, params_path: str | None) -> tuple[Any, Callable[..., dict[str, float]], Any]:
+def _load_walk_engine(robot_type: int, params_path: str | None) -> tuple[Any, Any]:
     """Import the walk engine lazily so the parser and CLI work (and fail clearly) without it."""
-    from walk_engine import WalkCommand, WalkEngine, load_params, servo_velocities
+    from walk_engine import WalkCommand, WalkEngine, load_params
 
     params = load_params(params_path) if params_path else load_params()
-    return WalkEngine(robot_type=robot_type, params=params), servo_velocities, WalkCommand
+    return WalkEngine(robot_type=robot_type, params=params), WalkCommand
 
 
 class NaoAgent:
@@ -134,21 +134,17 @@ class NaoAgent:
     ) -> None:
         self.config = config
         self.model = nao_model(config.robot_type)
-        passed_servo = servo
         if engine is None:
-            engine, default_servo, default_command = _load_walk_engine(config.robot_type, config.params_path)
-            servo = servo or default_servo
+            engine, default_command = _load_walk_engine(config.robot_type, config.params_path)
             make_command = make_command or default_command
-            self._engine_servo = True
-        else:
-            # The walk engine's own servo (WalkEngine.servo) applies the parameter set's servo_gain /
-            # servo_prediction, as bench/tune_walk.py does when it tunes them; a passed ``servo`` or
-            # --servo-gain / --servo-predict override it.
-            self._engine_servo = callable(getattr(engine, "servo", None))
-            if servo is None and self._engine_servo:
-                from walk_engine import servo_velocities
+        # The engine's own servo method (WalkEngine.servo applies the parameter set's servo_gain /
+        # servo_prediction, as bench/tune_walk.py does when it tunes them) drives the joints unless a
+        # ``servo`` is passed or --servo-gain / --servo-predict override it.
+        self._engine_servo = servo is None and callable(getattr(engine, "servo", None))
+        if servo is None and self._engine_servo:
+            from walk_engine import servo_velocities
 
-                servo = servo_velocities  # for the overrides
+            servo = servo_velocities  # for the overrides
         if servo is None or make_command is None:
             raise ValueError("a custom engine needs servo (or a servo method) and make_command too")
         if make_sensors is None:
@@ -157,8 +153,6 @@ class NaoAgent:
             make_sensors = SensorInput
         self.engine = engine
         self._servo = servo
-        #: No servo of the caller's own: the engine's servo method drives the joints.
-        self._servo_is_engines = passed_servo is None
         self._make_command = make_command
         self._make_sensors = make_sensors
         self._tilt = TiltEstimator(dt_s=CYCLE_S)
@@ -302,8 +296,7 @@ class NaoAgent:
             right_force_n=right_n,
         )
         targets_deg = self.engine.step(self.command, sensors)
-        if self._engine_servo and self._servo_is_engines and self.config.servo_gain is None \
-                and not self.config.servo_predict:
+        if self._engine_servo and self.config.servo_gain is None and not self.config.servo_predict:
             velocities_rps = self.engine.servo(targets_deg, self._joint_deg)
             self.last_velocities_rps = velocities_rps
             return velocities_rps

@@ -125,6 +125,8 @@ def build_robot(client: int, model: NaoModel, torso_pos_m: Vec3, torso_orn_xyzw:
     for b in model.bodies[1:]:
         frame_pos[b.name] = joint_of_child[b.name].anchor_m
 
+    # pybullet angle = sign x HJ angle, per joint (pybullet_joint_sign), by the child body's name.
+    sign_of_child = {j.child: pybullet_joint_sign(j.min_rad, j.max_rad) for j in model.joints}
     masses, shapes, positions, inertial_pos, parents, axes = [], [], [], [], [], []
     for b in model.bodies[1:]:
         j = joint_of_child[b.name]
@@ -135,8 +137,7 @@ def build_robot(client: int, model: NaoModel, torso_pos_m: Vec3, torso_orn_xyzw:
         inertial_pos.append(offset)
         # pybullet parent index: 0 = base, k = link k-1.
         parents.append(link_of_body[j.parent] + 1)
-        sign = pybullet_joint_sign(j.min_rad, j.max_rad)
-        axes.append(tuple(sign * a for a in j.axis))
+        axes.append(tuple(sign_of_child[b.name] * a for a in j.axis))
     n_links = len(masses)
     identity = [(0.0, 0.0, 0.0, 1.0)] * n_links
     body_id = pb.createMultiBody(
@@ -184,12 +185,14 @@ def build_robot(client: int, model: NaoModel, torso_pos_m: Vec3, torso_orn_xyzw:
         # Separate call: joint limits combined with other options in one call are ignored (bullet3 #4133).
         # The stop sits a little inside the range: a joint driven into it rests strictly inside (SimSpark's
         # bouncing ODE stop does the same), so the "ignore commands at the stop" rule cannot lock it forever.
-        sign = pybullet_joint_sign(j.min_rad, j.max_rad)
-        lo, hi = sorted((sign * (j.min_rad + inset_rad), sign * (j.max_rad - inset_rad)))
-        pb.changeDynamics(body_id, idx, jointLowerLimit=lo, jointUpperLimit=_NO_UPPER_LIMIT_RAD, physicsClientId=client)
+        sign = sign_of_child[j.child]
+        lower = min(sign * (j.min_rad + inset_rad), sign * (j.max_rad - inset_rad))  # the nearer stop
+        pb.changeDynamics(body_id, idx, jointLowerLimit=lower, jointUpperLimit=_NO_UPPER_LIMIT_RAD,
+                          physicsClientId=client)
         if settings.joint_limit_torque_nm > 0:
             pb.changeDynamics(body_id, idx, jointLimitForce=settings.joint_limit_torque_nm, physicsClientId=client)
     n_joints = len(joint_indices)
+    signs = np.array([float(sign_of_child[j.child]) for j in model.joints])
     pb.setJointMotorControlArray(body_id, list(joint_indices), pb.VELOCITY_CONTROL,
                                  targetVelocities=[0.0] * n_joints, forces=[MAX_MOTOR_TORQUE_NM] * n_joints,
                                  physicsClientId=client)
@@ -204,6 +207,6 @@ def build_robot(client: int, model: NaoModel, torso_pos_m: Vec3, torso_orn_xyzw:
         stop_min_rad=np.array([j.min_rad + inset_rad for j in model.joints]),
         stop_max_rad=np.array([j.max_rad - inset_rad for j in model.joints]),
         joint_max_speed_rps=np.array([j.max_speed_rps for j in model.joints]),
-        joint_sign=np.array([float(pybullet_joint_sign(j.min_rad, j.max_rad)) for j in model.joints]),
-        far_stop_is_max=np.array([pybullet_joint_sign(j.min_rad, j.max_rad) > 0 for j in model.joints]),
+        joint_sign=signs,
+        far_stop_is_max=signs > 0,
     )

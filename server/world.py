@@ -130,7 +130,7 @@ class _Robot:
         #: Commanded joint velocities, rad/s, (n,); sticky until changed.
         self.cmd_rps = np.zeros(n)
         #: What pybullet's motors hold now: (target velocity rad/s (n,), strong-stop mask (n,)); None = resend.
-        self.sent_rps: tuple[np.ndarray, np.ndarray] | None = None
+        self.motor_sent: tuple[np.ndarray, np.ndarray] | None = None
         #: Reference angles the tracked motors follow, rad, (n,) (see module docstring).
         self.ref_rad = np.zeros(n)
         #: Joint angles after the last step, rad, (n,); None = must be read from pybullet.
@@ -390,12 +390,12 @@ class World:
                 target_rps = np.where(past_far & ~b.far_stop_is_max, np.maximum(target_rps, back_rps), target_rps)
                 forces_nm = np.where(past_far, max(s.joint_limit_torque_nm, MAX_MOTOR_TORQUE_NM), forces_nm)
             sent = (target_rps, past_far)
-            if robot.sent_rps is None or not (np.array_equal(robot.sent_rps[0], target_rps)
-                                              and np.array_equal(robot.sent_rps[1], past_far)):
+            if robot.motor_sent is None or not (np.array_equal(robot.motor_sent[0], target_rps)
+                                              and np.array_equal(robot.motor_sent[1], past_far)):
                 pb.setJointMotorControlArray(b.body_id, robot.joint_list, pb.VELOCITY_CONTROL,
                                              targetVelocities=b.joint_sign * target_rps, forces=forces_nm,
                                              physicsClientId=c)
-                robot.sent_rps = sent
+                robot.motor_sent = sent
             robot.q_cache = None
         pb.stepSimulation(physicsClientId=c)
 
@@ -416,7 +416,7 @@ class World:
             np.copyto(ref, q, where=np.abs(torque_nm) >= saturated_nm)
             np.clip(ref, q - lag, q + lag, out=ref)
             robot.q_cache = None
-            robot.sent_rps = None
+            robot.motor_sent = None
         for _ in range(s.substeps):
             for robot in self._robots.values():
                 b = robot.built
