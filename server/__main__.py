@@ -1,7 +1,7 @@
 """``python -m server`` / ``gaitforge-server`` / a link named ``rcssserver3d``: run the server.
 
-Exit codes: 0 after SIGINT/SIGTERM (clean stop), 2 for bad settings, 3 when a port cannot be
-bound (taken). Logs go to stderr; stdout gets exactly one line, the listening addresses.
+Exit codes: 0 after SIGINT/SIGTERM (clean stop), 2 for bad settings (a game log file that
+cannot be written included), 3 when a port cannot be bound (taken). Logs go to stderr; stdout gets exactly one line, the listening addresses.
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.getLogger().setLevel(settings.log_level.upper())
 
     from server.app import BindError, SimServer
+    from server.game_log import GameLogError
 
     server = SimServer(settings)
 
@@ -44,6 +45,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BindError as exc:
         logging.getLogger("server").error("%s", exc.strerror)
         return EXIT_CANNOT_BIND
+    except GameLogError as exc:
+        logging.getLogger("server").error("%s (--game-log)", exc)
+        return EXIT_BAD_SETTINGS
     print(server.listening_line(), flush=True)
     server.serve_forever()
     return EXIT_OK

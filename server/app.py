@@ -35,6 +35,7 @@ from server.effectors import (
     BeamRequest, InitRequest, JointVelocity, PassRequest, Problem, SayRequest, SceneRequest, SynRequest,
     parse_agent_message,
 )
+from server.game_log import GameLog, GameLogError
 from server.game_state import BeamRejected, GameState, InitRejected
 from server.limits import (
     ACCEPT_BACKOFF_S, AGENT_MAX_TOKENS, FLOOD_DROP_WINDOWS, MONITOR_CYCLE_BYTE_BUDGET, MONITOR_CYCLE_PARSE_BUDGET_S,
@@ -146,6 +147,20 @@ class SimServer:
             self._world_factory = default_world_factory(s)
         if s.world_mode == "shared":
             self._shared_world = self._new_world()
+        if s.game_log:
+            self._open_game_log()
+
+    def _open_game_log(self) -> None:
+        """HOOK: ``--game-log``: the monitor port writes every monitor cycle to it (server/game_log.py).
+
+        Raises GameLogError (after closing everything) when the file cannot be written.
+        """
+        try:
+            self.monitor_service.game_log = GameLog(self.settings.game_log)
+        except GameLogError:
+            self.close()
+            raise
+        self.monitor_service.cut_log_per_episode = self.settings.game_log_per_episode
 
     def _listen(self, host: str, port: int, what: str) -> socket.socket:
         try:
@@ -218,6 +233,8 @@ class SimServer:
         if self._shared_world is not None:
             self._shared_world.close()
             self._shared_world = None
+        if self.monitor_service.game_log is not None:
+            self.monitor_service.game_log.close()
 
     # -- one cycle -----------------------------------------------------------------------------
 

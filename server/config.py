@@ -88,6 +88,10 @@ class ServerSettings:
     partial_frame_timeout_s: float = PARTIAL_FRAME_TIMEOUT_S
     #: Unsent bytes allowed to pile up for one client before it is disconnected as not reading.
     max_send_buffer_bytes: int = 4 << 20
+    #: Write the monitor stream to this file (server/game_log.py, protocol.md "Game logs"); "" = off.
+    game_log: str = ""
+    #: Start a new game log file at every ``gfReset`` (one file per episode).
+    game_log_per_episode: bool = False
     log_level: str = "INFO"
     profile: str = "default"
     #: Overrides of PhysicsSettings fields as ``(field name, value text)`` pairs.
@@ -114,6 +118,8 @@ class ServerSettings:
             raise ConfigError(f"max_frame_bytes must be >= 64, got {self.max_frame_bytes}")
         if self.max_send_buffer_bytes < 4096:
             raise ConfigError(f"max_send_buffer_bytes must be >= 4096, got {self.max_send_buffer_bytes}")
+        if self.game_log_per_episode and not self.game_log:
+            raise ConfigError("game_log_per_episode needs a game log file (--game-log FILE)")
         if logging.getLevelName(self.log_level.upper()) not in (10, 20, 30, 40, 50):
             raise ConfigError(f"log_level must be DEBUG, INFO, WARNING, ERROR or CRITICAL, got {self.log_level!r}")
 
@@ -148,6 +154,8 @@ ENV_VARS: dict[str, str] = {
     "GAITFORGE_SERVER_MAX_SEND_BUFFER_BYTES": "max_send_buffer_bytes",
     "GAITFORGE_SERVER_HANDSHAKE_TIMEOUT": "handshake_timeout_s",
     "GAITFORGE_SERVER_PARTIAL_FRAME_TIMEOUT": "partial_frame_timeout_s",
+    "GAITFORGE_SERVER_GAME_LOG": "game_log",
+    "GAITFORGE_SERVER_GAME_LOG_PER_EPISODE": "game_log_per_episode",
     "GAITFORGE_SERVER_LOG_LEVEL": "log_level",
     # Comma-separated NAME=VALUE overrides of PhysicsSettings, e.g. "substeps=8,solver_iterations=80".
     "GAITFORGE_SERVER_PHYSICS": "physics",
@@ -279,6 +287,12 @@ def build_parser(prog: str = "gaitforge-server") -> argparse.ArgumentParser:
                    help="override a PhysicsSettings field, e.g. --physics substeps=8 (repeatable)")
     p.add_argument("--substeps", type=int, metavar="N", help="shorthand for --physics substeps=N")
     p.add_argument("--solver-iterations", type=int, metavar="N", help="shorthand for --physics solver_iterations=N")
+    p.add_argument("--game-log", metavar="FILE",
+                   help="write the monitor stream to FILE, one message per line, 25 Hz of simulated time "
+                        "(.gz/.bz2: compressed; default off; RoboViz's log mode replays it)")
+    p.add_argument("--game-log-per-episode", action=bo,
+                   help="start a new game log file (FILE's name plus -0001, -0002, ...) at every gfReset "
+                        "(default off; a trainer can also cut with (gfLogCut))")
     p.add_argument("--log-level", help="DEBUG, INFO (default), WARNING, ERROR")
     # rcssserver3d accepts a script path; gaitforge has no Ruby scripts and ignores it.
     p.add_argument("--script-path", help=argparse.SUPPRESS)

@@ -30,11 +30,12 @@ import numpy as np
 from server import bounds
 from server import field as fld
 from server.effectors import Problem
+from server.game_log import GameLog, GameLogError
 from server.game_state import TEAM_YAW_OFFSET_DEG
 from server.monitor import MonitorClientView, MonitorGameState, MonitorRobot, MonitorSnapshot
 from server.trainer import (
     AgentCommand, BallCommand, DropBallCommand, GetAckCommand, KickOffCommand, KillCommand, KillSimCommand,
-    PlayerRef, PlayModeCommand, ReposCommand, ReqFullStateCommand, ResetRobotCommand, ScoreCommand, SelectCommand,
+    LogCutCommand, PlayerRef, PlayModeCommand, ReposCommand, ReqFullStateCommand, ResetRobotCommand, ScoreCommand, SelectCommand,
     TRAINER_COMMAND_NAMES, TimeCommand, TrainerCommand, TrainerCommandError, parse_trainer_command,
 )
 from simwire import encode_frame, format_sexp
@@ -69,6 +70,10 @@ class MonitorPort:
         self._rng = random.Random(seed)
         #: Halves in which the first kick-off has been taken (``kickOff None`` tosses a coin after it).
         self._kicked_off_halves: set[int] = set()
+        #: The game log (``--game-log``), written with every monitor cycle; None: off.
+        self.game_log: GameLog | None = None
+        #: Cut the game log at every ``gfReset`` (``--game-log-per-episode``).
+        self.cut_log_per_episode = False
 
     # -- monitor output ----------------------------------------------------------------------------
 
@@ -87,11 +92,15 @@ class MonitorPort:
         self.battery.pop(agent_id, None)
 
     def send_updates(self) -> None:
-        """One monitor cycle: the next message to every monitor that has taken the previous one."""
+        """One monitor cycle: the next message to every monitor that has taken the previous one, and the game log."""
         monitors = [m for m in self.server.monitors.values() if not m.closed]
-        if not monitors:
+        logging_on = self.game_log is not None and self.game_log.active
+        if not monitors and not logging_on:
             return
         snap = self.snapshot()
+        if logging_on:
+            assert self.game_log is not None
+            self.game_log.write(snap)
         for m in monitors:
             if m.outbuf:
                 continue  # still sending the last one: skip, never stall or pile up
@@ -186,6 +195,19 @@ class MonitorPort:
                 joints[joint.perceptor] = bounds.joint_deg(deg, f"joint {joint.perceptor}", joint.min_deg,
                                                            joint.max_deg)
             a.world.reset_robot(a.robot_id, cmd.pos_m, cmd.model_yaw_deg, joints)
+            if self.cut_log_per_episode and self.game_log is not None and self.game_log.active:
+                try:
+                    self.game_log.cut()  # a new episode, a new file
+                except GameLogError:
+                    pass  # logged by the game log, which has stopped; the reset stands
+        elif isinstance(cmd, LogCutCommand):
+            if self.game_log is None:
+                raise ValueError("no game log: the server runs without --game-log")
+            try:
+                path = self.game_log.cut(cmd.keep, cmd.discard)
+            except GameLogError as exc:
+                raise ValueError(str(exc)) from None
+            log.info("game log cut by %s: now writing %s", m.label(), path.name)
         elif isinstance(cmd, GetAckCommand):
             pass
         else:  # pragma: no cover - the parser only makes the types above

@@ -32,6 +32,12 @@ facing +x, as in ``move``; default 0), every joint at the listed angle in
 degrees (perceptor or effector names; joints not listed go to 0), every body's
 linear and angular velocity and every motor command zero.
 
+gaitforge extension, for game logs (``--game-log``, server/game_log.py):
+``(gfLogCut [(keep LABEL)] [(discard)])`` closes the current game log file and starts
+the next one (first line a full state); ``keep`` renames the closed file to
+``<base>-LABEL<suffix>`` in the log's directory (LABEL: 1..32 letters, digits, ``_``,
+``-``), ``discard`` deletes it.
+
 Unlike SimSpark, which logs and skips bad trainer input, :func:`parse_trainer_commands`
 reports every dropped command with the reason; the other commands still run. Every number
 goes through :mod:`server.bounds` here, where it enters: finite and physically bounded
@@ -48,6 +54,7 @@ from dataclasses import dataclass, field
 from typing import Union
 
 from server import bounds
+from server.game_log import check_label
 from server.game_state import PLAY_MODES
 from simwire import format_sexp, parse_sexp_tolerant
 from simwire.text import clip
@@ -155,9 +162,18 @@ class ResetRobotCommand:
     joint_deg: dict[str, float] = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class LogCutCommand:
+    """gaitforge's ``gfLogCut``: close the game log file, start the next; keep the closed one as ``keep`` or discard it."""
+
+    keep: str | None = None
+    discard: bool = False
+
+
 TrainerCommand = Union[
     AgentCommand, BallCommand, PlayModeCommand, KickOffCommand, DropBallCommand, SelectCommand, KillCommand,
     ReposCommand, TimeCommand, ScoreCommand, ReqFullStateCommand, KillSimCommand, GetAckCommand, ResetRobotCommand,
+    LogCutCommand,
 ]
 
 
@@ -373,6 +389,25 @@ def _parse_reset(args: list[SExp]) -> ResetRobotCommand:
     return ResetRobotCommand(player, pos, yaw, joints)  # type: ignore[arg-type]
 
 
+def _parse_log_cut(args: list[SExp]) -> LogCutCommand:
+    opts = _options(args)
+    unknown = set(opts) - {"keep", "discard"}
+    if unknown:
+        raise TrainerCommandError(f"unknown gfLogCut option(s) {clip(str(sorted(unknown)))}")
+    keep = None
+    if "keep" in opts:
+        keep = _single_atom("keep", opts["keep"])
+        try:
+            check_label(keep)
+        except ValueError as exc:
+            raise TrainerCommandError(str(exc)) from None
+    if "discard" in opts and opts["discard"]:
+        raise TrainerCommandError("(discard) takes no arguments")
+    if keep is not None and "discard" in opts:
+        raise TrainerCommandError("gfLogCut cannot both keep and discard the closed file")
+    return LogCutCommand(keep, "discard" in opts)
+
+
 def _simple(name: str, cls: type) -> Callable[[list[SExp]], TrainerCommand]:
     """The parser of a command without arguments."""
 
@@ -383,8 +418,9 @@ def _simple(name: str, cls: type) -> Callable[[list[SExp]], TrainerCommand]:
     return parse
 
 
-#: gaitforge's extension command name.
+#: gaitforge's extension command names.
 RESET_COMMAND = "gfReset"
+LOG_CUT_COMMAND = "gfLogCut"
 
 _PARSERS = {
     "agent": _parse_agent,
@@ -401,6 +437,7 @@ _PARSERS = {
     "killsim": _simple("killsim", KillSimCommand),
     "getAck": _simple("getAck", GetAckCommand),
     RESET_COMMAND: _parse_reset,
+    LOG_CUT_COMMAND: _parse_log_cut,
 }
 #: Every trainer command name this server knows.
 TRAINER_COMMAND_NAMES = frozenset(_PARSERS)
