@@ -24,10 +24,12 @@ mesh-rotation transform) with the selection-marker cylinder on the torso,
 ``StdCapsule`` neck, ``models/naohead.obj``, ``models/<r|l>upperarm<type>.obj``,
 ``models/<r|l>lowerarm.obj``, ``models/<r|l>thigh.obj``,
 ``models/<r|l>shank<type>.obj``, ``models/<r|l>foot.obj`` (the toe of type 4
-reuses the foot mesh scaled) and ``StdUnitSphere`` joints. Materials carry the
-team (``matLeft``/``matRight``, ``matNone`` before init) and ``matNum<unum>``.
-The mesh names follow the RSG files; the material lists follow a captured
-SimSpark full state and are plausible rather than verified for every mesh.
+reuses the foot mesh scaled as naolegtoe.rsg does) and ``StdUnitSphere`` joints.
+The mesh names and scales follow the RSG files; each mesh's material list is the
+``usemtl`` set of SimSpark's OBJ file, sorted by name as SimSpark's importer lists
+it, with the team (``matLeft``/``matRight``; ``matTeam`` before init) and
+``matNum<unum>`` (``matNum`` before init) put in as the init effector does: e.g.
+``naobody0.obj`` -> ``matNum3 matLeft matType0 naowhite`` (:func:`mesh_materials`).
 
 Differences from SimSpark: the diff baseline for partial updates is kept per
 client (SimSpark keeps one global baseline, so a monitor connecting resets it
@@ -265,8 +267,44 @@ class MonitorSnapshot:
     robots: tuple[MonitorRobot, ...] = ()
 
 
-def _team_material(side: str) -> str:
-    return {"left": "matLeft", "right": "matRight"}.get(side, "matNone")
+#: SimSpark's total foot length (naolegtoe.rsg ``$TotalFootLength``), m: the foot mesh's length at scale 0.08.
+TOTAL_FOOT_LENGTH_M = 0.16
+#: Robot types whose body, upper-arm and shank meshes carry a ``matType<t>`` material (SimSpark's
+#: ``models/naobody<t>.obj`` etc.; the type-4 meshes have none).
+TYPE_MATERIAL_TYPES = (0, 1, 2, 3)
+
+
+def _obj_materials(part: str, robot_type: int, limb: str) -> tuple[str, ...]:
+    """The ``usemtl`` names of one SimSpark mesh (rcssserver3d/data/models/*.obj), before the init renames.
+
+    ``part`` is a body name without its ``r``/``l`` prefix ``limb`` (``torso`` for ``naobody<t>.obj``).
+    """
+    typed = (f"matType{robot_type}",) if robot_type in TYPE_MATERIAL_TYPES else ()
+    if part == "torso":
+        return ("matTeam", "naowhite", "matNum") + typed
+    if part == "head":
+        return ("naowhite", "naoblack", "naogrey", "matTeam")
+    if part in ("upperarm", "shank"):
+        return ("matTeam", "naowhite") + typed
+    if part == "thigh" and limb == "r":
+        return ("naowhite", "matNum", "matTeam")
+    if part in ("lowerarm", "thigh", "foot", "toe"):  # the toe reuses the foot mesh
+        return ("matTeam", "naowhite")
+    raise ValueError(f"no SimSpark mesh materials for {part!r}")
+
+
+def mesh_materials(part: str, robot_type: int, limb: str, team_side: str, unum: int) -> tuple[str, ...]:
+    """A mesh's ``resetMaterials`` list as SimSpark sends it.
+
+    SimSpark's OBJ importer keys faces by material name (a ``std::map``), so a mesh lists its
+    materials sorted by name; the init effector then renames ``matTeam`` to ``matLeft`` /
+    ``matRight`` and ``matNum`` to ``matNum<unum>`` in place (staticmeshiniteffector.cpp). Before
+    init (``team_side`` ``"none"``) the names stay ``matTeam`` / ``matNum``.
+    """
+    rename = {}
+    if team_side in ("left", "right"):
+        rename = {"matTeam": "matLeft" if team_side == "left" else "matRight", "matNum": f"matNum{unum}"}
+    return tuple(rename.get(m, m) for m in sorted(_obj_materials(part, robot_type, limb)))
 
 
 @dataclass(frozen=True)
@@ -280,17 +318,17 @@ class _BodyLook:
 
 def _body_looks(model: NaoModel, side: str, unum: int) -> tuple[_BodyLook, ...]:
     t = model.robot_type
-    team = _team_material(side)
-    num = f"matNum{unum}"
     looks: list[_BodyLook] = []
+    sizes = {b.name: b.size_m for b in model.bodies}
     for body in model.bodies:
         name = body.name
         s = name[0]  # "r"/"l" for limbs
+        part = name if name in ("torso", "head", "neck") else name[1:]
         if name == "torso":
-            look = _BodyLook(_mesh(f"models/naobody{t}.obj", (0.1, 0.1, 0.1), (num, team, "naoblack", "naowhite")),
+            look = _BodyLook(_mesh(f"models/naobody{t}.obj", (0.1, 0.1, 0.1), mesh_materials(part, t, s, side, unum)),
                              "(nd StaticMesh)", MESH_ROTATION)
         elif name == "head":
-            look = _BodyLook(_mesh("models/naohead.obj", (0.1, 0.1, 0.1), (team, "naoblack", "naogrey", "naowhite")),
+            look = _BodyLook(_mesh("models/naohead.obj", (0.1, 0.1, 0.1), mesh_materials(part, t, s, side, unum)),
                              "(nd StaticMesh)", MESH_ROTATION)
         elif name == "neck":
             r, length = body.size_m
@@ -299,25 +337,23 @@ def _body_looks(model: NaoModel, side: str, unum: int) -> tuple[_BodyLook, ...]:
             mat = "matRed" if name.endswith("ankle") else "matYellow"
             look = _BodyLook(_smn("StdUnitSphere", (body.size_m[0],) * 3, mat), "(nd SMN)")
         else:
-            part = name[1:]
             sx = body.size_m[0]
             scale: tuple[float, ...] = (sx, sx, sx)
-            if part == "upperarm":
-                mesh, mats = f"models/{s}upperarm{t}.obj", (team, "naoblack", "naowhite")
-            elif part == "lowerarm":
-                mesh, mats = f"models/{s}lowerarm.obj", (team, "naowhite")
-            elif part == "thigh":
-                mesh, mats = f"models/{s}thigh.obj", ((num, team, "naowhite") if s == "r" else (team, "naowhite"))
-            elif part == "shank":
-                mesh, mats = f"models/{s}shank{t}.obj", (team, "naoblack", "naowhite")
+            if part in ("upperarm", "shank"):
+                mesh = f"models/{s}{part}{t}.obj"
+            elif part in ("lowerarm", "thigh"):
+                mesh = f"models/{s}{part}.obj"
             elif part in ("foot", "toe"):
-                mesh, mats = f"models/{s}foot.obj", (team, "naowhite")
-                full_foot_y = 0.16  # the mesh is the full-length foot; type 4 splits it
-                if model.has_toes:
-                    scale = (sx, sx * body.size_m[1] / full_foot_y, sx * body.size_m[2] / 0.02)
+                mesh = f"models/{s}foot.obj"
+                if model.has_toes:  # naolegtoe.rsg: foot and toe are the full-length foot mesh, scaled
+                    foot_y, foot_z = sizes[f"{s}foot"][1:]
+                    if part == "foot":
+                        scale = (sx, sx * foot_y / TOTAL_FOOT_LENGTH_M, sx)
+                    else:  # (setScale $FootSizeX (* $FootSizeX (/ $ToeSizeY $FootSizeY)) (* $FootSizeX (/ $ToeSizeZ $FootSizeZ)))
+                        scale = (sx, sx * body.size_m[1] / foot_y, sx * body.size_m[2] / foot_z)
             else:
                 raise ValueError(f"no monitor appearance for body {name!r}")
-            look = _BodyLook(_mesh(mesh, scale, mats), "(nd StaticMesh)")
+            look = _BodyLook(_mesh(mesh, scale, mesh_materials(part, t, s, side, unum)), "(nd StaticMesh)")
         looks.append(look)
     return tuple(looks)
 

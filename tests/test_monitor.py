@@ -332,3 +332,71 @@ def test_reset_with_an_unknown_joint_is_reported() -> None:
     port.handle_command(m, ["gfReset", ["unum", "1"], ["team", "Left"], ["pos", "0", "0", "0.4"],
                             ["joints", ["rlj9", "10"]]])
     assert "unknown joint 'rlj9' for robot type 0" in m.problems[-1]
+
+
+# ----------------------------------------------------------------------------- appearance from SimSpark's files
+
+
+def _mesh_options(robot_type: int, side: str = "left", unum: int = 3) -> dict[str, dict[str, list]]:
+    """load name -> options of every robot mesh in a full state (the first of each name)."""
+    mon = MonitorModel()
+    mon.feed(MonitorClientView().message(snapshot(robot(("w", 0), (0.0, 0.0, 0.4), robot_type=robot_type,
+                                                        side=side, unum=unum))))
+    out: dict[str, dict[str, list]] = {}
+    for node in mon.meshes(".obj"):
+        out.setdefault(str(node.options["load"][0]), node.options)
+    return out
+
+
+def test_type4_foot_and_toe_mesh_scales_follow_naolegtoe_rsg() -> None:
+    # rcssserver3d/data/rsg/agent/nao/naolegtoe.rsg: $FootSizeX 0.08, $TotalFootLength 0.16,
+    # $FootSizeZ 0.02, $ToeSizeZ 0.01, $FootSizeY = $TotalFootLength - $ToeLength, $ToeSizeY = $ToeLength;
+    # rcssserver3d/naorobottypes.rb: NaoType[4]['ToeLength'] 0.035517656.
+    foot_x, total, foot_z, toe_z, toe_len = 0.08, 0.16, 0.02, 0.01, 0.035517656
+    foot_y = total - toe_len
+    # Foot: (setScale $FootSizeX (eval $FootSizeX * (eval $FootSizeY / $TotalFootLength)) $FootSizeX)
+    foot = (foot_x, foot_x * foot_y / total, foot_x)
+    # Toe: (setScale $FootSizeX (eval $FootSizeX * (eval $ToeSizeY / $FootSizeY)) (eval $FootSizeX * (eval $ToeSizeZ / $FootSizeZ)))
+    toe = (foot_x, foot_x * toe_len / foot_y, foot_x * toe_z / foot_z)
+    assert toe[1] == pytest.approx(0.0228258, abs=1e-7)  # not 0.0177588 (ToeSizeY / TotalFootLength)
+    mon = MonitorModel()
+    mon.feed(MonitorClientView().message(snapshot(robot(("w", 0), (0.0, 0.0, 0.4), robot_type=4))))
+    for mesh in ("rfoot.obj", "lfoot.obj"):
+        scales = [[float(v) for v in n.options["sSc"]] for n in mon.meshes(mesh)]
+        assert len(scales) == 2  # the foot and the toe reuse the one mesh
+        assert scales[0] == pytest.approx(foot, rel=1e-5)
+        assert scales[1] == pytest.approx(toe, rel=1e-5)
+
+
+@pytest.mark.parametrize("robot_type", [0, 1, 2, 3, 4])
+def test_mesh_materials_follow_simspark_obj_files(robot_type: int) -> None:
+    # The usemtl names of rcssserver3d/data/models/naobody<t>.obj, <l|r>upperarm<t>.obj, <l|r>shank<t>.obj
+    # (type 4's have no matType<t>), naohead.obj, <l|r>lowerarm.obj, <l|r>thigh.obj, <l|r>foot.obj;
+    # SimSpark lists them sorted by name (objimporter.cpp's std::map), then renames matTeam -> matLeft
+    # and matNum -> matNum<unum> (staticmeshiniteffector.cpp).
+    t = robot_type
+    typed = [f"matType{t}"] if t != 4 else []
+    expected = {
+        f"models/naobody{t}.obj": ["matNum3", "matLeft", *typed, "naowhite"],
+        "models/naohead.obj": ["matLeft", "naoblack", "naogrey", "naowhite"],
+        f"models/rupperarm{t}.obj": ["matLeft", *typed, "naowhite"],
+        f"models/lupperarm{t}.obj": ["matLeft", *typed, "naowhite"],
+        "models/rlowerarm.obj": ["matLeft", "naowhite"],
+        "models/llowerarm.obj": ["matLeft", "naowhite"],
+        "models/rthigh.obj": ["matNum3", "matLeft", "naowhite"],
+        "models/lthigh.obj": ["matLeft", "naowhite"],
+        f"models/rshank{t}.obj": ["matLeft", *typed, "naowhite"],
+        f"models/lshank{t}.obj": ["matLeft", *typed, "naowhite"],
+        "models/rfoot.obj": ["matLeft", "naowhite"],
+        "models/lfoot.obj": ["matLeft", "naowhite"],
+    }
+    got = {load: opts["resetMaterials"] for load, opts in _mesh_options(t).items() if load in expected}
+    assert got == expected
+    assert all("naoblack" not in m for load, m in got.items() if load != "models/naohead.obj")
+
+
+def test_mesh_materials_before_init_keep_simspark_placeholders() -> None:
+    # Before init SimSpark's init effector has renamed nothing: the OBJ files' matTeam / matNum stay.
+    opts = _mesh_options(0, side="none", unum=0)
+    assert opts["models/naobody0.obj"]["resetMaterials"] == ["matNum", "matTeam", "matType0", "naowhite"]
+    assert opts["models/rthigh.obj"]["resetMaterials"] == ["matNum", "matTeam", "naowhite"]
