@@ -13,10 +13,11 @@ one per file), fed with :meth:`server.monitor_port.MonitorPort.snapshot`.
 
 Files and durability:
 
-- a name ending in ``.gz`` or ``.bz2`` is compressed: every FLUSH_LINES lines go
-  out as one complete gzip member / bzip2 stream (concatenated members are one
-  valid file for gzip, bzip2 and Python), so a killed server loses at most the
-  last FLUSH_LINES lines and leaves a file that decompresses cleanly;
+- a name ending in ``.gz`` or ``.bz2`` is compressed as one stream (RoboViz 1.7's
+  reader decodes only the first gzip member / bzip2 stream of a file). A ``.gz``
+  log is sync-flushed every FLUSH_LINES lines: a killed server leaves a file whose
+  lines decode up to the last flush (``zcat`` then warns of the missing end). A
+  ``.bz2`` log is complete only once closed (bzip2 has no flush point);
 - a plain file gets every line with one unbuffered write: a killed server leaves
   every line it wrote;
 - SIGTERM / SIGINT / ``(killsim)`` close the file properly (the server's close).
@@ -47,7 +48,7 @@ from server.monitor import MonitorClientView, MonitorSnapshot
 
 log = logging.getLogger("server.game_log")
 
-#: Compressed logs: lines per gzip member / bzip2 stream (2 s of simulated time at 25 Hz).
+#: ``.gz`` logs: lines between sync flushes (2 s of simulated time at 25 Hz).
 FLUSH_LINES = 50
 #: gzip level: 6 is zlib's default (9 costs about twice the CPU for a few percent).
 GZIP_LEVEL = 6
@@ -86,52 +87,53 @@ def check_label(label: str) -> str:
 
 
 class _SegmentFile:
-    """One open log file: whole lines out, plain or compressed in complete members."""
+    """One open log file: whole lines out, plain or through one compressed stream."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
-        self._compress = (lambda b: gzip.compress(b, GZIP_LEVEL)) if path.name.endswith(".gz") else (
-            bz2.compress if path.name.endswith(".bz2") else None)
-        self._pending: list[bytes] = []
-        self._file = open(path, "wb", buffering=0)  # noqa: SIM115 - closed by close()
-        self.lines = 0
+        self._raw = open(path, "wb", buffering=0)  # noqa: SIM115 - closed by close()
+        self._stream: gzip.GzipFile | bz2.BZ2File | None = None
+        if path.name.endswith(".gz"):
+            # One gzip member (RoboViz reads only the first), its name field empty: the same bytes every run.
+            self._stream = gzip.GzipFile(filename="", mode="wb", compresslevel=GZIP_LEVEL, fileobj=self._raw,
+                                         mtime=0)
+        elif path.name.endswith(".bz2"):
+            self._stream = bz2.BZ2File(self._raw, "wb")
+        self._unflushed = 0
 
     def write_line(self, line: bytes) -> None:
-        self.lines += 1
-        if self._compress is None:
+        if self._stream is None:
             self._write_all(line)
             return
-        self._pending.append(line)
-        if len(self._pending) >= FLUSH_LINES:
-            self.flush()
-
-    def flush(self) -> None:
-        if self._pending and self._compress is not None:
-            data = self._compress(b"".join(self._pending))
-            self._pending = []
-            self._write_all(data)
+        self._stream.write(line)
+        self._unflushed += 1
+        if self._unflushed >= FLUSH_LINES and isinstance(self._stream, gzip.GzipFile):
+            self._stream.flush()  # Z_SYNC_FLUSH: everything so far decodes (bzip2 has no such point)
+            self._unflushed = 0
 
     def _write_all(self, data: bytes) -> None:
         view = memoryview(data)
         while view:
-            n = self._file.write(view)
+            n = self._raw.write(view)
             if not n:
                 raise OSError("short write")
             view = view[n:]
 
     def close(self) -> None:
         try:
-            self.flush()
+            if self._stream is not None:
+                self._stream.close()  # the trailer; the raw file stays open until below
         finally:
-            self._file.close()
+            self._raw.close()
 
     def abandon(self) -> None:
         """Close after a failure, without writing what is pending."""
-        self._pending = []
-        try:
-            self._file.close()
-        except OSError:
-            pass
+        for f in (self._stream, self._raw):
+            try:
+                if f is not None:
+                    f.close()
+            except OSError:
+                pass
 
 
 class GameLog:

@@ -10,7 +10,7 @@ full state; bad paths and write errors are clear and never take the server down.
 from __future__ import annotations
 
 import bz2
-import gzip
+import zlib
 import signal
 from pathlib import Path
 
@@ -26,10 +26,26 @@ SERVER_ARGS = ("--sync", "--no-real-time", "--no-beam-noise")
 CYCLE_S = 0.02
 
 
-def _read_lines(path: Path) -> list[str]:
-    opener = gzip.open if path.name.endswith(".gz") else bz2.open if path.name.endswith(".bz2") else open
-    with opener(path, "rt", encoding="ascii") as f:
-        return f.read().splitlines()
+def _read_lines(path: Path, closed: bool = True) -> list[str]:
+    """The lines of a log file. ``.gz``: decoded as one member, the way RoboViz 1.7 reads it (commons-compress
+    decodes only the first member); ``closed=False`` accepts a file whose end is missing (a killed server)."""
+    data = path.read_bytes()
+    if path.name.endswith(".gz"):
+        z = zlib.decompressobj(wbits=31)
+        text = z.decompress(data)
+        if closed:
+            assert z.eof and z.unused_data == b"", "a closed .gz log is exactly one complete gzip member"
+        data = text
+    elif path.name.endswith(".bz2"):
+        d = bz2.BZ2Decompressor()
+        data = d.decompress(data)
+        assert d.eof and d.unused_data == b"", "a .bz2 log is exactly one complete bzip2 stream"
+    lines = data.decode("ascii").split("\n")
+    if lines[-1] == "":
+        lines.pop()
+    elif not closed:
+        lines.pop()  # cut mid-line by the kill
+    return lines
 
 
 def _kind(line: str) -> str:
@@ -145,13 +161,13 @@ def test_trainer_cuts_keep_and_discard(server_factory, tmp_path: Path) -> None:
         mon.command("(gfLogCut (keep ../../evil))")
         _run_cycles(agent, 4)
     assert sp.wait_for_log(r"gfLogCut \(keep \.\./\.\./evil\)\) ignored: log label")
-    # SIGKILL: no close. A compressed log holds every complete member written so far.
+    # SIGKILL: the last file is never closed; its lines up to the last sync flush decode.
     sp.stop(signal.SIGKILL)
     names = sorted(p.name for p in log_path.parent.iterdir())
     assert names == ["run-0003.log.gz", "run-best.log.gz", "run.log.gz"], names
     assert not list(tmp_path.glob("evil*")) and not list(tmp_path.parent.glob("evil*"))
     for name, min_lines in (("run.log.gz", 9), ("run-best.log.gz", 9), ("run-0003.log.gz", 2 * FLUSH_LINES)):
-        lines = _read_lines(log_path.parent / name)
+        lines = _read_lines(log_path.parent / name, closed=name != "run-0003.log.gz")
         assert len(lines) >= min_lines, (name, len(lines))
         assert _kind(lines[0]) == "RSG", f"{name} must start with a full state"
         # The first file saw the robot created and given its team (a full state each); after that all partial.
@@ -240,15 +256,17 @@ def _snap(t: float, ball_x: float = 0.0) -> MonitorSnapshot:
 
 
 @pytest.mark.parametrize("name", ["g.log", "g.log.gz", "g.log.bz2"])
-def test_writer_lines_and_unclosed_compressed_files(tmp_path: Path, name: str) -> None:
+def test_writer_lines_and_unclosed_files(tmp_path: Path, name: str) -> None:
     path = tmp_path / name
     log = GameLog(path)
     n = 2 * FLUSH_LINES + 7
     for k in range(n):
         log.write(_snap(0.04 * k, ball_x=0.1 * k))
-    # Not closed (a killed server): plain keeps every line, compressed every complete member.
-    lines = _read_lines(path)
-    assert len(lines) == (n if name == "g.log" else 2 * FLUSH_LINES)
+    # Not closed (a killed server): plain keeps every line, .gz every line up to its last sync flush.
+    if name == "g.log":
+        assert len(_read_lines(path)) == n
+    elif name == "g.log.gz":
+        assert len(_read_lines(path, closed=False)) == 2 * FLUSH_LINES
     log.close()
     lines = _read_lines(path)
     assert len(lines) == n
