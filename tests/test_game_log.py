@@ -197,6 +197,32 @@ def test_per_episode_cuts_at_gfreset(server_factory, tmp_path: Path) -> None:
         assert _torso_x_track(lines)[0] == pytest.approx(-4 + episode, abs=0.1)
 
 
+def test_gym_resets_cut_one_file_per_episode(tmp_path: Path) -> None:
+    # A trainer's way in: the env's locally started server gets --game-log-per-episode, every Reset is a
+    # gfReset (reset_mode auto with the worker on the monitor port), so episode k is <base>-<k+1>.
+    import gymnasium as gym
+
+    import gym_bridge  # noqa: F401 - registers the envs
+
+    log_path = tmp_path / "ep.log"
+    env = gym.make("gaitforge/WalkControl-v0", server_args=("--game-log", str(log_path), "--game-log-per-episode"))
+    try:
+        for seed in range(2):
+            env.reset(seed=seed)
+            for _ in range(10):
+                env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+    finally:
+        env.close()
+    episodes = [tmp_path / "ep-0001.log", tmp_path / "ep-0002.log"]
+    assert sorted(tmp_path.glob("ep-*.log")) == episodes
+    for path in episodes:
+        lines = _read_lines(path)
+        assert _kind(lines[0]) == "RSG" and {_kind(line) for line in lines[1:]} == {"RDS"}
+        assert len(lines) >= 10
+        # Each file starts at the reset: the torso at the env's start beam (UT's -12, 0).
+        assert _torso_x_track(lines)[0] == pytest.approx(-12.0, abs=0.1)
+
+
 def test_bad_game_log_path_is_a_clear_cli_error(server_factory, tmp_path: Path) -> None:
     for path, reason in ((tmp_path / "no" / "such" / "dir" / "g.log", "No such file or directory"),
                          (tmp_path, "it is a directory")):
@@ -301,3 +327,21 @@ def test_writer_cut_names(tmp_path: Path) -> None:
     best = _read_lines(tmp_path / "g-best.log")
     assert [_kind(line) for line in best] == ["RSG", "RDS"]
     assert _read_lines(tmp_path / "g-0003.log") == []
+
+
+@pytest.mark.parametrize("text, reason", [
+    ("(gfLogCut (keep))", "keep needs exactly one value"),
+    ("(gfLogCut (keep a b))", "keep needs exactly one value"),
+    ("(gfLogCut (keep ../x))", "log label"),
+    ("(gfLogCut (keep /etc/passwd))", "log label"),
+    ("(gfLogCut (discard now))", "takes no arguments"),
+    ("(gfLogCut (keep best) (discard))", "both keep and discard"),
+    ("(gfLogCut (name x))", "unknown gfLogCut option"),
+])
+def test_log_cut_command_parse_errors(text: str, reason: str) -> None:
+    from server.trainer import LogCutCommand, parse_trainer_commands
+
+    cmds, errors = parse_trainer_commands(text)
+    assert cmds == [] and len(errors) == 1 and reason in errors[0], errors
+    assert parse_trainer_commands("(gfLogCut)(gfLogCut (keep best))(gfLogCut (discard))")[0] == [
+        LogCutCommand(), LogCutCommand("best"), LogCutCommand(None, True)]
