@@ -15,6 +15,7 @@ COPY gym_bridge gym_bridge
 COPY control_protocol control_protocol
 COPY algorithms algorithms
 COPY simwire simwire
+COPY viewer viewer
 COPY configs configs
 COPY scripts scripts
 RUN pip install -e .

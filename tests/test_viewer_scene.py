@@ -146,3 +146,13 @@ def test_reads_a_real_rcssserver3d_stream() -> None:
     assert scene.game.team_left == "A" and scene.game.play_mode == "BeforeKickOff"
     looks = [look_for(scene.drawables()[i], robot.robot_type) for i in robot.drawables]
     assert all(look is not None for look in looks) and len(looks) == 23
+
+
+def test_iter_game_log_reads_a_truncated_gzip_log_up_to_the_cut(tmp_path: Path) -> None:
+    view = MonitorClientView()
+    lines = [view.message(_snapshot((_robot(1, 0, "left", 1, (0.1 * k, 0.0), 0.0),), t=0.04 * k)) for k in range(40)]
+    raw = gzip.compress(("\n".join(lines) + "\n").encode())
+    path = tmp_path / "killed.log.gz"
+    path.write_bytes(raw[: len(raw) * 2 // 3])  # a server killed mid-write
+    got = list(iter_game_log(path))
+    assert 0 < len(got) < len(lines) and got[:-1] == lines[: len(got) - 1]

@@ -21,11 +21,12 @@ from walk_engine.nao_model import ROBOT_TYPES, nao_model
 
 RGBA = tuple[float, float, float, float]
 
-#: Team colours as RoboViz draws them: left blue, right red; grey before a team is set.
+#: Team colours as RoboViz draws them: left blue, right red; grey before a team is set (matTeam / matNone).
 TEAM_RGBA: dict[str, RGBA] = {
     "matLeft": (0.16, 0.38, 0.95, 1.0),
     "matRight": (0.90, 0.18, 0.15, 1.0),
     "matNone": (0.55, 0.55, 0.55, 1.0),
+    "matTeam": (0.55, 0.55, 0.55, 1.0),  # SimSpark's team material before init
 }
 #: Colours of SimSpark's plain materials that robots and the ball use.
 MATERIAL_RGBA: dict[str, RGBA] = {

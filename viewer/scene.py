@@ -386,7 +386,12 @@ def iter_game_log(path: str | Path) -> Iterator[str]:
     else:
         opener = open
     with opener(p, "rt", encoding="ascii", errors="replace") as f:
-        for line in f:
-            line = line.strip()
-            if line:
-                yield line
+        try:
+            for line in f:
+                line = line.strip()
+                if line:
+                    yield line
+        except EOFError:
+            # A compressed log of a server that was killed ends mid-stream: what came before is good.
+            # The last line may be cut; SceneState.apply rejects it with a SceneError.
+            return
