@@ -30,6 +30,7 @@ import json
 import logging
 import math
 import signal
+import socket
 import statistics
 import sys
 import time
@@ -50,6 +51,7 @@ from agent_client.position import (
     TorsoPose,
     VisionTruthSource,
 )
+from simwire.framing import encode_frame
 from walk_engine.nao_model import CAMERA_REL_TORSO_M
 
 log = logging.getLogger("agent_client.walk_test")
@@ -97,6 +99,10 @@ class WalkTestConfig:
     beam_noise: bool = True
     #: Write a per-cycle CSV (trial, time, x, y, z, heading, tilt, turn) here.
     trace_path: str | None = None
+    #: With ``host``: that server's monitor/trainer port. Each trial sets the play mode to PlayOn
+    #: there before walking, because SimSpark's rules move a robot that crosses the halfway line
+    #: before kick-off back into its own half (gaitforge's own server does not).
+    monitor_port: int | None = None
 
 
 class _Stop(Exception):
@@ -172,6 +178,8 @@ def run_trial(cfg: WalkTestConfig, host: str, port: int, trial: int, trace: Text
             raise RuntimeError(f"{source.name}: no torso pose during the settle phase")
         start: TorsoPose = pose
         start_time_s: float | None = None
+        if cfg.host is not None and cfg.monitor_port is not None:
+            set_play_mode(cfg.host, cfg.monitor_port, "PlayOn")
         agent.set_command(*cfg.command)
         turn = cfg.command[2]
         fell = reached = False
@@ -216,6 +224,12 @@ def run_trial(cfg: WalkTestConfig, host: str, port: int, trial: int, trace: Text
         )
     finally:
         agent.close()
+
+
+def set_play_mode(host: str, monitor_port: int, play_mode: str) -> None:
+    """Send the trainer command ``(playMode <play_mode>)`` to a server's monitor port."""
+    with socket.create_connection((host, monitor_port), timeout=10.0) as sock:
+        sock.sendall(encode_frame(f"(playMode {play_mode})"))
 
 
 def _stats(values: list[float]) -> dict[str, float | None]:
@@ -317,6 +331,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--json", metavar="PATH", default=None, help="write trials and summary as JSON")
     ap.add_argument("--host", default=None, help="use a running server instead of starting one")
     ap.add_argument("--port", type=int, default=3100, help="agent port of --host (default %(default)s)")
+    ap.add_argument("--monitor-port", type=int, default=None, metavar="PORT",
+                    help="monitor/trainer port of --host: each trial sets PlayOn there before walking "
+                         "(rcssserver3d moves a robot that crosses the halfway line before kick-off back)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the server started here (default %(default)s)")
     ap.add_argument("--timeout-s", type=float, default=180.0,
                     help="simulated seconds of walking per trial (default %(default)s)")
@@ -352,8 +369,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         host=args.host, port=args.port, seed=args.seed, timeout_s=args.timeout_s, settle_s=args.settle_s,
         start_xy_m=args.start, fall_height_m=args.fall_height_m, fall_tilt_deg=args.fall_tilt_deg,
         heading_hold_gain=args.heading_hold, trace_path=args.trace, servo_gain=args.servo_gain,
-        servo_predict=args.servo_predict, beam_noise=args.beam_noise,
+        servo_predict=args.servo_predict, beam_noise=args.beam_noise, monitor_port=args.monitor_port,
     )
+    if args.monitor_port is not None and args.host is None:
+        ap.error("--monitor-port needs --host (the server started here needs no play mode)")
     if args.heading_hold < 0:
         ap.error("--heading-hold must be >= 0")
 

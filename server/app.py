@@ -421,6 +421,9 @@ class SimServer:
                     try:
                         conn.read_available()
                     except ClientClosed as exc:
+                        if isinstance(conn, MonitorSession):
+                            # A trainer that sends a command and closes at once (rcssserver3d carries it out).
+                            self._process_frames(conn, self._handle_monitor_frame)
                         self._drop(conn, str(exc))
                     except FrameTooLarge as exc:
                         self._drop(conn, f"{exc}; the stream cannot be trusted", logging.WARNING)

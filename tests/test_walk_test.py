@@ -186,3 +186,23 @@ def test_position_source_choice_prefers_truth_and_labels_estimates():
     assert isinstance(vision, VisionTruthSource) and not vision.estimated
     odometry = _choose_source([plain, plain, plain], 0, "left")
     assert isinstance(odometry, LegOdometrySource) and odometry.estimated
+
+
+def test_set_play_mode_reaches_the_server_and_monitor_port_needs_host():
+    from simwire.framing import read_frame
+    from viewer.scene import SceneState
+    from agent_client.walk_test import set_play_mode
+    import socket
+
+    with LocalServer(sync=False, real_time=True) as srv:  # cycles (and monitor messages) without agents
+        set_play_mode("127.0.0.1", srv.monitor_port, "PlayOn")
+        scene = SceneState()
+        with socket.create_connection(("127.0.0.1", srv.monitor_port), timeout=10) as mon:
+            for _ in range(10):  # the play mode is in the message header once it changed
+                scene.apply(read_frame(mon).decode())
+                if scene.game.play_mode == "PlayOn":
+                    break
+        assert scene.game.play_mode == "PlayOn"
+    proc = subprocess.run([sys.executable, "-m", "agent_client.walk_test", "--monitor-port", "3200"],
+                          capture_output=True, text=True, timeout=60, cwd=REPO)
+    assert proc.returncode == 2 and "--monitor-port needs --host" in proc.stderr
