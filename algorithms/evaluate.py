@@ -22,6 +22,10 @@ writes PNG traces of one extra walk to ``RUN/eval/``, like the paper's figures:
 CoM minus the midpoint between the feet, lateral and forward) and ``zmp.png``
 (Fig. 12: the ZMP, from the foot pressure sensors, inside the feet's support
 polygons), plus the per-cycle ``trace.csv`` they are drawn from.
+
+``--video FILE`` (gait-parameter runs): one more walk each of the best and the
+default parameters, recorded as game logs and rendered side by side into an
+MP4 or GIF (algorithms/walk_video.py, viewer/video.py).
 """
 
 from __future__ import annotations
@@ -563,6 +567,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="policy runs: the best episode's weights or the last checkpoint's (default %(default)s)")
     ap.add_argument("--no-traces", action="store_true", help="skip the traced walk and its PNGs")
     ap.add_argument("--json", metavar="PATH", help="write the rows here (default RUN/eval/table.json)")
+    ap.add_argument("--video", metavar="FILE",
+                    help="also record one walk of the best and one of the default parameters (gait-parameter runs) "
+                         "and render them side by side to FILE (.mp4 or .gif; algorithms/walk_video.py)")
     ap.add_argument("-v", "--verbose", action="store_true")
     return ap
 
@@ -579,10 +586,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, on_term)
+    if args.video:  # refuse before the long evaluation, not after
+        from algorithms.walk_video import check_video_path, run_walk_entries
+        from viewer.video import VideoError
+
+        try:
+            run_walk_entries(RunFolder(args.run).require())
+            check_video_path(args.video)
+        except (RunFolderError, VideoError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
     try:
         rows, files = evaluate_run(args.run, distance_m=args.distance, trials=args.trials, seed=args.seed,
                                    baseline=args.baseline, traces=not args.no_traces, timeout_s=args.timeout_s,
                                    which=args.policy)
+        if args.video:
+            from algorithms.walk_video import video_of_run
+
+            walks, stats = video_of_run(args.run, args.video, distance_m=args.distance, seed=args.seed,
+                                        timeout_s=args.timeout_s)
+            files += [stats.path, *(w.log_path for w in walks)]
+            print(stats.summary(), file=sys.stderr)
     except RunFolderError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
