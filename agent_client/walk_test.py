@@ -99,9 +99,10 @@ class WalkTestConfig:
     beam_noise: bool = True
     #: Write a per-cycle CSV (trial, time, x, y, z, heading, tilt, turn) here.
     trace_path: str | None = None
-    #: With ``host``: that server's monitor/trainer port. Each trial sets the play mode to PlayOn
-    #: there before walking, because SimSpark's rules move a robot that crosses the halfway line
-    #: before kick-off back into its own half (gaitforge's own server does not).
+    #: With ``host``: that server's monitor/trainer port. Each trial sets the game time to 0 and the
+    #: play mode to PlayOn there before walking (and PlayOn again if the referee leaves it), because
+    #: SimSpark's rules move a robot that crosses the halfway line before kick-off back into its own
+    #: half (gaitforge's own server does not).
     monitor_port: int | None = None
 
 
@@ -109,6 +110,8 @@ class _Stop(Exception):
     pass
 
 
+#: Cycles to wait for a PlayOn sent to the trainer port to show in GS before sending it again.
+_PLAY_ON_RESEND_CYCLES = 10
 #: Perceptions looked at before choosing a position source: See (with mypos) comes every 3rd.
 _SOURCE_PROBE_CYCLES = 3
 
@@ -178,8 +181,10 @@ def run_trial(cfg: WalkTestConfig, host: str, port: int, trial: int, trace: Text
             raise RuntimeError(f"{source.name}: no torso pose during the settle phase")
         start: TorsoPose = pose
         start_time_s: float | None = None
-        if cfg.host is not None and cfg.monitor_port is not None:
-            set_play_mode(cfg.host, cfg.monitor_port, "PlayOn")
+        keep_play_on = cfg.host is not None and cfg.monitor_port is not None
+        if keep_play_on:
+            set_play_mode(cfg.host, cfg.monitor_port, "PlayOn", game_time_s=0.0)  # type: ignore[arg-type]
+        play_on_sent_cycle = 0
         agent.set_command(*cfg.command)
         turn = cfg.command[2]
         fell = reached = False
@@ -190,6 +195,13 @@ def run_trial(cfg: WalkTestConfig, host: str, port: int, trial: int, trace: Text
         while True:
             perception = agent.receive()
             cycles += 1
+            gs = perception.game_state
+            if keep_play_on and gs is not None and gs.play_mode not in (None, "PlayOn") \
+                    and cycles - play_on_sent_cycle > _PLAY_ON_RESEND_CYCLES:
+                # The referee left PlayOn (half time, a goal, ...): its rules would move the robot.
+                log.info("trial %d: play mode %s; setting PlayOn again", trial, gs.play_mode)
+                set_play_mode(cfg.host, cfg.monitor_port, "PlayOn")  # type: ignore[arg-type]
+                play_on_sent_cycle = cycles
             new_pose = source.update(perception)
             if new_pose is not None:
                 pose = new_pose
@@ -226,9 +238,15 @@ def run_trial(cfg: WalkTestConfig, host: str, port: int, trial: int, trace: Text
         agent.close()
 
 
-def set_play_mode(host: str, monitor_port: int, play_mode: str) -> None:
-    """Send the trainer command ``(playMode <play_mode>)`` to a server's monitor port."""
+def set_play_mode(host: str, monitor_port: int, play_mode: str, game_time_s: float | None = None) -> None:
+    """Send the trainer commands ``[(time <game_time_s>)] (playMode <play_mode>)`` to a server's monitor port.
+
+    Setting the game time back keeps a long series of trials away from half time and game over
+    (SimSpark's halves are 300 s, and it ignores play-mode changes after GameOver).
+    """
     with socket.create_connection((host, monitor_port), timeout=10.0) as sock:
+        if game_time_s is not None:
+            sock.sendall(encode_frame(f"(time {game_time_s:g})"))
         sock.sendall(encode_frame(f"(playMode {play_mode})"))
 
 
