@@ -25,6 +25,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 REPO = Path(__file__).resolve().parent.parent
 if str(REPO) not in sys.path:  # run as a script from a checkout
@@ -34,6 +35,10 @@ from algorithms.config import ConfigError, load_config  # noqa: E402
 from algorithms.evaluate import evaluate_run, format_table2, rows_to_json  # noqa: E402
 from algorithms.run_folder import default_run_dir  # noqa: E402
 from algorithms.train import train  # noqa: E402
+from agent_client.local_server import LocalServer  # noqa: E402
+
+if TYPE_CHECKING:
+    from viewer.web import ViewerThread
 
 log = logging.getLogger("demo")
 
@@ -55,14 +60,46 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                     help="more config overrides (see python -m algorithms.train --help)")
     ap.add_argument("--out", default=None, help="run folder (default runs/demo-<UTC time>)")
+    ap.add_argument("--viewer-port", type=int, default=8080, help="port of the browser viewer that shows the "
+                    "run's robots (default %(default)s, taken if free; 0: any free port; -1: no viewer)")
     return ap
+
+
+def start_viewer(http_port: int) -> ViewerThread | None:
+    """The browser viewer (``python -m viewer``) on the servers this demo starts; prints its URL.
+
+    The servers start deep inside training and evaluation (``LocalServer``), so each one is offered
+    to the viewer as it starts: the viewer stays on one while it runs, then moves to the next.
+    """
+    if http_port < 0:
+        return None
+    try:
+        from viewer.web import LiveSource, ViewerThread
+    except ModuleNotFoundError:
+        print("(no browser viewer: it needs pip install 'gaitforge[viewer]')", file=sys.stderr)
+        return None
+    try:
+        viewer = ViewerThread(LiveSource("127.0.0.1", 0), http_port=http_port)
+    except OSError:
+        viewer = ViewerThread(LiveSource("127.0.0.1", 0), http_port=0)  # the port is taken
+    original_start = LocalServer.start
+
+    def start_and_offer(server: LocalServer) -> LocalServer:
+        started = original_start(server)
+        viewer.offer(server.host, server.monitor_port)
+        return started
+
+    LocalServer.start = start_and_offer  # type: ignore[method-assign]
+    print(f"watch the robots in a browser: {viewer.url}  (from another machine: ssh -L {viewer.port}:127.0.0.1:"
+          f"{viewer.port} <this host>, then http://localhost:{viewer.port}/)", file=sys.stderr, flush=True)
+    return viewer
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s",
                         stream=sys.stderr)
-    for noisy in ("agent_client", "agent_client.walk_test"):
+    for noisy in ("agent_client", "agent_client.walk_test", "websockets"):
         logging.getLogger(noisy).setLevel(logging.WARNING)
     if args.budget < 1 or args.trials < 1 or args.robots < 1:
         print("error: --budget, --trials and --robots must be >= 1", file=sys.stderr)
@@ -86,6 +123,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     handler.setLevel(logging.DEBUG)
     logging.getLogger().addHandler(handler)
     started = time.monotonic()
+    viewer = start_viewer(args.viewer_port)
     print(f"gaitforge demo: {cfg.algorithm} on {cfg.env.id}, {cfg.env.robots} robots, {cfg.train.budget} "
           f"evaluations -> {run_dir}", file=sys.stderr)
     try:
@@ -110,6 +148,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"demo failed: {type(exc).__name__}: {exc}\n(every server and worker was stopped; details in "
               f"{run_dir / 'train.log'})", file=sys.stderr)
         return 1
+    finally:
+        if viewer is not None:
+            viewer.stop()
     (run_dir / "eval" / "table.json").write_text(
         json.dumps({"rows": rows_to_json(rows), "files": [str(p) for p in files]}, indent=2, default=str) + "\n")
     print()

@@ -9,6 +9,7 @@ group (what a terminal does) and checks that no process of that group survives.
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -35,9 +36,12 @@ def _session_members(sid: int) -> list[int]:
 
 def test_demo_trains_evaluates_and_prints_table2(tmp_path: Path) -> None:
     run = tmp_path / "demo"
-    proc = subprocess.run([sys.executable, "scripts/demo.py", *TINY, "--out", str(run)], cwd=REPO,
-                          capture_output=True, text=True, timeout=240)
+    proc = subprocess.run([sys.executable, "scripts/demo.py", *TINY, "--out", str(run), "--viewer-port", "0"],
+                          cwd=REPO, capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stderr[-3000:]
+    # The browser viewer's URL is printed, and the viewer watched the run's servers.
+    assert re.search(r"watch the robots in a browser: http://127\.0\.0\.1:\d+/", proc.stderr), proc.stderr[-3000:]
+    assert "viewer.web INFO connected to the monitor port" in (run / "train.log").read_text()
     out = proc.stdout
     assert "Table 2" in out and "cmaes (best)" in out and "default params" in out
     for name in ("config.toml", "metrics.csv", "checkpoint.pt", "best_params.toml", "learning_curve.png",
