@@ -207,7 +207,7 @@ class AgentSession(Connection):
         self.perception: bytes | None = None
         #: That perception carries the one-time (unum N) (team side) of GS.
         self.perception_has_uniform = False
-        #: Cycles since connecting (SimSpark's mPerceptorCycle; See fires when % 3 == 0).
+        #: Perceptions built for this agent's robot so far (SimSpark's mPerceptorCycle; See fires when % 3 == 0).
         self.perceptor_cycle = 0
         #: The last accepted say of this cycle (for hearing, issue #3).
         self.said: str | None = None

@@ -368,7 +368,6 @@ class SimServer:
         self.cycle += 1
         self._pace()
         for a in ready:
-            a.perceptor_cycle += 1
             a.said = None
             if a.robot_id is not None and not a.closed:
                 self._guarded(a, self._build_perception, a)
@@ -393,7 +392,6 @@ class SimServer:
 
     def _end_cycle(self) -> None:
         for a in list(self.agents.values()):
-            a.perceptor_cycle += 1
             a.said = None
             if a.robot_id is not None and not a.closed:
                 self._guarded(a, self._build_perception, a)
@@ -762,7 +760,9 @@ class SimServer:
         hear = self._hear_text(a)
         if hear:
             parts.append(hear)
+        # See in every 3rd perception, the robot's first (the reply to scene) included, as in SimSpark.
         vision = self._vision_text(a) if a.perceptor_cycle % VISION_INTERVAL_CYCLES == 0 else ""
+        a.perceptor_cycle += 1
         parts.append(a.formatter.body(sense.gyro_dps, sense.acc_mps2, sense.joint_deg, sense.frp, vision))
         # Every client text in it passed the text rule; "replace" keeps a slip from dropping the agent.
         a.perception = encode_frame("".join(parts).encode("ascii", errors="replace"))

@@ -21,6 +21,8 @@ def test_nothing_is_sent_before_scene_then_one_perception_per_message(sync_serve
         p = a.exchange("(scene rsg/agent/nao/nao_hetero.rsg 0)")
         assert p.names[:2] == ["time", "GS"]
         assert "unum" not in p.gs
+        # rcssserver3d's reply to scene already carries a See (the robot hanging at its drop point).
+        assert "(See " in p.text
         # Before its first (syn) the agent gets exactly one perception per message, never a flood.
         assert a.nothing_arrives(0.3)
         p2 = a.exchange("(init (unum 0)(teamname Hand))")

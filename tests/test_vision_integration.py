@@ -97,12 +97,13 @@ def test_right_team_sees_flipped_training_fields_and_the_other_robot(server):
         right.send("(beam -3 0 0)(syn)")
         left.send("(syn)")
         right.recv(), left.recv()
-        for _ in range(12):
+        see_l = see_r = None
+        for _ in range(12):  # each robot's See comes every 3rd of its own perceptions, not in step
             right.send("(syn)")
             left.send("(syn)")
             pr, pl = right.recv(), left.recv()
-            see_l = parse_see(pl.text)
-            see_r = parse_see(pr.text)
+            see_l = parse_see(pl.text) or see_l
+            see_r = parse_see(pr.text) or see_r
             if see_l is not None and see_r is not None:
                 break
         assert see_r is not None and see_l is not None
