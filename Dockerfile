@@ -18,7 +18,7 @@ COPY simwire simwire
 COPY viewer viewer
 COPY configs configs
 COPY scripts scripts
-RUN pip install -e .
-# 3100 agents, 3200 monitor/trainer (server); 5600 control (agent worker)
-EXPOSE 3100 3200 5600
+RUN pip install -e '.[viewer]'
+# 3100 agents, 3200 monitor/trainer (server); 5600 control (agent worker); 8080 browser viewer
+EXPOSE 3100 3200 5600 8080
 CMD ["python", "-m", "server", "--host", "0.0.0.0"]

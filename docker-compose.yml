@@ -4,14 +4,17 @@
 #   GAITFORGE_WORKERS=4 docker-compose up --scale worker=4 trainer     # train with 4 robots
 #   GAITFORGE_CONFIG=configs/ppo.toml GAITFORGE_WORKERS=4 docker-compose up --scale worker=4 trainer
 #   docker-compose up server                                           # a server for your own agents
+#   docker-compose up server viewer                                    # + the browser viewer on it:
+#                                                                      #   http://127.0.0.1:8080/
 #
 #   GAITFORGE_CONFIG        run config for the trainer (default configs/cmaes.toml)
 #   GAITFORGE_WORKERS       robots = worker replicas; must equal --scale worker=N (default 2)
 #   GAITFORGE_TRAIN_ARGS    more trainer arguments, e.g. "--set train.budget=60"
 #   GAITFORGE_RUN           run folder name under ./runs (default compose)
 #   GAITFORGE_AGENT_PORT / GAITFORGE_MONITOR_PORT   host ports of the server service (3100 / 3200)
+#   GAITFORGE_VIEWER_PORT   host port of the viewer service (8080), published on 127.0.0.1 only
 #
-# Only the server service publishes ports to the host. Workers and trainer talk over the
+# Only the server and viewer services publish ports to the host. Workers and trainer talk over the
 # compose network: each worker runs a private simulation server inside its container (one
 # server per robot, see scripts/worker_stack.py) and serves the control protocol on port 5600;
 # the trainer finds every replica through the service name (dns+tcp://worker:5600).
@@ -32,6 +35,16 @@ services:
     ports:
       - "${GAITFORGE_AGENT_PORT:-3100}:3100"
       - "${GAITFORGE_MONITOR_PORT:-3200}:3200"
+
+  viewer:
+    <<: *gaitforge
+    depends_on:
+      - server
+    # Binds every address inside its container; the host publishes it on loopback only
+    # (another machine: ssh -L 8080:127.0.0.1:8080 HOST). It reconnects while the server starts.
+    command: ["python", "-m", "viewer", "--server", "server:3200", "--bind", "0.0.0.0", "--http-port", "8080"]
+    ports:
+      - "127.0.0.1:${GAITFORGE_VIEWER_PORT:-8080}:8080"
 
   worker:
     <<: *gaitforge

@@ -9,6 +9,7 @@ const PENALTY_EXTRA_WIDTH_M = 3.9; // penalty area width = this + GoalWidth
 const LINE_WIDTH_M = 0.06;
 const APRON_M = 2.5; // grass drawn beyond the touch and goal lines
 const FOLLOW_HEIGHT_M = 0.3;
+const SKY_HORIZON = 0xcfdde6; // the sky's lowest colour, also the fog's: the ground fades into it
 
 const $ = (id) => document.getElementById(id);
 
@@ -47,9 +48,9 @@ renderer.shadowMap.type = THREE.PCFShadowMap;
 
 const scene = new THREE.Scene();
 scene.background = skyTexture();
-scene.fog = new THREE.Fog(0xb9d3e6, 45, 120);
+scene.fog = new THREE.Fog(SKY_HORIZON, 30, 110);
 
-const camera = new THREE.PerspectiveCamera(42, 1, 0.05, 300);
+const camera = new THREE.PerspectiveCamera(42, 1, 0.05, 400);
 camera.up.set(0, 0, 1);
 camera.position.set(0, -21, 13);
 const controls = new OrbitControls(camera, canvas);
@@ -85,9 +86,9 @@ function skyTexture() {
   c.width = 2; c.height = 256;
   const g = c.getContext('2d');
   const grad = g.createLinearGradient(0, 0, 0, 256);
-  grad.addColorStop(0, '#4f86c6');
-  grad.addColorStop(0.55, '#a9cbe8');
-  grad.addColorStop(1, '#dfe9ef');
+  grad.addColorStop(0, '#5b8fcc');
+  grad.addColorStop(0.6, '#a9c8e2');
+  grad.addColorStop(1, '#cfdde6');
   g.fillStyle = grad;
   g.fillRect(0, 0, 2, 256);
   const t = new THREE.CanvasTexture(c);
@@ -114,6 +115,8 @@ function buildField(f) {
   const grassB = new THREE.MeshStandardMaterial({ color: 0x48a844, roughness: 0.95 });
   const apron = new THREE.MeshStandardMaterial({ color: 0x357f33, roughness: 1 });
   const white = new THREE.MeshStandardMaterial({ color: 0xf4f4f0, roughness: 0.7 });
+  const land = new THREE.MeshStandardMaterial({ color: 0x3b7d36, roughness: 1 });
+  group.add(flat(300, 300, 0, 0, -0.004, land)); // the ground around the pitch, fading into the fog
   group.add(flat(L + 2 * APRON_M + 2 * GD, W + 2 * APRON_M, 0, 0, -0.002, apron));
   const stripes = 12;
   for (let i = 0; i < stripes; i++) {
@@ -383,10 +386,12 @@ function robotsSpread() {
 }
 
 function setCameraMode(mode) {
-  if (!(mode === 'overview' || mode === 'robots' || /^robot:\d+$/.test(mode))) return false;
+  if (!(mode === 'overview' || mode === 'robots' || mode === 'free' || /^robot:\d+$/.test(mode))) return false;
   state.cameraMode = mode;
   $('camera-mode').value = mode;
-  if (mode === 'overview') {
+  if (mode === 'free') {
+    // stays where it is
+  } else if (mode === 'overview') {
     controls.target.set(0, 0, 0);
     camera.position.set(0, -21, 13);
   } else {
@@ -399,6 +404,19 @@ function setCameraMode(mode) {
     controls.target.copy(p);
     camera.position.copy(p).add(dir);
   }
+  controls.update();
+  dirty = true;
+  return true;
+}
+
+// A fixed camera: eye at `position`, looking at `target` (field metres); orbiting stays free.
+function setView(position, target) {
+  const ok = (v) => Array.isArray(v) && v.length === 3 && v.every(Number.isFinite);
+  if (!ok(position) || !ok(target)) return false;
+  state.cameraMode = 'free';
+  $('camera-mode').value = 'free';
+  camera.position.set(...position);
+  controls.target.set(...target);
   controls.update();
   dirty = true;
   return true;
@@ -536,6 +554,7 @@ function viewPixels() {
 
 window.gaitforgeViewer = Object.assign(state, {
   setCamera: setCameraMode,
+  setView,
   follow: (i) => setCameraMode(`robot:${i}`),
   play, pause, seek, setSpeed,
   robotScreenBox,
