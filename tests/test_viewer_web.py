@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import gzip
 import hashlib
+import json
 import math
 import re
 from pathlib import Path
@@ -56,8 +57,11 @@ def test_frame_matrices_are_world_times_offset_in_part_order() -> None:
     assert {p[3] for p in desc.parts} == {None, 0, 1}  # the ball, then both robots
     assert [(r["side"], r["unum"], r["type"]) for r in frame.robots] == [("left", 3, 0), ("right", 7, 4)]
     assert frame.robots[0]["torso"] == pytest.approx([-2.0, 1.0, 0.4], abs=1e-4)
-    assert frame.ball == pytest.approx((1.0, -2.0, 0.042))
-    assert frame.game["play_mode"] == "PlayOn" and frame.game["team_left"] == "Blue"
+    doc = json.loads(frame.to_json(7, {"t_s": 1.0}))
+    assert doc["type"] == "frame" and doc["scene"] == 7 and doc["replay"] == {"t_s": 1.0}
+    np.testing.assert_allclose(doc["m"], frame.matrices.ravel(), atol=1e-4)
+    assert doc["ball"] == pytest.approx([1.0, -2.0, 0.042])
+    assert doc["game"]["play_mode"] == "PlayOn" and doc["game"]["team_left"] == "Blue"
     assert dict(desc.field)["FieldLength"] == 30.0
 
 

@@ -13,8 +13,9 @@ Bridge -> page, one JSON object per websocket text message, told apart by ``type
   all to a page that joins late. ``field`` holds the header's numeric constants (FieldLength, ...).
 - ``frame``: ``{"type": "frame", "scene": int, "m": [12 floats per part], "robots": [robot..],
   "ball": [x, y, z]|null, "game": {...}, "replay": {...}?}``. ``m`` is each part's world matrix
-  times its look offset, the top three rows column by column (``m[12k:12k+12]`` = columns 0..3 of
-  rows 0..2, metres), in the order of the scene's ``parts``. ``robot = {"index", "side", "unum",
+  times its look offset, the top three rows column by column: ``m[12 * k + 3 * c + r]`` is row ``r``
+  (0..2), column ``c`` (0..3) of part ``k``'s 4x4 matrix (column 3: position, metres), parts in the
+  order of the scene's ``parts``. ``robot = {"index", "side", "unum",
   "type", "torso": [x, y, z], "yaw_deg"}``. ``game = {"time_s", "play_mode", "half", "score_left",
   "score_right", "team_left", "team_right"}``. Replay frames add ``replay = {"t_s", "duration_s",
   "index", "frames", "playing", "speed"}`` (``t_s``: seconds since the log's first line).
@@ -118,20 +119,21 @@ class SceneDesc:
 
 @dataclass(frozen=True)
 class FrameData:
-    """One moment of the scene: ``matrices`` ``(parts, 12)`` float32 (see the module docstring), the rest as sent."""
+    """One moment of the scene: ``matrices`` ``(parts, 12)`` float32 (see the module docstring), and the
+    frame's other fields already as JSON text (``rest_json``: ``"robots":..,"ball":..,"game":..``), which
+    keeps a replay's frames small (about 1.5 KB a robot)."""
 
     matrices: np.ndarray
-    robots: tuple[dict[str, Any], ...]
-    ball: tuple[float, float, float] | None
-    game: dict[str, Any]
+    rest_json: str
 
     def to_json(self, scene_id: int, replay: dict[str, Any] | None = None) -> str:
-        doc: dict[str, Any] = {"type": "frame", "scene": scene_id,
-                               "m": np.round(self.matrices.astype(np.float64), DECIMALS).ravel().tolist(),
-                               "robots": list(self.robots), "ball": self.ball, "game": self.game}
-        if replay is not None:
-            doc["replay"] = replay
-        return json.dumps(doc, separators=(",", ":"))
+        m = json.dumps(np.round(self.matrices.astype(np.float64), DECIMALS).ravel().tolist(), separators=(",", ":"))
+        extra = "" if replay is None else ',"replay":' + json.dumps(replay, separators=(",", ":"))
+        return f'{{"type":"frame","scene":{scene_id:d},"m":{m},{self.rest_json}{extra}}}'
+
+    @property
+    def robots(self) -> list[dict[str, Any]]:
+        return json.loads("{" + self.rest_json + "}")["robots"]
 
 
 def _r(value: float) -> float:
@@ -159,14 +161,12 @@ def encode_state(state: SceneState) -> tuple[SceneDesc, FrameData]:
     constants = state.game.constants
     field = tuple((k, float(constants[k])) for k in FIELD_CONSTANTS if k in constants)
     game = state.game
-    frame = FrameData(
-        matrices=packed,
-        robots=tuple({"index": r.index, "side": r.side, "unum": r.unum, "type": r.robot_type,
-                      "torso": [_r(v) for v in r.torso_pos_m], "yaw_deg": round(r.torso_yaw_deg, 2)}
-                     for r in robots),
-        ball=tuple(_r(v) for v in state.ball_pos_m) if state.ball_pos_m is not None else None,  # type: ignore[arg-type]
-        game={"time_s": _r(game.time_s), "play_mode": game.play_mode, "half": game.half,
-              "score_left": game.score_left, "score_right": game.score_right,
-              "team_left": game.team_left, "team_right": game.team_right},
-    )
-    return SceneDesc(tuple(parts), field), frame
+    rest = {
+        "robots": [{"index": r.index, "side": r.side, "unum": r.unum, "type": r.robot_type,
+                    "torso": [_r(v) for v in r.torso_pos_m], "yaw_deg": round(r.torso_yaw_deg, 2)} for r in robots],
+        "ball": [_r(v) for v in state.ball_pos_m] if state.ball_pos_m is not None else None,
+        "game": {"time_s": _r(game.time_s), "play_mode": game.play_mode, "half": game.half,
+                 "score_left": game.score_left, "score_right": game.score_right,
+                 "team_left": game.team_left, "team_right": game.team_right},
+    }
+    return SceneDesc(tuple(parts), field), FrameData(packed, json.dumps(rest, separators=(",", ":"))[1:-1])
