@@ -1,7 +1,7 @@
 """The browser viewer (viewer/web.py, viewer/static) against a live two-team game, in headless Chromium.
 
 One module-wide game: a real-time server in sync mode (writing a game log), two agents on two
-teams walking towards each other on parallel lines, the play mode set to PlayOn once both stand
+teams walking side by side, the play mode set to PlayOn once both stand
 (so the game time runs), and a raw monitor client (tests/helpers_monitor.py, independent of
 viewer.scene) that records every torso position by game time. The page's state
 (``window.gaitforgeViewer``) is compared with that record; its 3D view is checked pixel by pixel
@@ -45,10 +45,12 @@ VIEWER_URL_RE = re.compile(r"gaitforge viewer: open (http://\S+)")
 #: Page state and a raw monitor's record must agree to this, m (both read the same message; the
 #: page's numbers are rounded to 0.1 mm).
 POSITION_TOL_M = 0.01
-#: Beam of both agents in their own team's frame: the right team's is mirrored, so the two walk
-#: towards each other on lines 5 m apart (they drift inwards a little, never into each other).
-BEAM = "-4,2.5,0"
+#: The two teams (the first one joins first: it plays on the left) and each one's beam in its own
+#: team's frame (the right team's is mirrored, and like SimSpark the server keeps it in its own half):
+#: the left robot starts at (-4, 2.5), the right one at (1, -1), both facing +x. They walk side by
+#: side (both drift towards -y, about 0.25 m/s), a few metres apart, clear of the centre spot's ball.
 TEAMS = ("Blues", "Reds")
+BEAMS = {"Blues": "-4,2.5,0", "Reds": "-1,1,180"}
 #: Lines of the game log replayed: 14 s at 25 lines/s, of which the first few pass before both
 #: robots have joined and the game is on.
 REPLAY_LINES = 350
@@ -153,15 +155,16 @@ def game(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Game]:
         reader = threading.Thread(target=truth.run, daemon=True)
         viewer = None
         try:
-            for team in TEAMS:
+            deadline = time.monotonic() + 60
+            for joined, team in enumerate(TEAMS, 1):
                 agents.append(subprocess.Popen(
                     [sys.executable, "-m", "agent_client", "--port", str(server.agent_port), "--team", team,
-                     "--unum", "1", "--command", "1,0,0", "--beam", BEAM], cwd=REPO_ROOT,
+                     "--unum", "1", "--command", "1,0,0", "--beam", BEAMS[team]], cwd=REPO_ROOT,
                     stdout=subprocess.DEVNULL, stderr=open(tmp / f"agent_{team}.log", "wb")))
-            deadline = time.monotonic() + 60
-            while len(client.model.meshes("naobody0.obj")) < 2 or "team_right" not in client.model.header:
-                assert time.monotonic() < deadline, "the two agents did not join"
-                client.read_one()
+                side = "team_left" if joined == 1 else "team_right"
+                while len(client.model.meshes("naobody0.obj")) < joined or side not in client.model.header:
+                    assert time.monotonic() < deadline, f"agent {team} did not join"
+                    client.read_one()
             client.drain(wait_s=0.5, max_s=1.0)  # the beams land
             client.command("(playMode PlayOn)")
             reader.start()
@@ -246,7 +249,7 @@ def test_live_game_two_teams_walking_positions_match_the_server(game: Game, brow
                              "JSON.parse(JSON.stringify(gaitforgeViewer))", timeout_s=60)
     assert state["source"] == "live"
     assert sorted(r["side"] for r in state["robots"]) == ["left", "right"]
-    assert {state["teamLeft"], state["teamRight"]} == set(TEAMS)
+    assert (state["teamLeft"], state["teamRight"]) == TEAMS
     assert state["playMode"] == "PlayOn"
     first = _page_sample(browser)
     _match_truth(game, first)
@@ -261,8 +264,8 @@ def test_live_game_two_teams_walking_positions_match_the_server(game: Game, brow
         assert moved > 0.2 * WALK_SAMPLE_S, (f"the {side} robot moved only {moved:.2f} m in "
                                              f"{second['t'] - first['t']:.2f} s of play: not walking")
         assert by_side2[side][2] > 0.25, f"the {side} robot fell (torso at {by_side2[side][2]:.2f} m)"
-    # Walking towards each other: the left team's robot goes +x, the right team's -x.
-    assert by_side2["left"][0] > by_side1["left"][0] and by_side2["right"][0] < by_side1["right"][0]
+    # Both face +x (the right team's beam is turned by 180 degrees in its own frame).
+    assert by_side2["left"][0] > by_side1["left"][0] and by_side2["right"][0] > by_side1["right"][0]
 
 
 def test_live_view_shows_grass_and_each_robot_in_its_team_colour(game: Game, browser: HeadlessBrowser,
