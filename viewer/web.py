@@ -272,7 +272,10 @@ class LiveSource:
             try:
                 reader, writer = await asyncio.open_connection(self.host, self.port)
             except OSError as exc:
-                self._status(False, f"cannot reach {self.name} ({exc.strerror or exc}); retrying")
+                detail = f"cannot reach {self.name} ({exc.strerror or exc}); retrying"
+                if detail != self.detail:  # once, not at every retry
+                    log.warning("%s", detail)
+                self._status(False, detail)
                 await self._pause(delay)
                 delay = min(delay * 2, RECONNECT_MAX_S)
                 continue
