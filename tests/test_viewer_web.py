@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import base64
 import gzip
 import hashlib
@@ -19,7 +20,9 @@ from viewer.looks import look_for
 from viewer.scene import SceneState
 from viewer.web import (
     LOG_LINE_INTERVAL_S,
+    MAX_QUEUED_MESSAGES,
     LogError,
+    PageSender,
     Playback,
     ReplayLog,
     SceneTracker,
@@ -178,3 +181,34 @@ def test_static_files_and_the_pages_csp() -> None:
     importmap = re.search(rb'<script type="importmap">(.*?)</script>', index, re.S).group(1)  # type: ignore[union-attr]
     digest = base64.b64encode(hashlib.sha256(importmap).digest()).decode()
     assert f"'sha256-{digest}'" in csp and "default-src 'self'" in csp and "unsafe-eval" not in csp
+
+
+def test_a_page_that_does_not_read_is_closed_and_frames_never_pile_up() -> None:
+    class StuckSocket:
+        remote_address = ("127.0.0.1", 1)
+        closed_with: tuple[int, str] | None = None
+
+        async def send(self, message: str) -> None:
+            await asyncio.Event().wait()  # the page never reads
+
+        async def close(self, code: int, reason: str) -> None:
+            self.closed_with = (code, reason)
+
+    async def scenario() -> tuple[StuckSocket, PageSender]:
+        ws = StuckSocket()
+        page = PageSender(ws)  # type: ignore[arg-type]
+        sender = asyncio.create_task(page.run())
+        page.send("first")  # taken by the sender, which then blocks on it
+        await asyncio.sleep(0)
+        for k in range(1000):
+            page.send_frame(f"frame {k}")  # only the newest is kept
+        assert page.frames_dropped == 999
+        for k in range(MAX_QUEUED_MESSAGES + 10):
+            page.send(f"error {k}")
+        await asyncio.sleep(0)
+        sender.cancel()
+        return ws, page
+
+    ws, page = asyncio.run(scenario())
+    assert ws.closed_with == (1008, "not reading")
+    assert len(page._queue) == MAX_QUEUED_MESSAGES

@@ -67,6 +67,8 @@ LOG_LINE_INTERVAL_S = 0.04
 #: Page refresh of a replay at most this often, Hz (the log has 25 frames per simulated second).
 REPLAY_SEND_HZ = 30.0
 RECONNECT_MIN_S, RECONNECT_MAX_S = 0.5, 5.0
+#: Messages that must arrive (scene, status, error) queued for one page before it is closed as not reading.
+MAX_QUEUED_MESSAGES = 64
 _CONTENT_TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
                   ".css": "text/css; charset=utf-8", ".png": "image/png", ".svg": "image/svg+xml",
                   ".txt": "text/plain; charset=utf-8", ".ico": "image/x-icon"}
@@ -161,9 +163,16 @@ class PageSender:
         self._wake = asyncio.Event()
         self.frames_sent = 0
         self.frames_dropped = 0
+        self._closing = False
 
     def send(self, message: str) -> None:
         """Queue a message that must arrive (hello, status, scene, error)."""
+        if len(self._queue) >= MAX_QUEUED_MESSAGES:  # a page that sends but does not read
+            if not self._closing:
+                self._closing = True
+                log.warning("page %s does not read its messages; closing it", self.ws.remote_address)
+                asyncio.get_running_loop().create_task(self.ws.close(1008, "not reading"))
+            return
         if self._frame is not None:  # keep the order: the pending frame goes before it
             self._queue.append(self._frame)
             self._frame = None
@@ -228,7 +237,6 @@ class LiveSource:
         self.connected = False
         self.detail = f"connecting to {host}:{port}"
         self.frame_json: str | None = None
-        self.messages = 0
         self._last_error_log = 0.0
         self._next: tuple[str, int] | None = None
         self._retry_now = asyncio.Event()
@@ -320,7 +328,6 @@ class LiveSource:
     def publish(self, state: SceneState) -> None:
         """Encode ``state`` and offer it to every page."""
         changed, frame = self.tracker.update(state)
-        self.messages += 1
         self.frame_json = frame.to_json(self.tracker.scene_id)
         for page in self.pages:
             if changed:
