@@ -15,12 +15,27 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from agent_client.launcher import die_with_parent
 
 #: The server's ready line, e.g. "gaitforge server listening: agents 127.0.0.1:3100, monitor 127.0.0.1:3200 (...)".
+#: Called with every LocalServer of this process once it listens (see :func:`on_server_start`).
+_start_listeners: list[Callable[[LocalServer], None]] = []
+
+
+def on_server_start(listener: Callable[[LocalServer], None]) -> Callable[[], None]:
+    """Call ``listener(server)`` each time a LocalServer of this process is ready; returns the remover.
+
+    For watchers of servers that start deep inside training and evaluation, e.g. the demo's
+    browser viewer, which follows each new server. A listener's exception is the caller's bug and
+    propagates from :meth:`LocalServer.start`.
+    """
+    _start_listeners.append(listener)
+    return lambda: _start_listeners.remove(listener)
+
+
 READY_LINE = re.compile(
     r"listening: agents (?P<ahost>[^\s,]+):(?P<aport>\d+), monitor (?P<mhost>[^\s,]+):(?P<mport>\d+)"
 )
@@ -80,6 +95,8 @@ class LocalServer:
                 match = READY_LINE.search(self.ready_line)
                 assert match is not None
                 self.agent_port, self.monitor_port = int(match["aport"]), int(match["mport"])
+                for listener in list(_start_listeners):
+                    listener(self)
                 return self
             if self._proc.poll() is not None:
                 tail = self.log_tail()

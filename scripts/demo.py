@@ -35,7 +35,7 @@ from algorithms.config import ConfigError, load_config  # noqa: E402
 from algorithms.evaluate import evaluate_run, format_table2, rows_to_json  # noqa: E402
 from algorithms.run_folder import default_run_dir  # noqa: E402
 from algorithms.train import train  # noqa: E402
-from agent_client.local_server import LocalServer  # noqa: E402
+from agent_client.local_server import on_server_start  # noqa: E402
 
 if TYPE_CHECKING:
     from viewer.web import ViewerThread
@@ -82,14 +82,7 @@ def start_viewer(http_port: int) -> ViewerThread | None:
         viewer = ViewerThread(LiveSource("127.0.0.1", 0), http_port=http_port)
     except OSError:
         viewer = ViewerThread(LiveSource("127.0.0.1", 0), http_port=0)  # the port is taken
-    original_start = LocalServer.start
-
-    def start_and_offer(server: LocalServer) -> LocalServer:
-        started = original_start(server)
-        viewer.offer(server.host, server.monitor_port)
-        return started
-
-    LocalServer.start = start_and_offer  # type: ignore[method-assign]
+    on_server_start(lambda server: viewer.offer(server.host, server.monitor_port))
     print(f"watch the robots in a browser: {viewer.url}  (from another machine: ssh -L {viewer.port}:127.0.0.1:"
           f"{viewer.port} <this host>, then http://localhost:{viewer.port}/)", file=sys.stderr, flush=True)
     return viewer
