@@ -48,7 +48,6 @@ ranges where the robot is known (:class:`server.monitor_port.MonitorPort`).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Union
@@ -58,7 +57,7 @@ from server.game_log import check_label
 from server.game_state import PLAY_MODES
 from simwire import format_sexp, parse_sexp_tolerant
 from simwire.text import clip
-from simwire.sexp import SExp
+from simwire.sexp import SExp, finite_number
 
 Vec3 = tuple[float, float, float]
 
@@ -224,15 +223,10 @@ def _options(args: list[SExp]) -> dict[str, list[SExp]]:
 
 
 def _number(token: SExp, what: str) -> float:
-    if not isinstance(token, str):
-        raise TrainerCommandError(f"{what} must be a number, got {clip(format_sexp(token))!r}")
     try:
-        value = float(token)
-    except ValueError:
-        raise TrainerCommandError(f"{what} must be a number, got {clip(token)!r}") from None
-    if not math.isfinite(value):
-        raise TrainerCommandError(f"{what} must be finite, got {clip(token)!r}")
-    return value
+        return finite_number(token)
+    except ValueError as exc:
+        raise TrainerCommandError(f"{what} {exc}") from None
 
 
 def _bounded(check: Callable[..., float], token: SExp, what: str) -> float:

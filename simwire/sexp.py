@@ -74,6 +74,21 @@ def parse_sexp_tolerant(text: str, *, max_depth: int = MAX_DEPTH,
     return result, None
 
 
+def finite_number(atom: SExp) -> float:
+    """The finite number an atom spells; ``ValueError`` saying why for a list, a non-number, inf or nan."""
+    from simwire.text import clip  # text has no imports of its own; kept local to show the direction
+
+    if not isinstance(atom, str):
+        raise ValueError(f"must be a number, got {clip(format_sexp(atom))!r}")
+    try:
+        value = float(atom)
+    except ValueError:
+        raise ValueError(f"must be a number, got {clip(atom)!r}") from None
+    if not math.isfinite(value):
+        raise ValueError(f"must be finite, got {clip(atom)!r}")
+    return value
+
+
 def fmt2(value: float) -> str:
     """Fixed-point with 2 decimals, SimSpark's perceptor number format (``nan`` kept)."""
     if math.isnan(value):

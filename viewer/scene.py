@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from simwire.sexp import SExp, SExpError, parse_sexp
+from simwire.sexp import SExp, SExpError, finite_number, parse_sexp
 
 #: Drawable node types; every other node type only groups its children.
 _DRAWABLE_TYPES = {"StaticMesh": "mesh", "SMN": "smn"}
@@ -130,15 +130,10 @@ class _Node:
 
 
 def _float(atom: SExp, what: str) -> float:
-    if not isinstance(atom, str):
-        raise SceneError(f"{what}: expected a number, got a list")
     try:
-        value = float(atom)
-    except ValueError:
-        raise SceneError(f"{what}: {atom[:20]!r} is not a number") from None
-    if not math.isfinite(value):
-        raise SceneError(f"{what}: {atom!r} is not finite")
-    return value
+        return finite_number(atom)
+    except ValueError as exc:
+        raise SceneError(f"{what} {exc}") from None
 
 
 def _matrix(expr: list[SExp]) -> np.ndarray:
