@@ -76,3 +76,18 @@ class HillClimb(Algorithm):
         self.best_return = float(state["best_return"])
         self.steps, self.episodes, self.time_s = int(state["steps"]), int(state["episodes"]), float(state["time_s"])
         set_rng_state(self.rng, state["rng"])
+
+
+def make_params_run(folder: Any) -> Any:
+    """A CMA-ES run folder over GaitParams-v0 whose best set is the default walk (for evaluate's CLI tests)."""
+    import shutil
+    from pathlib import Path
+
+    from algorithms.evaluate import default_params_path
+
+    run = Path(folder)
+    run.mkdir()
+    (run / "config.toml").write_text('algorithm = "cmaes"\n[env]\nid = "gaitforge/GaitParams-v0"\n'
+                                     '[train]\nbudget = 1\n')
+    shutil.copy(default_params_path(), run / "best_params.toml")
+    return run

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -17,7 +16,6 @@ from algorithms.config import load_config
 from algorithms.evaluate import (
     Table2Row,
     com_sway_m,
-    default_params_path,
     format_table2,
     make_sample,
     row_from_summary,
@@ -69,11 +67,9 @@ def test_table2_text_and_binning() -> None:
 
 
 def test_evaluate_a_parameter_set_run_with_baseline(tmp_path: Path) -> None:
-    run = tmp_path / "run"
-    run.mkdir()
-    (run / "config.toml").write_text('algorithm = "cmaes"\n[env]\nid = "gaitforge/GaitParams-v0"\n'
-                                     '[train]\nbudget = 1\n')
-    shutil.copy(default_params_path(), run / "best_params.toml")
+    from helpers_train import make_params_run
+
+    run = make_params_run(tmp_path / "run")
     out = tmp_path / "table.json"
     proc = subprocess.run([sys.executable, "-m", "algorithms.evaluate", str(run), "--distance", "1", "--trials", "1",
                            "--baseline", "--json", str(out)], cwd=REPO, capture_output=True, text=True, timeout=240)

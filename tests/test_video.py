@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -138,13 +137,9 @@ def test_bad_input_is_a_clear_error(walk_log: Path, tmp_path: Path) -> None:
 
 
 def test_evaluate_video_records_best_and_default_side_by_side(tmp_path: Path) -> None:
-    from algorithms.evaluate import default_params_path
+    from helpers_train import make_params_run
 
-    run = tmp_path / "myrun"
-    run.mkdir()
-    (run / "config.toml").write_text('algorithm = "cmaes"\n[env]\nid = "gaitforge/GaitParams-v0"\n'
-                                     '[train]\nbudget = 1\n')
-    shutil.copy(default_params_path(), run / "best_params.toml")
+    run = make_params_run(tmp_path / "myrun")
     out = tmp_path / "walks.mp4"
     proc = subprocess.run([sys.executable, "-m", "algorithms.evaluate", str(run), "--distance", "0.5", "--trials", "1",
                            "--no-traces", "--video", str(out)], cwd=REPO, capture_output=True, text=True, timeout=240)
