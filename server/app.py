@@ -96,7 +96,7 @@ class SimServer:
         self.cycle_s = physics_settings(settings).cycle_s
         self._world_factory = world_factory
         self.game = GameState(random.Random(settings.seed), beam_noise=settings.beam_noise,
-                              robot_type_limits=settings.robot_type_limits)
+                              robot_type_limits=settings.robot_type_limits, decimals=settings.decimals)
         self._sel = selectors.DefaultSelector()
         self.agents: dict[int, AgentSession] = {}
         self.monitors: dict[int, MonitorSession] = {}
@@ -117,7 +117,7 @@ class SimServer:
         #: Vision and hearing (issue #3): one vision perceptor per robot, one hearing hub per world.
         self.senses = AgentSenses(vision_config(settings.vision_noise, settings.view_cone_deg,
                                                  settings.ground_truth or settings.training_fields),
-                                  settings.seed)
+                                  settings.seed, settings.decimals)
         #: Monitor views and trainer commands (issue #3).
         self.monitor_service = MonitorPort(self, self.send, self.drop_agent, seed=settings.seed)
         #: Goals and kick-offs in the shared world (no full referee).
@@ -735,7 +735,7 @@ class SimServer:
         a.hinge_effectors = frozenset(model.effector_names)
         fmt = self._formatters.get(robot_type)
         if fmt is None:
-            fmt = self._formatters[robot_type] = PerceptionFormatter(model)
+            fmt = self._formatters[robot_type] = PerceptionFormatter(model, self.settings.decimals)
         a.formatter = fmt
         self.senses.robot_created(a)
         log.info("%s: robot type %d created", a.label(), robot_type)
@@ -753,7 +753,7 @@ class SimServer:
         tail = self.game.gs_tail()
         a.perception_has_uniform = a.announce_uniform
         now_s = a.world.time_s if self.settings.world_mode == "per-agent" else self.time_s  # own clock per world
-        parts = [format_time(now_s),
+        parts = [format_time(now_s, self.settings.decimals),
                  format_gs(tail, a.unum, a.side) if a.announce_uniform else format_gs(tail)]
         if self.settings.ground_truth:
             parts.append(self._ground_truth_text(a))

@@ -35,6 +35,8 @@ from server.physics_settings import PhysicsSettings
 log = logging.getLogger(__name__)
 
 PROFILES = ("default", "rcssserver3d")
+#: Number formats of perceptions: rcssserver3d 0.7.x (2 decimals) and the SimSpark-SPL fork (3).
+PERCEPTION_DECIMALS = (2, 3)
 WORLD_MODES = ("shared", "per-agent")
 PROFILE_ENV = "GAITFORGE_SERVER_PROFILE"
 CONFIG_ENV = "GAITFORGE_SERVER_CONFIG"
@@ -75,6 +77,8 @@ class ServerSettings:
     vision_noise: bool = True
     #: Full opening of the vision cone, degrees, horizontally and vertically (SimSpark: 120; max 360).
     view_cone_deg: float = 120.0
+    #: Decimals of every number in perceptions: 2 as rcssserver3d 0.7.x writes them, 3 as the SimSpark-SPL fork does.
+    decimals: int = 2
     #: Add SimSpark's beam noise (x, y +-0.05 m, rot +-10 deg).
     beam_noise: bool = True
     #: Enforce SimSpark's per-team robot-type limits on init (max 7 per type, ...).
@@ -110,6 +114,8 @@ class ServerSettings:
                 raise ConfigError(f"{name} must be a finite number >= 0, got {value}")
         if not (math.isfinite(self.view_cone_deg) and 0 < self.view_cone_deg <= 360):
             raise ConfigError(f"view_cone_deg must be in (0, 360], got {self.view_cone_deg}")
+        if self.decimals not in PERCEPTION_DECIMALS:
+            raise ConfigError(f"decimals must be one of {PERCEPTION_DECIMALS}, got {self.decimals}")
         if self.world_mode not in WORLD_MODES:
             raise ConfigError(f"world must be one of {WORLD_MODES}, got {self.world_mode!r}")
         if self.profile not in PROFILES:
@@ -148,6 +154,7 @@ ENV_VARS: dict[str, str] = {
     "GAITFORGE_SERVER_TRAINING_FIELDS": "training_fields",
     "GAITFORGE_SERVER_VISION_NOISE": "vision_noise",
     "GAITFORGE_SERVER_VIEW_CONE": "view_cone_deg",
+    "GAITFORGE_SERVER_DECIMALS": "decimals",
     "GAITFORGE_SERVER_BEAM_NOISE": "beam_noise",
     "GAITFORGE_SERVER_ROBOT_TYPE_LIMITS": "robot_type_limits",
     "GAITFORGE_SERVER_MAX_FRAME_BYTES": "max_frame_bytes",
@@ -273,6 +280,8 @@ def build_parser(prog: str = "gaitforge-server") -> argparse.ArgumentParser:
     p.add_argument("--vision-noise", action=bo, help="SimSpark's vision noise (default on)")
     p.add_argument("--view-cone", dest="view_cone_deg", type=float, metavar="DEG",
                    help="full vision cone opening in degrees, up to 360 (default 120)")
+    p.add_argument("--decimals", type=int, choices=PERCEPTION_DECIMALS,
+                   help="decimals of the numbers in perceptions: 2 (default, rcssserver3d 0.7.x) or 3 (SimSpark-SPL)")
     p.add_argument("--beam-noise", action=bo, help="SimSpark's beam noise (default on)")
     p.add_argument("--robot-type-limits", action=bo, help="SimSpark's per-team robot-type limits (default on)")
     p.add_argument("--max-frame-bytes", type=int, metavar="N",

@@ -77,8 +77,10 @@ class GameState:
     """Teams, play mode, game time and score of one server."""
 
     def __init__(self, rng: random.Random, *, beam_noise: bool = True, robot_type_limits: bool = True,
-                 start_any_field_position: bool = False) -> None:
+                 start_any_field_position: bool = False, decimals: int = 2) -> None:
         self._rng = rng
+        #: Decimals of the GS game time (server setting ``decimals``).
+        self.decimals = decimals
         self.beam_noise = beam_noise
         self.robot_type_limits = robot_type_limits
         self.start_any_field_position = start_any_field_position
@@ -231,5 +233,5 @@ class GameState:
         """The shared part of every GS perceptor: ``(sl 0) (sr 0) (t 0.00) (pm BeforeKickOff))``."""
         if self._gs_tail is None:
             self._gs_tail = (f"(sl {self.score_left:d}) (sr {self.score_right:d}) "
-                             f"(t {self.game_time_s:.2f}) (pm {self.play_mode}))")
+                             f"(t {self.game_time_s:.{self.decimals}f}) (pm {self.play_mode}))")
         return self._gs_tail

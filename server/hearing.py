@@ -25,7 +25,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from server.spatial import to_team_frame
-from simwire import fmt2
+from simwire.sexp import fmt_fixed
 from simwire.text import atom_error
 
 MAX_SAY_CHARS = 20
@@ -49,9 +49,9 @@ class HeardMessage:
     direction_deg: float | None
     message: str
 
-    def sexp(self) -> str:
-        where = "self" if self.direction_deg is None else fmt2(self.direction_deg)
-        return f"(hear {self.team_name} {fmt2(self.game_time_s)} {where} {self.message})"
+    def sexp(self, decimals: int = 2) -> str:
+        where = "self" if self.direction_deg is None else fmt_fixed(self.direction_deg, decimals)
+        return f"(hear {self.team_name} {fmt_fixed(self.game_time_s, decimals)} {where} {self.message})"
 
 
 @dataclass

@@ -2,8 +2,8 @@
 
 Order: ``time``, ``GS``, [gaitforge ``GT``], ``hear``..., ``GYR``, ``ACC``, then the joint and
 foot-pressure perceptors in ``NaoModel.sense_order`` with ``See`` at its ("See", "") slot.
-Numbers are ``%.2f`` (the same format as ``simwire.fmt2``; ``nan`` stays ``nan``), integers
-are integers, single spaces inside a predicate, none between predicates.
+Numbers are ``%.2f`` as rcssserver3d 0.7.x writes them, or ``%.3f`` as the SimSpark-SPL fork does
+(``decimals``; the same format as ``simwire.fmt_fixed``; ``nan`` stays ``nan``), integers are integers, single spaces inside a predicate, none between predicates.
 
 Speed: this runs for every agent every cycle, so each robot type's text is one ``%``
 template per combination of feet in contact, built once and cached.
@@ -18,14 +18,19 @@ from walk_engine.nao_model import NaoModel
 
 Vec3 = Sequence[float]
 
-_HJ = "(HJ (n {name}) (ax %.2f))"
-_FRP = "(FRP (n {name}) (c %.2f %.2f %.2f) (f %.2f %.2f %.2f))"
-_IMU = "(GYR (n torso) (rt %.2f %.2f %.2f))(ACC (n torso) (a %.2f %.2f %.2f))"
+_HJ = "(HJ (n {name}) (ax %.Df))"
+_FRP = "(FRP (n {name}) (c %.Df %.Df %.Df) (f %.Df %.Df %.Df))"
+_IMU = "(GYR (n torso) (rt %.Df %.Df %.Df))(ACC (n torso) (a %.Df %.Df %.Df))"
 
 
-def format_time(time_s: float) -> str:
+def _with_decimals(template: str, decimals: int) -> str:
+    """A ``%.Df`` template with its number format fixed to ``decimals``."""
+    return template.replace("%.Df", f"%.{int(decimals)}f")
+
+
+def format_time(time_s: float, decimals: int = 2) -> str:
     """``(time (now 104.36))``: simulation time since server start, s."""
-    return "(time (now %.2f))" % time_s
+    return f"(time (now {time_s:.{decimals}f}))"
 
 
 def format_gs(game_tail: str, unum: int | None = None, side: str | None = None) -> str:
@@ -63,8 +68,9 @@ def format_ground_truth(gt: GroundTruth) -> str:
 class PerceptionFormatter:
     """Formats the body perceptors of one robot type (everything from ``GYR`` on)."""
 
-    def __init__(self, model: NaoModel) -> None:
+    def __init__(self, model: NaoModel, decimals: int = 2) -> None:
         self.model = model
+        self._hj, self._frp, self._imu = (_with_decimals(t, decimals) for t in (_HJ, _FRP, _IMU))
         order = list(model.sense_order)
         see_at = order.index(("See", "")) if ("See", "") in order else len(order)
         #: Perceptors before and after the vision slot, as (kind, name).
@@ -82,12 +88,12 @@ class PerceptionFormatter:
                 pieces = []
                 for kind, name in items:
                     if kind == "HJ":
-                        pieces.append(_HJ.format(name=name))
+                        pieces.append(self._hj.format(name=name))
                     elif kind == "FRP" and name in touching:
-                        pieces.append(_FRP.format(name=name))
+                        pieces.append(self._frp.format(name=name))
                 return "".join(pieces)
 
-            tpl = (_IMU + part(self._before_see), part(self._after_see))
+            tpl = (self._imu + part(self._before_see), part(self._after_see))
             self._templates[in_contact] = tpl
         return tpl
 

@@ -46,9 +46,11 @@ def vision_config(noise: bool = True, view_cone_deg: float = DEFAULT_VIEW_CONE_D
 class AgentSenses:
     """Vision perceptors and hearing hubs of one server."""
 
-    def __init__(self, config: VisionConfig, seed: int) -> None:
+    def __init__(self, config: VisionConfig, seed: int, decimals: int = 2) -> None:
         self.config = config
         self.seed = int(seed)
+        #: Decimals of the numbers in See and hear (server setting ``decimals``).
+        self.decimals = decimals
         self._perceptors: dict[int, VisionPerceptor] = {}
         self._hubs: dict[Any, HearingHub] = {}  # world -> hub (keyed by the object: ids get reused)
         # Marker positions of every robot of a world, computed once per server cycle.
@@ -92,7 +94,7 @@ class AgentSenses:
         head_pos, head_quat = world.body_pose(a.robot_id, "head")
         ball_pos, _ = world.ball_state()
         robots = self._markers(world, world_agents, cycle)
-        return perceptor.percept(head_pos, head_quat, a.side or "none", ball_pos, robots).sexp()
+        return perceptor.percept(head_pos, head_quat, a.side or "none", ball_pos, robots).sexp(self.decimals)
 
     def _markers(self, world: Any, world_agents: Iterable[AgentLike], cycle: int) -> list[RobotMarkers]:
         cached = self._marker_cache.get(world)
@@ -124,4 +126,4 @@ class AgentSenses:
         hub = self._hubs.get(a.world)
         if hub is None:
             return ""
-        return "".join(m.sexp() for m in hub.collect(a.id))
+        return "".join(m.sexp(self.decimals) for m in hub.collect(a.id))

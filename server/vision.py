@@ -35,7 +35,7 @@ import numpy as np
 
 from server import field as fld
 from server.spatial import normalize_deg, quat_xyzw_to_matrix, to_team_frame
-from simwire import fmt2
+from simwire.sexp import fmt_fixed
 
 Vec3 = tuple[float, float, float]
 
@@ -105,8 +105,9 @@ class Polar:
     h_deg: float
     v_deg: float
 
-    def sexp(self) -> str:
-        return f"(pol {fmt2(self.dist_m)} {fmt2(self.h_deg)} {fmt2(self.v_deg)})"
+    def sexp(self, decimals: int = 2) -> str:
+        d = decimals
+        return f"(pol {fmt_fixed(self.dist_m, d)} {fmt_fixed(self.h_deg, d)} {fmt_fixed(self.v_deg, d)})"
 
 
 @dataclass
@@ -127,19 +128,20 @@ class VisionPercept:
     ball_pos_m: Vec3 | None = None
     lines: list[tuple[Polar, Polar]] = field(default_factory=list)
 
-    def sexp(self) -> str:
+    def sexp(self, decimals: int = 2) -> str:
         """``(See (G1L (pol ..)) ... (P (team T) (id N) (head (pol ..)) ..) .. (L (pol ..) (pol ..)) ..)``."""
-        parts: list[str] = [f"({name} {pol.sexp()})" for name, pol in self.objects]
+        d = decimals
+        parts: list[str] = [f"({name} {pol.sexp(d)})" for name, pol in self.objects]
         for p in self.players:
-            body = " ".join(f"({part} {pol.sexp()})" for part, pol in p.parts)
+            body = " ".join(f"({part} {pol.sexp(d)})" for part, pol in p.parts)
             parts.append(f"(P (team {p.team_name}) (id {p.unum}) {body})")
         if self.my_pos_m is not None:
-            parts.append("(mypos " + " ".join(fmt2(c) for c in self.my_pos_m) + ")")
+            parts.append("(mypos " + " ".join(fmt_fixed(c, d) for c in self.my_pos_m) + ")")
         if self.my_orien_deg is not None:
-            parts.append(f"(myorien {fmt2(self.my_orien_deg)})")
+            parts.append(f"(myorien {fmt_fixed(self.my_orien_deg, d)})")
         if self.ball_pos_m is not None:
-            parts.append("(ballpos " + " ".join(fmt2(c) for c in self.ball_pos_m) + ")")
-        parts += [f"(L {a.sexp()} {b.sexp()})" for a, b in self.lines]
+            parts.append("(ballpos " + " ".join(fmt_fixed(c, d) for c in self.ball_pos_m) + ")")
+        parts += [f"(L {a.sexp(d)} {b.sexp(d)})" for a, b in self.lines]
         return "(See" + "".join(" " + p for p in parts) + ")"
 
     def object(self, name: str) -> Polar | None:

@@ -7,13 +7,14 @@ This package imports nothing else of gaitforge.
 """
 
 from simwire.framing import DEFAULT_MAX_FRAME_BYTES, FrameDecoder, FrameTooLarge, encode_frame, read_frame
-from simwire.sexp import SExpError, fmt2, format_sexp, parse_sexp, parse_sexp_tolerant
+from simwire.sexp import SExpError, fmt2, fmt_fixed, format_sexp, parse_sexp, parse_sexp_tolerant
 
 __all__ = [
     "DEFAULT_MAX_FRAME_BYTES",
     "FrameDecoder",
     "FrameTooLarge",
     "encode_frame",
+    "fmt_fixed",
     "read_frame",
     "SExpError",
     "fmt2",

@@ -89,11 +89,16 @@ def finite_number(atom: SExp) -> float:
     return value
 
 
-def fmt2(value: float) -> str:
-    """Fixed-point with 2 decimals, SimSpark's perceptor number format (``nan`` kept)."""
+def fmt_fixed(value: float, decimals: int) -> str:
+    """Fixed-point with ``decimals`` decimals, SimSpark's perceptor number format (``nan`` kept)."""
     if math.isnan(value):
         return "nan"
-    return f"{value:.2f}"
+    return f"{value:.{decimals}f}"
+
+
+def fmt2(value: float) -> str:
+    """Fixed-point with 2 decimals, rcssserver3d's perceptor number format (``nan`` kept)."""
+    return fmt_fixed(value, 2)
 
 
 def format_sexp(expr: SExp) -> str:

@@ -223,3 +223,18 @@ def test_sync_with_real_time_still_waits_and_advances_one_cycle_per_syn(server_f
         a.send("(syn)")
         a.recv()
         assert a.nothing_arrives(0.2), "synced: no perception without the next (syn)"
+
+
+@pytest.mark.parametrize("decimals", [2, 3])
+def test_decimals_sets_every_perception_number_format(server_factory, decimals):
+    """--decimals 3 writes numbers as the SimSpark-SPL fork does (0.042), 2 as rcssserver3d 0.7.x (0.04)."""
+    sp = server_factory("--sync", "--no-real-time", "--training-fields", "--decimals", str(decimals))
+    with sp.agent() as a:
+        a.handshake(0, team="Digits", beam=(-4.0, 1.5, 0.0))
+        texts = [a.exchange("(syn)").text for _ in range(6)]
+    text = next(t for t in texts if "(See " in t and "(FRP " in t)
+    number = rf"-?\d+\.\d{{{decimals}}}"
+    for pattern in (rf"\(time \(now {number}\)\)", rf"\(t {number}\)", rf"\(ax {number}\)", rf"\(rt {number} ",
+                    rf"\(pol {number} {number} {number}\)", rf"\(ballpos {number} ", rf"\(c {number} "):
+        assert re.search(pattern, text), (pattern, text[:300])
+    assert not re.search(rf"\(ax -?\d+\.\d{{{5 - decimals}}}\)", text)
