@@ -19,8 +19,13 @@ gaitforge's shims: ``rcssserver3d`` is a small script that execs a symlink named
 pointing at gaitforge-server (README's drop-in: under that program name gaitforge picks the
 rcssserver3d profile, sync + no real time + training fields) with its stdout/stderr appended to a
 log in the bench's log folder (FCP throws server output away). ``simspark`` (FCP uses it only for
-Test, not Train) execs gaitforge-server with GAITFORGE_SERVER_PROFILE=rcssserver3d, because
-gaitforge recognizes only the name ``rcssserver3d``.
+Test, not Train) does the same through a symlink named ``simspark``, a name that picks the
+rcssserver3d profile too.
+
+``--until-done`` runs the training to FCP's own end instead (its total_steps: 50k for Fall), with
+``--seconds`` as the limit: the run ends when FCP prints that it killed its servers after
+training; the bench then leaves FCP's menu with Ctrl-C, as a user does, and reports FCP's exit
+status (0: "ctrl+c pressed, exiting..."). bench/fcp_interop.py uses this for its Fall check.
 
 What is measured: FCP's own progress output, i.e. the table SB3's PPO prints after every rollout
 (FCP builds PPO with verbose=1): ``time/total_timesteps`` (env steps summed over the training envs)
@@ -61,6 +66,8 @@ TAG_VAR = "GF_FCP_GYM_BENCH"
 LEARN_START = "Using cpu device"  # SB3, printed by PPO(...) right before FCP calls learn()
 SB3_ROW = re.compile(r"^\|\s+(fps|iterations|time_elapsed|total_timesteps)\s+\|\s+([-+0-9.eE]+)\s+\|")
 ERROR_HINTS = ("Traceback", "Error", "error:", "Exception", "Closing...", "Killed")
+#: FCP's own last line of a finished training (Server.kill after learn): not an error.
+TRAIN_DONE = re.compile(r"^Killed \d+ rcssserver3d processes starting at \d+")
 
 
 # ----------------------------------------------------------------------------- processes
@@ -143,7 +150,10 @@ class FcpRun:
 
     live: list["FcpRun"] = []
 
-    def __init__(self, argv: list[str], cwd: str, env: dict, stdin_text: str, log: Path, token: str) -> None:
+    def __init__(self, argv: list[str], cwd: str, env: dict, stdin_text: str, log: Path, token: str,
+                 close_stdin: bool = True) -> None:
+        """``close_stdin``: EOF after ``stdin_text`` (a further prompt fails at once); False keeps stdin
+        open and silent, as a terminal nobody types into (FCP's test mode polls stdin for speed input)."""
         self.token = token
         self.lines: list[tuple[float, str]] = []
         self.log = open(log, "w", encoding="utf-8", errors="replace")
@@ -152,7 +162,10 @@ class FcpRun:
         FcpRun.live.append(self)
         try:
             self.p.stdin.write(stdin_text.encode())
-            self.p.stdin.close()  # EOF after the menu answers: any further prompt fails instead of hanging
+            if close_stdin:
+                self.p.stdin.close()  # EOF after the menu answers: any further prompt fails instead of hanging
+            else:
+                self.p.stdin.flush()
         except BrokenPipeError:
             pass
         self.reader = threading.Thread(target=self._read, daemon=True)
@@ -167,8 +180,31 @@ class FcpRun:
             self.log.write(raw.decode(errors="replace"))
             self.log.flush()
 
+    def interrupt_until_exit(self, max_signals: int = 5, gap_s: float = 2.0) -> int | None:
+        """Press Ctrl-C (SIGINT to FCP's main process) until it exits, as a user leaves FCP's menus.
+
+        Returns its exit status, None if it still runs after ``max_signals`` presses.
+        """
+        for _ in range(max_signals):
+            if self.p.poll() is not None:
+                break
+            try:
+                os.kill(self.p.pid, signal.SIGINT)
+            except ProcessLookupError:
+                break
+            try:
+                self.p.wait(gap_s)
+            except subprocess.TimeoutExpired:
+                pass
+        return self.p.poll()
+
     def stop(self) -> list[str]:
         """SIGKILL FCP's group, then everything tagged (its servers); returns survivors."""
+        try:
+            if not self.p.stdin.closed:
+                self.p.stdin.close()
+        except OSError:
+            pass
         try:
             os.killpg(self.p.pid, signal.SIGKILL)
         except (ProcessLookupError, PermissionError):
@@ -272,11 +308,11 @@ def _make_gaitforge_shims(shim: Path, gaitforge: str, logdir: Path) -> None:
         "#!/bin/bash\n"
         "# gaitforge as rcssserver3d: run under the program name rcssserver3d (its profile), log kept\n"
         f"exec {q(link_dir / 'rcssserver3d')} \"$@\" >> {q(logdir)}/gaitforge-server-$$.log 2>&1\n")
+    (link_dir / "simspark").symlink_to(gaitforge)
     (shim / "simspark").write_text(
         "#!/bin/bash\n"
-        "# gaitforge as simspark (FCP's test server): gaitforge knows only the name rcssserver3d\n"
-        f"GAITFORGE_SERVER_PROFILE=rcssserver3d exec {q(gaitforge)} \"$@\" "
-        f">> {q(logdir)}/gaitforge-simspark-$$.log 2>&1\n")
+        "# gaitforge as simspark (FCP's test server): the program name simspark picks the rcssserver3d profile too\n"
+        f"exec {q(link_dir / 'simspark')} \"$@\" >> {q(logdir)}/gaitforge-simspark-$$.log 2>&1\n")
     for f in ("rcssserver3d", "simspark"):
         (shim / f).chmod(0o755)
 
@@ -322,7 +358,9 @@ def _collect_fcp_output(fcp: Path, opts, kind: str, logdir: Path, before: set[Pa
     return out
 
 
-def _run(kind: str, bindir: Path, opts, logdir: Path, menu: int, ports: tuple[int, int]) -> dict:
+def _run(kind: str, bindir: Path, opts, logdir: Path, menu: int, ports: tuple[int, int],
+         until_done: bool = False) -> dict:
+    """One training run; ``until_done``: until FCP finished training (``opts.seconds`` the limit), then exit FCP."""
     fcp = Path(opts.fcp)
     token = uuid.uuid4().hex
     p, m = ports
@@ -337,7 +375,10 @@ def _run(kind: str, bindir: Path, opts, logdir: Path, menu: int, ports: tuple[in
     argv = [opts.fcp_python, "Run_Utils.py", "-i", "localhost", "-p", str(p), "-m", str(m)]
     res["argv"] = " ".join(argv)
     t_start = time.monotonic()
-    run = FcpRun(argv, str(fcp), env, f"{menu}\n0\n", logdir / f"{kind}-fcp.log", token)
+    run = FcpRun(argv, str(fcp), env, f"{menu}\n0\n", logdir / f"{kind}-fcp.log", token,
+                 close_stdin=not until_done)  # an open stdin: FCP waits at its menu after training
+    res["finished"] = False
+    done_scan = 0  # FCP's lines before this index were looked at for TRAIN_DONE
     servers_seen: dict[int, str] = {}
     t_learn = None
     deadline = t_start + opts.startup_timeout
@@ -354,6 +395,16 @@ def _run(kind: str, bindir: Path, opts, logdir: Path, menu: int, ports: tuple[in
                         deadline = t_learn + opts.seconds
                         res["startup_s"] = t_learn - t_start
                         break
+            if until_done and any(TRAIN_DONE.match(line) for _, line in run.lines[done_scan:]):
+                res["finished"] = True
+                res["train_s"] = now - (t_learn or t_start)
+                res["exit_rc"] = run.interrupt_until_exit()
+                if res["exit_rc"] is None:
+                    res["crashed"].append("FCP did not exit at Ctrl-C after training")
+                elif res["exit_rc"] != 0:
+                    res["crashed"].append(f"FCP exited with rc {res['exit_rc']} at Ctrl-C after training")
+                break
+            done_scan = max(0, len(run.lines) - 1)
             if run.p.poll() is not None:
                 res["crashed"].append(f"FCP exited (rc {run.p.returncode}) "
                                       f"{now - (t_learn or t_start):.0f} s after "
@@ -362,12 +413,14 @@ def _run(kind: str, bindir: Path, opts, logdir: Path, menu: int, ports: tuple[in
             if now >= deadline:
                 if t_learn is None:
                     res["crashed"].append(f"training did not start within {opts.startup_timeout:g} s")
+                elif until_done:
+                    res["crashed"].append(f"training not finished after {opts.seconds:g} s")
                 break
             time.sleep(0.25)
         t_end = time.monotonic()
         alive = _tagged_pids(token)
         gone = [c for pid, c in servers_seen.items() if pid not in alive]
-        if gone and run.p.poll() is None:
+        if gone and run.p.poll() is None and not res["finished"]:
             res["crashed"].append(f"{len(gone)} of {len(servers_seen)} servers gone during the run: "
                                   + "; ".join(gone))
     finally:
@@ -379,7 +432,8 @@ def _run(kind: str, bindir: Path, opts, logdir: Path, menu: int, ports: tuple[in
     res["window_s"] = (t_end - t_learn) if t_learn else 0.0
     res["dumps"] = _parse_sb3(run.lines, t_learn or t_start, t_end) if t_learn else []
     text = [ln for _, ln in run.lines]
-    errs = [ln for ln in text if any(h in ln for h in ERROR_HINTS) and not SB3_ROW.match(ln.strip())]
+    errs = [ln for ln in text if any(h in ln for h in ERROR_HINTS) and not SB3_ROW.match(ln.strip())
+            and not TRAIN_DONE.match(ln)]
     if errs:
         res["fcp_errors"] = errs
         if not any("FCP exited" in c for c in res["crashed"]):
@@ -410,6 +464,47 @@ def _run(kind: str, bindir: Path, opts, logdir: Path, menu: int, ports: tuple[in
         if drops:
             res["crashed"].append(f"gaitforge dropped agents ({len(drops)} log lines), first: {drops[0]}")
     return res
+
+
+#: Ports reserved per run: FCP uses n_envs = min(16, cpus) training servers + 1; the worst case.
+N_MARGIN = 17
+
+
+def run_with_retries(kind: str, bindir: Path, opts, logdir: Path, menu: int, start: int, used: set[int],
+                     until_done: bool = False) -> tuple[dict, list[int], int]:
+    """:func:`_run` on a fresh port range, again (up to 3 times) when FCP's own psutil check died first.
+
+    Returns (result, every port reserved, the next start port).
+    """
+    ports_used: list[int] = []
+
+    def reserve(at: int) -> tuple[int, int]:
+        ports = _pick_ports(at, N_MARGIN, used)
+        ports_used.extend(list(range(ports[0] - 1, ports[0] + N_MARGIN + 1)) + [ports[1]]
+                          + list(range(ports[1] + 1000, ports[1] + 1000 + N_MARGIN + 1)))
+        return ports
+
+    ports = reserve(start)
+    start = ports[0] + 40
+    r = _run(kind, bindir, opts, logdir, menu, ports, until_done)
+    for attempt in range(2, 5):
+        # FCP's Server.check_running_servers() lists every process with psutil and dies on
+        # one that turns zombie / exits meanwhile (anyone's, machine wide) before it starts
+        # a server: that is not the server's doing, so try again
+        log = (logdir / f"{kind}-fcp.log").read_text(errors="replace")
+        if r["servers"] or "startup_s" in r or not re.search(r"psutil\.(ZombieProcess|NoSuchProcess)", log):
+            break
+        note = re.findall(r"psutil\.\w+: .*", log)
+        print(f"[fcp_gym_throughput]   FCP's psutil check died before starting servers "
+              f"({note[-1] if note else '?'}); attempt {attempt}", file=sys.stderr, flush=True)
+        (logdir / f"{kind}-fcp.log").rename(logdir / f"{kind}-fcp-attempt{attempt - 1}.log")
+        time.sleep(2)
+        ports = reserve(start)
+        start = ports[0] + 40
+        retried = r.get("retries", []) + [note[-1] if note else "psutil error"]
+        r = _run(kind, bindir, opts, logdir, menu, ports, until_done)
+        r["retries"] = retried
+    return r, ports_used, start
 
 
 # ----------------------------------------------------------------------------- report
@@ -475,6 +570,10 @@ def _print_report(results: list[dict], opts, menu: int, total_s: float, logdir: 
         return ", ".join(got) if got else ("yes" if r["crashed"] else "no")
 
     row("crashed / dropped", [short(r) for r in results])
+    if any("exit_rc" in r or r.get("finished") for r in results) or getattr(opts, "until_done", False):
+        row("training finished (FCP's end)", [("yes, %.0f s" % r["train_s"]) if r.get("finished") else "no"
+                                              for r in results])
+        row("FCP exit status at Ctrl-C", [str(r.get("exit_rc", "-")) for r in results])
     print()
     for r in results:
         print(f"{r['kind']}: {r['argv']}  ({r['ports']})")
@@ -523,7 +622,6 @@ def _main(opts) -> int:
     logdir.mkdir(parents=True, exist_ok=True)
     shim = Path(tempfile.mkdtemp(prefix="fcp_gym_shims-"))
     used: set[int] = set()
-    n_margin = 17  # FCP uses n_envs = min(16, cpus) training servers + 1; reserve for the worst case
     plan = []
     if opts.only in (None, "reference"):
         plan.append(("reference", ref_bin))
@@ -536,32 +634,11 @@ def _main(opts) -> int:
         _make_gaitforge_shims(shim, str(Path(opts.gaitforge_bin).absolute()), logdir)
         start = opts.base_port
         for kind, bindir in plan:
-            ports = _pick_ports(start, n_margin, used)
-            all_ports += list(range(ports[0] - 1, ports[0] + n_margin + 1)) + [ports[1]] + \
-                list(range(ports[1] + 1000, ports[1] + 1000 + n_margin + 1))
-            start = ports[0] + 40
-            print(f"[fcp_gym_throughput] {kind}: {opts.gym} training, agent ports from {ports[0]}, "
+            print(f"[fcp_gym_throughput] {kind}: {opts.gym} training, "
                   f"{opts.seconds:g} s after startup ...", file=sys.stderr, flush=True)
-            r = _run(kind, bindir, opts, logdir, menu, ports)
-            for attempt in range(2, 5):
-                # FCP's Server.check_running_servers() lists every process with psutil and dies on
-                # one that turns zombie / exits meanwhile (anyone's, machine wide) before it starts
-                # a server: that is not the server's doing, so try again
-                log = (logdir / f"{kind}-fcp.log").read_text(errors="replace")
-                if r["servers"] or "startup_s" in r or not re.search(r"psutil\.(ZombieProcess|NoSuchProcess)", log):
-                    break
-                note = re.findall(r"psutil\.\w+: .*", log)
-                print(f"[fcp_gym_throughput]   FCP's psutil check died before starting servers "
-                      f"({note[-1] if note else '?'}); attempt {attempt}", file=sys.stderr, flush=True)
-                (logdir / f"{kind}-fcp.log").rename(logdir / f"{kind}-fcp-attempt{attempt - 1}.log")
-                time.sleep(2)
-                ports = _pick_ports(start, n_margin, used)
-                all_ports += list(range(ports[0] - 1, ports[0] + n_margin + 1)) + [ports[1]] + \
-                    list(range(ports[1] + 1000, ports[1] + 1000 + n_margin + 1))
-                start = ports[0] + 40
-                retried = r.get("retries", []) + [note[-1] if note else "psutil error"]
-                r = _run(kind, bindir, opts, logdir, menu, ports)
-                r["retries"] = retried
+            r, ports_used, start = run_with_retries(kind, bindir, opts, logdir, menu, start, used,
+                                                    until_done=opts.until_done)
+            all_ports += ports_used
             sm = _summary(r)
             print(f"[fcp_gym_throughput]   {sm['steps']} steps, fps {_fmt(sm['fps_last'])}"
                   + (f"; CRASH/DROP: {r['crashed'][0]}" if r["crashed"] else ""), file=sys.stderr, flush=True)
@@ -584,6 +661,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="gaitforge-server executable (run as rcssserver3d from a temporary shim folder)")
     ap.add_argument("--seconds", type=float, default=120.0, help="training wall time per server after startup")
     ap.add_argument("--gym", default="Basic_Run", help="FCP gym (file name in scripts/gyms)")
+    ap.add_argument("--until-done", action="store_true",
+                    help="train until FCP's training ends (--seconds is then the limit), then leave FCP with Ctrl-C")
     ap.add_argument("--only", choices=("reference", "gaitforge"), default=None, help="run just one server")
     ap.add_argument("--base-port", type=int, default=25100, help="first agent port tried")
     ap.add_argument("--startup-timeout", type=float, default=90.0,
