@@ -527,12 +527,16 @@ def _team_rows(check: str, kind: str, res: dict, table: Table, run: str = "") ->
               + ("" if res.get("joined") == 11 else f"; {res.get('outcome')}"))
     errs = res.get("fcp_errors", [])
     no_exit = played and not errs and res.get("processes_alive", 0) >= 1 and (res.get("min_players_in_play") or 0) >= 11
-    table.put(check, f"{OPTS.playon_s:g} s of PlayOn, no agent exit" + run, kind, _ok(no_exit),
-              f"{res.get('playon_s', 0):.1f} s PlayOn in {res.get('wall_s', 0):.0f} s wall; "
-              + (f"{res.get('min_players_in_play')} players at least" if res.get("min_players_in_play") else "")
-              + ("" if played else f"; {res.get('outcome')}")
-              + (f"; FCP printed: {errs[0]}" if errs else "")
-              + (f"; game s per mode: {res['mode_s']}" if not played and res.get("mode_s") else ""))
+    parts = [f"{res.get('playon_s', 0):.1f} s PlayOn in {res.get('wall_s', 0):.0f} s wall"]
+    if res.get("min_players_in_play"):
+        parts.append(f"{res['min_players_in_play']} players at least")
+    if not played:
+        parts.append(str(res.get("outcome")))
+    if errs:
+        parts.append(f"FCP printed: {errs[0]}")
+    if not played and res.get("mode_s"):
+        parts.append(f"game s per mode: {res['mode_s']}")
+    table.put(check, f"{OPTS.playon_s:g} s of PlayOn, no agent exit" + run, kind, _ok(no_exit), "; ".join(parts))
     err = res.get("formation_err_m")
     spots = res.get("spot_max_m") or {}
     left = sum(d > LEFT_SPOT_M for d in spots.values())
@@ -759,7 +763,7 @@ def check_gf_agent(kind: str, logdir: Path, table: Table) -> dict:
     res.update(doc)
     s = doc.get("summary")
     if not s:
-        table.put("gf_agent", "gaitforge's agent: walk 15 m x 3", kind, "FAIL",
+        table.put("gf_agent", f"gaitforge's agent: walk {OPTS.walk_distance:g} m x {OPTS.walk_trials}", kind, "FAIL",
                   res.get("error") or doc.get("error") or f"no result (rc {res.get('rc')})")
         return res
     sp = s["speed_mps"]
