@@ -8,7 +8,8 @@
   ``Goal_Left``).
 - **Kick-off to PlayOn**: in ``KickOff_Left``/``KickOff_Right``, as soon as the ball
   has moved more than 2 cm from where it was when the kick-off began (SimSpark
-  switches on the first touch).
+  switches on the first touch). A kick-off nobody takes within ``RuleDropBallTime``
+  (15 s) becomes PlayOn with the ball where it lies, as SimSpark drops the ball.
 
 Out of scope (see protocol.md): fouls, kick-ins, corner and goal kicks, offside,
 pass mode, the no-direct-goal-from-kick-off rule, holding the ball in
@@ -28,6 +29,8 @@ from server import field as fld
 GOAL_PAUSE_S = 3.0
 #: How far the ball must move to end a kick-off, m (stands in for SimSpark's first-touch test).
 KICK_OFF_MOVE_M = 0.02
+#: SimSpark's RuleDropBallTime: a kick-off not taken this long is dropped (PlayOn), s.
+DROP_BALL_S = 15.0
 _KICK_OFF_MODES = ("KickOff_Left", "KickOff_Right")
 
 
@@ -85,6 +88,9 @@ class BasicReferee:
             if self._kick_off_ball is None:
                 self._kick_off_ball = ball.copy()
             elif float(np.linalg.norm(ball - self._kick_off_ball)) > KICK_OFF_MOVE_M:
+                game.set_play_mode("PlayOn")
+            elif self._mode_time_s >= DROP_BALL_S:
+                # The kick-off taker fell or never came: without this the game waits for ever.
                 game.set_play_mode("PlayOn")
         elif mode in ("Goal_Left", "Goal_Right") and self._mode_time_s >= GOAL_PAUSE_S:
             world.set_ball(fld.BALL_START_POS_M, (0.0, 0.0, 0.0))

@@ -7,7 +7,7 @@ import random
 import numpy as np
 
 from server.game_state import GameState
-from server.referee import GOAL_PAUSE_S, BasicReferee, goal_scored_by
+from server.referee import DROP_BALL_S, GOAL_PAUSE_S, BasicReferee, goal_scored_by
 
 DT = 0.02
 
@@ -59,3 +59,14 @@ def test_no_goals_outside_play() -> None:
     for _ in range(5):
         ref.update(game, world, DT)
     assert game.play_mode == "BeforeKickOff" and game.score_right == 0
+
+
+def test_a_kick_off_nobody_takes_is_dropped_after_rule_drop_ball_time() -> None:
+    game, world, ref = GameState(random.Random(0)), BallWorld(), BasicReferee()
+    game.set_play_mode("KickOff_Left")
+    for _ in range(int(DROP_BALL_S / DT) - 2):
+        ref.update(game, world, DT)
+    assert game.play_mode == "KickOff_Left"  # still waiting for the kick
+    for _ in range(4):
+        ref.update(game, world, DT)
+    assert game.play_mode == "PlayOn" and np.allclose(world.ball, [0.0, 0.0, 0.042])
