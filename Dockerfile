@@ -10,6 +10,7 @@ WORKDIR /opt/gaitforge
 COPY pyproject.toml README.md ./
 COPY server server
 COPY agent_client agent_client
+COPY nao nao
 COPY walk_engine walk_engine
 COPY gym_bridge gym_bridge
 COPY control_protocol control_protocol

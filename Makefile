@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: test install clean bench server demo
+.PHONY: test lint typecheck install clean bench server demo
 
 # Create the virtual environment when missing and (re)install the project when
 # pyproject.toml changed since the last install.
@@ -18,6 +18,14 @@ install: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+# ruff (rules in pyproject.toml [tool.ruff]) over the whole tree: packages, tests, bench, scripts.
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+
+# mypy over the packages (pyproject.toml [tool.mypy]).
+typecheck: $(STAMP)
+	$(VENV)/bin/mypy
 
 bench: $(STAMP)
 	$(PY) bench/server_throughput.py

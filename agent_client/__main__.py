@@ -29,7 +29,7 @@ log = logging.getLogger("agent_client")
 
 
 def _floats(text: str, count: int, what: str) -> tuple[float, ...]:
-    parts = [p for p in text.replace(" ", "").split(",")]
+    parts = list(text.replace(" ", "").split(","))
     if len(parts) != count:
         raise argparse.ArgumentTypeError(f"{what} needs {count} comma-separated numbers, got {text!r}")
     try:

@@ -27,13 +27,11 @@ import numpy as np
 from agent_client.connection import ServerConnection
 from agent_client.effectors import SYN, beam_message, init_message, joint_velocity_message, scene_message
 from agent_client.perception import Perception, parse_perception
-from walk_engine.nao_model import nao_model
+from nao.model import CYCLE_S, nao_model
 from walk_engine.tilt import TiltEstimator
 
 log = logging.getLogger("agent_client")
 
-#: One server cycle, s.
-CYCLE_S = 0.02
 #: Accelerometer readings further than this from 1 g (m/s^2) are impacts or teleport spikes,
 #: not gravity: the tilt filter runs on the gyro alone for that cycle.
 ACC_GATE_MPS2 = 2.0
@@ -163,7 +161,7 @@ class NaoAgent:
         self.side: str | None = None  # "left" or "right"
         self.last_perception: Perception | None = None
         self.stats = AgentStats()
-        self._joint_deg: dict[str, float] = {name: 0.0 for name in self.model.joint_names}
+        self._joint_deg: dict[str, float] = dict.fromkeys(self.model.joint_names, 0.0)
         self._effector_order = self.model.effector_names
         #: The joint velocities (effector -> rad/s) of the last action computed.
         self.last_velocities_rps: dict[str, float] = {}

@@ -69,7 +69,7 @@ def launch(child_args: Sequence[Sequence[str]]) -> int:
         for args in child_args:
             cmd = [sys.executable, "-m", "agent_client", *args]
             procs.append(
-                subprocess.Popen(cmd, start_new_session=True, preexec_fn=die_with_parent)  # noqa: PLW1509
+                subprocess.Popen(cmd, start_new_session=True, preexec_fn=die_with_parent)
             )
             log.info("started agent pid %d: %s", procs[-1].pid, " ".join(args))
         while any(p.poll() is None for p in procs):

@@ -85,7 +85,7 @@ class LocalServer:
     def start(self) -> LocalServer:
         self._proc = subprocess.Popen(
             self.command, stdout=subprocess.PIPE, stderr=self._log, text=True, bufsize=1,
-            preexec_fn=die_with_parent,  # noqa: PLW1509 - no orphan server after kill -9 of a trainer
+            preexec_fn=die_with_parent,
         )
         threading.Thread(target=self._drain_stdout, daemon=True).start()
         deadline = time.monotonic() + self.start_timeout_s
@@ -95,7 +95,7 @@ class LocalServer:
                 match = READY_LINE.search(self.ready_line)
                 assert match is not None
                 self.agent_port, self.monitor_port = int(match["aport"]), int(match["mport"])
-                for listener in list(_start_listeners):
+                for listener in _start_listeners:
                     listener(self)
                 return self
             if self._proc.poll() is not None:

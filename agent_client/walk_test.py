@@ -51,12 +51,10 @@ from agent_client.position import (
     TorsoPose,
     VisionTruthSource,
 )
+from nao.model import CAMERA_REL_TORSO_M, CYCLE_S
 from simwire.framing import encode_frame
-from walk_engine.nao_model import CAMERA_REL_TORSO_M
 
 log = logging.getLogger("agent_client.walk_test")
-
-CYCLE_S = 0.02
 
 
 @dataclass
@@ -137,8 +135,8 @@ def _choose_source(seen: list[Perception], robot_type: int, side: str) -> Positi
 
 
 def _ankle_to_sole_m(robot_type: int) -> float:
+    from nao.model import nao_model
     from walk_engine.kinematics import leg_ik
-    from walk_engine.nao_model import nao_model
 
     model = nao_model(robot_type)
     ankle = leg_ik(robot_type, "right").ankle_point_build_m
@@ -314,7 +312,7 @@ def run_walk_test(
             host, port = server.host, server.agent_port
         else:
             host, port = cfg.host, cfg.port
-        trace = open(cfg.trace_path, "w") if cfg.trace_path else None  # noqa: SIM115 - closed below
+        trace = open(cfg.trace_path, "w") if cfg.trace_path else None
         if trace is not None:
             trace.write("trial,time_s,x_m,y_m,z_m,heading_deg,tilt_deg,turn\n")
         try:

@@ -59,10 +59,10 @@ from agent_client.control import READY_PREFIX, ControlEndpoint, SimError
 from agent_client.effectors import SYN, validate_team_name
 from agent_client.perception import Perception
 from control_protocol.schema import DEFAULT_ACTION_JOINTS, ErrorKind, RequestError
+from nao.model import BEAM_TORSO_HEIGHT_M, nao_model
 from simwire import encode_frame
 from simwire.framing import FrameDecoder, FrameTooLarge
 from walk_engine import SensorInput, WalkCommand, WalkEngine, WalkParams, load_params
-from walk_engine.nao_model import BEAM_TORSO_HEIGHT_M, nao_model
 from walk_engine.params import PARAM_SPECS
 
 log = logging.getLogger("agent_client.worker")
@@ -139,7 +139,7 @@ class ActionEngine:
         self.engine = WalkEngine(self.robot_type, params)
         # The bias pose: the stand targets of a fresh engine for level, zero sensors.
         probe = WalkEngine(self.robot_type, params)
-        zeros = {name: 0.0 for name in nao_model(self.robot_type).joint_names}
+        zeros = dict.fromkeys(nao_model(self.robot_type).joint_names, 0.0)
         self.bias_deg = dict(probe.step(WalkCommand(), SensorInput(joint_deg=zeros)))
 
     def reset(self) -> None:

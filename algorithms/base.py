@@ -141,7 +141,7 @@ class Algorithm(abc.ABC):
         path: str | os.PathLike,
         env: gym.Env | gym.vector.VectorEnv | Any,
         config: Any | None = None,
-    ) -> "Algorithm":
+    ) -> Algorithm:
         """Rebuild an algorithm from ``save``'s checkpoint; ``config=None`` uses the saved one."""
         payload = torch.load(os.fspath(path), weights_only=True, map_location="cpu")
         if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:

@@ -301,7 +301,7 @@ def plot_traces(traces: dict[str, Sequence[TraceSample]], out_dir: Path, *, wind
     import matplotlib.pyplot as plt
     from matplotlib.patches import Polygon
 
-    from walk_engine.nao_model import nao_model
+    from nao.model import nao_model
 
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []

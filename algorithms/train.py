@@ -253,7 +253,7 @@ def close_env(env: Any) -> None:
     if callable(close):
         try:
             close()
-        except Exception as exc:  # noqa: BLE001 - cleanup must not hide the real error
+        except Exception as exc:
             log.warning("closing the env failed: %s", exc)
 
 
@@ -552,7 +552,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"stopped; resume from the last checkpoint with: python -m algorithms.train --out {run_dir} "
               "--resume", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except Exception as exc:  # noqa: BLE001 - the CLI reports every failure the same way
+    except Exception as exc:
         log.exception("training failed")
         print(f"training failed: {exc}\n(run folder {run_dir}; resume with --resume once fixed)", file=sys.stderr)
         return EXIT_FAILED

@@ -17,8 +17,8 @@ import time
 from agent_client.agent import AgentConfig, NaoAgent
 from agent_client.effectors import SYN, joint_velocity_message
 from agent_client.perception import parse_perception
+from nao.model import nao_model
 from simwire import encode_frame, fmt2
-from walk_engine.nao_model import nao_model
 
 VISION = (
     "(See (G2R (pol 16.04 -3.75 0.88)) (G1R (pol 16.04 3.75 0.88)) (F1R (pol 18.88 32.01 -1.68))"

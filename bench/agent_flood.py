@@ -1,8 +1,8 @@
 """Fairness under a flood: a healthy agent's percept rate alone and while another client floods the agent port.
 
 The bench starts ``python -m server --sync --no-real-time`` on free ports
-(:class:`agent_client.local_server.LocalServer`, which dies with the bench), connects one healthy agent (scene, init, then it answers every
-perception at once with ``(syn)``) and measures its percepts/s for ``--seconds`` alone. Then a
+(:class:`agent_client.local_server.LocalServer`, which dies with the bench), connects one healthy agent
+(scene, init, then it answers every perception at once with ``(syn)``) and measures its percepts/s for ``--seconds`` alone. Then a
 flooder process connects to the same agent port and sends maximum-size frames (the server's
 ``--max-frame-bytes``) as fast as the socket takes them for ``--seconds``, reconnecting whenever the
 server drops it, while the healthy agent is measured again; then alone once more. The ratio is
@@ -34,8 +34,8 @@ from server_throughput import SYN, connect_agents  # noqa: E402
 
 from agent_client.launcher import die_with_parent  # noqa: E402
 from agent_client.local_server import LocalServer  # noqa: E402
-from simwire import DEFAULT_MAX_FRAME_BYTES, FrameDecoder, encode_frame  # noqa: E402
 from server.limits import MAX_FRAME_BYTES  # noqa: E402
+from simwire import DEFAULT_MAX_FRAME_BYTES, FrameDecoder, encode_frame  # noqa: E402
 
 PAYLOADS = {
     "unknown": b"(x)",
@@ -68,8 +68,8 @@ def healthy_rate(sock: socket.socket, seconds: float) -> float:
     return seen / wall
 
 
-def flood(port: int, frame_bytes: int, payload: bytes, on: "multiprocessing.synchronize.Event",
-          stop: "multiprocessing.synchronize.Event", out: "multiprocessing.Queue[dict]") -> None:
+def flood(port: int, frame_bytes: int, payload: bytes, on: multiprocessing.synchronize.Event,
+          stop: multiprocessing.synchronize.Event, out: multiprocessing.Queue[dict]) -> None:
     """While ``on`` is set, send max-size frames, reconnecting after every drop; report what got through."""
     die_with_parent()  # a multiprocessing child: the same rule as every other child process
     body = (payload * (frame_bytes // len(payload) + 1))[:frame_bytes]
@@ -90,7 +90,7 @@ def flood(port: int, frame_bytes: int, payload: bytes, on: "multiprocessing.sync
             while on.is_set() and not stop.is_set():
                 try:
                     sent += s.send(chunk)
-                except socket.timeout:
+                except TimeoutError:
                     continue  # the server is not reading: throttled
         except OSError:
             drops += 1

@@ -32,10 +32,11 @@ BENCH_DIR = Path(__file__).resolve().parent
 sys.path.insert(0, str(BENCH_DIR.parent))
 sys.path.insert(0, str(BENCH_DIR))
 
+from server_throughput import bench_server, process_cpu_s  # noqa: E402
+
 import gym_bridge  # noqa: E402
 from control_protocol import ControlClient  # noqa: E402
 from gym_bridge.launch import LocalStack  # noqa: E402
-from server_throughput import bench_server, process_cpu_s  # noqa: E402
 
 
 def _cpu_s(stack: LocalStack) -> float:

@@ -84,7 +84,7 @@ def _driver(args: argparse.Namespace) -> None:
             res.update(_drive_getup(args, agent, sync))
         else:
             raise ValueError(args.driver)
-    except BaseException as exc:  # noqa: BLE001 - FCP calls exit() when the server goes away
+    except BaseException as exc:
         res["error"] = f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=4)}"
     print(RESULT_TAG + json.dumps(res), flush=True)
     sys.stdout.flush()
@@ -161,7 +161,7 @@ def _drive_walk(args, agent, sync) -> dict:
 def _drive_getup(args, agent, sync) -> dict:
     import numpy as np
 
-    w, r, b = agent.world, agent.world.robot, agent.behavior
+    _w, r, b = agent.world, agent.world.robot, agent.behavior
     gu = b.get_custom_behavior_object("Get_Up")
     def beam_and_settle() -> None:
         agent.scom.commit_beam((-3, 0), 0)
@@ -260,7 +260,7 @@ def _listening(port: int) -> bool:
 class Proc:
     """A child in its own session, so that stopping it stops everything it started."""
 
-    live: list["Proc"] = []
+    live: list[Proc] = []
 
     def __init__(self, argv: list[str], log: Path, cwd: Path | None = None, env: dict | None = None,
                  sigkill_only: bool = False) -> None:
@@ -399,7 +399,7 @@ def _rows_rest(res: dict) -> list[tuple[str, str]]:
 def _rows_walk(res: dict) -> list[tuple[str, str]]:
     if "error" in res:
         return [("error", res["error"].splitlines()[0])]
-    fell = "yes at %.2f s" % res["fell_at_s"] if res["fell"] else "no"
+    fell = "yes at {:.2f} s".format(res["fell_at_s"]) if res["fell"] else "no"
     return [
         ("distance along x (m)", _f(res["distance_m"], "{:.2f}")),
         ("|dy| end / max (m)", f"{res['dy_end_m']:.2f} / {res['dy_max_m']:.2f}"),
@@ -442,8 +442,8 @@ def _print_table(title: str, results: dict, kinds: list[str], row_fn) -> None:
             if lab not in labels:
                 labels.append(lab)
     vals = {k: dict(rows[k]) for k in kinds}
-    w0 = max([len(title)] + [len(l) for l in labels]) + 2
-    ws = [max([len(k)] + [len(vals[k].get(l, "")) for l in labels]) + 2 for k in kinds]
+    w0 = max([len(title)] + [len(lab) for lab in labels]) + 2
+    ws = [max([len(k)] + [len(vals[k].get(lab, "")) for lab in labels]) + 2 for k in kinds]
     print(f"{title:<{w0}}" + "".join(f"{k:<{w}}" for k, w in zip(kinds, ws)))
     for lab in labels:
         print(f"  {lab:<{w0 - 2}}" + "".join(f"{vals[k].get(lab, ''):<{w}}" for k, w in zip(kinds, ws)))

@@ -148,7 +148,7 @@ def _reap_orphans() -> None:
 class FcpRun:
     """One Run_Utils.py in its own session; its output is read line by line with arrival times."""
 
-    live: list["FcpRun"] = []
+    live: list[FcpRun] = []
 
     def __init__(self, argv: list[str], cwd: str, env: dict, stdin_text: str, log: Path, token: str,
                  close_stdin: bool = True) -> None:
@@ -303,7 +303,7 @@ def _make_gaitforge_shims(shim: Path, gaitforge: str, logdir: Path) -> None:
     link_dir = shim / ".link"
     link_dir.mkdir(parents=True)
     (link_dir / "rcssserver3d").symlink_to(gaitforge)
-    q = lambda s: "'" + str(s).replace("'", "'\\''") + "'"  # noqa: E731
+    q = lambda s: "'" + str(s).replace("'", "'\\''") + "'"
     (shim / "rcssserver3d").write_text(
         "#!/bin/bash\n"
         "# gaitforge as rcssserver3d: run under the program name rcssserver3d (its profile), log kept\n"
@@ -428,7 +428,7 @@ def _run(kind: str, bindir: Path, opts, logdir: Path, menu: int, ports: tuple[in
         res["fcp_output"] = _collect_fcp_output(fcp, opts, kind, logdir, before, gyms_logs_existed)
     res["survivors_after_kill"] = survivors
     res["servers"] = len(servers_seen)
-    res["server_argv"] = sorted(set(re.sub(r"\d+", "N", c) for c in servers_seen.values()))
+    res["server_argv"] = sorted({re.sub(r"\d+", "N", c) for c in servers_seen.values()})
     res["window_s"] = (t_end - t_learn) if t_learn else 0.0
     res["dumps"] = _parse_sb3(run.lines, t_learn or t_start, t_end) if t_learn else []
     text = [ln for _, ln in run.lines]
@@ -571,7 +571,7 @@ def _print_report(results: list[dict], opts, menu: int, total_s: float, logdir: 
 
     row("crashed / dropped", [short(r) for r in results])
     if any("exit_rc" in r or r.get("finished") for r in results) or getattr(opts, "until_done", False):
-        row("training finished (FCP's end)", [("yes, %.0f s" % r["train_s"]) if r.get("finished") else "no"
+        row("training finished (FCP's end)", [("yes, {:.0f} s".format(r["train_s"])) if r.get("finished") else "no"
                                               for r in results])
         row("FCP exit status at Ctrl-C", [str(r.get("exit_rc", "-")) for r in results])
     print()

@@ -203,7 +203,7 @@ class MonitorWatcher(threading.Thread):
                     self._message(frame.decode("ascii", errors="replace"))
         except OSError:
             pass
-        except Exception as exc:  # noqa: BLE001 - reported as the watcher's failure, not a stalled server
+        except Exception as exc:
             self.error = f"{type(exc).__name__}: {exc}"
         self.closed = True
 
@@ -414,7 +414,7 @@ def _team_game(kind: str, how: str, logdir: Path) -> dict:
         phase = "join"
         res.update(joined=0, join_s=None, formation_err_m=None, kickoff_sent=False, outcome=None)
         next_report = time.monotonic() + 30
-        players_alive = lambda: [c for c in gym._tagged_pids(token).values()  # noqa: E731
+        players_alive = lambda: [c for c in gym._tagged_pids(token).values()
                                  if "Run_Player.py" in c or "Run_Full_Team.py" in c]
         while True:
             time.sleep(0.5)
@@ -707,7 +707,7 @@ def check_gym_test(kind: str, logdir: Path, table: Table) -> dict:
         res["episodes"] = max(eps) if eps else 0
         res["test_s"] = (time.monotonic() - first_episode) if first_episode else 0.0
         servers = [c for c in gym._tagged_pids(token).values() if gym._is_server(c)]
-        res["server_argv"] = sorted(set(re.sub(r"\d+", "N", c) for c in servers))
+        res["server_argv"] = sorted({re.sub(r"\d+", "N", c) for c in servers})
         res["exit_rc"] = run.interrupt_until_exit() if run.p.poll() is None else run.p.returncode
     finally:
         survivors = run.stop() if run is not None else []

@@ -36,7 +36,7 @@ def _driver(host: str, port: int, cycles: int) -> None:
     from agent.Agent import Agent
 
     agent = Agent(host, port, None, 2, "FCPLoc", False, False, False, False)
-    world, robot = agent.world, agent.world.robot
+    _world, robot = agent.world, agent.world.robot
     errors_m = []
     for i in range(cycles):
         if i < 100:

@@ -4,7 +4,8 @@ Prints measurements only (no pass/fail). Usage::
 
     .venv/bin/python bench/physics_tuning.py                      # defaults
     .venv/bin/python bench/physics_tuning.py --set substeps=8 --set solver_iterations=30
-    .venv/bin/python bench/physics_tuning.py --set solver=pgs --set substeps=4 --set solver_iterations=50 --set motor_position_gain=0.1  # the old iterative setting
+    .venv/bin/python bench/physics_tuning.py --set solver=pgs --set substeps=4 --set solver_iterations=50 \
+        --set motor_position_gain=0.1  # the old iterative setting
     .venv/bin/python bench/physics_tuning.py --only timing --robots 1 4 11
 
 Each ``--set NAME=VALUE`` overrides one ``PhysicsSettings`` field (value parsed as a
@@ -22,8 +23,8 @@ from dataclasses import fields
 import numpy as np
 import pybullet as pb
 
+from nao.model import BEAM_TORSO_HEIGHT_M, ROBOT_TYPES, nao_model
 from server.world import PhysicsSettings, World
-from walk_engine.nao_model import BEAM_TORSO_HEIGHT_M, ROBOT_TYPES, nao_model
 
 CYCLES_PER_S = 50
 

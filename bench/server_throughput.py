@@ -41,7 +41,7 @@ sys.path.insert(0, str(REPO_ROOT))
 
 from agent_client.launcher import die_with_parent  # noqa: E402
 from server.game_state import GameState  # noqa: E402
-from simwire import FrameDecoder, encode_frame, read_frame  # noqa: E402
+from simwire import FrameDecoder, encode_frame  # noqa: E402
 
 READY_RE = re.compile(r"listening: agents (\S+):(\d+),")
 SYN = encode_frame(b"(syn)")
@@ -49,7 +49,7 @@ SYN = encode_frame(b"(syn)")
 
 def agent_reply(robot_type: int) -> bytes:
     """One cycle of a standing agent: every joint's velocity (0 rad/s) and ``(syn)``, framed."""
-    from walk_engine.nao_model import nao_model
+    from nao.model import nao_model
 
     return encode_frame(("".join(f"({j.effector} 0.00)" for j in nao_model(robot_type).joints) + "(syn)").encode())
 CLK_TCK = os.sysconf("SC_CLK_TCK")
@@ -73,13 +73,12 @@ class NullWorld:
     """
 
     def __init__(self, seed: int = 0) -> None:
+        from nao.model import nao_model
         from server.world import RobotSense
-        from walk_engine.nao_model import nao_model
 
         self._sense = {t: RobotSense(gyro_dps=(0.1, -0.2, 0.3), acc_mps2=(0.0, 0.1, 9.81),
-                                     joint_deg={j: 1.234 for j in nao_model(t).joint_names},
-                                     frp={name: ((0.01, -0.01, -0.01), (0.1, 0.2, 22.6))
-                                          for name in nao_model(t).frp_bodies})
+                                     joint_deg=dict.fromkeys(nao_model(t).joint_names, 1.234),
+                                     frp=dict.fromkeys(nao_model(t).frp_bodies, ((0.01, -0.01, -0.01), (0.1, 0.2, 22.6))))
                        for t in range(5)}
         self._types: dict[int, int] = {}
 
@@ -382,8 +381,8 @@ def print_reference(cmd: str, agent_counts: list[int], cycles: int, warmup: int,
           f"{'gaitforge cyc/s':>15} | {'reference cyc/s':>15}")
     print("-" * 84)
     for n in agent_counts:
-        ours = median_of(repeat, lambda: bench_server(n, cycles, warmup))
-        ref = median_of(repeat, lambda: bench_reference(cmd, n, cycles, warmup))
+        ours = median_of(repeat, lambda n=n: bench_server(n, cycles, warmup))
+        ref = median_of(repeat, lambda n=n: bench_reference(cmd, n, cycles, warmup))
         print(f"{n:>6} | {ours['server_cpu_ms']:>13.2f} | {ref['server_cpu_ms']:>13.2f} | "
               f"{ours['server_cpu_ms'] / max(ref['server_cpu_ms'], 1e-9):>5.1f}x | {ours['cycles_per_s']:>15.0f} | "
               f"{ref['cycles_per_s']:>15.0f}", flush=True)
@@ -454,9 +453,9 @@ def main() -> None:
           f"{'bench client CPU':>16}")
     print("-" * 140)
     for n in args.agents:
-        srv = median_of(args.repeat, lambda: bench_server(n, args.cycles, args.warmup))
-        inp = median_of(args.repeat, lambda: bench_in_process(n, args.cycles, args.warmup))
-        null = median_of(args.repeat, lambda: bench_server(n, 4 * args.cycles, args.warmup, null_world=True))
+        srv = median_of(args.repeat, lambda n=n: bench_server(n, args.cycles, args.warmup))
+        inp = median_of(args.repeat, lambda n=n: bench_in_process(n, args.cycles, args.warmup))
+        null = median_of(args.repeat, lambda n=n: bench_server(n, 4 * args.cycles, args.warmup, null_world=True))
         print(f"{n:>6} | {srv['cycles_per_s']:>12.0f} | {srv['server_cpu_ms']:>10.2f} | {inp['step_ms']:>12.2f} | "
               f"{inp['step_sense_ms']:>18.2f} | {null['cycles_per_s']:>23.0f} | {null['server_cpu_ms']:>21.3f} | "
               f"{srv['client_cpu_ms']:>16.2f}", flush=True)

@@ -36,9 +36,9 @@ from pathlib import Path
 
 import numpy as np
 
+from nao.model import BEAM_TORSO_HEIGHT_M
 from server.world import PhysicsSettings, World
 from walk_engine import SensorInput, TiltEstimator, WalkCommand, WalkEngine, WalkParams, load_params, servo_velocities
-from walk_engine.nao_model import BEAM_TORSO_HEIGHT_M
 from walk_engine.params import param_bounds, save_params
 
 #: The torso counts as fallen below this height, m, or when its up axis tilts more than ~60 deg.
@@ -248,7 +248,7 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     params = load_params(a.params)
     vx, vy, turn = (float(v) for v in a.command.split(","))
-    kw = dict(settle_s=a.settle, heading_gain=a.heading_gain, servo_gain=a.servo_gain, predict=a.predict)
+    kw = {"settle_s": a.settle, "heading_gain": a.heading_gain, "servo_gain": a.servo_gain, "predict": a.predict}
     if a.cma:
         names = [n.strip() for n in a.cma_names.split(",") if n.strip()]
         # tune the resolved set: a per-type override would otherwise shadow the tuned values

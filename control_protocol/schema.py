@@ -17,7 +17,7 @@ results are documented in protocol.md and in :mod:`agent_client.worker`.
 
 from __future__ import annotations
 
-from enum import Enum
+from enum import StrEnum
 from typing import Any
 
 PROTOCOL_VERSION = 1
@@ -27,7 +27,7 @@ METHODS = ("Connect", "Reset", "Step", "GetState", "GetReward", "Close", "Ping")
 DEFAULT_ACTION_JOINTS = ("rlj2", "rlj3", "rlj4", "rlj5", "llj2", "llj3", "llj4", "llj5")
 
 
-class ErrorKind(str, Enum):
+class ErrorKind(StrEnum):
     """Why a request failed (the ``kind`` of an error reply)."""
 
     #: Not msgpack, not a map, missing/odd envelope fields, too large.

@@ -8,10 +8,10 @@ import math
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
+from nao.model import CYCLE_S
+
 C = TypeVar("C", bound="RobotConfig")
 
-#: One server cycle, s.
-CYCLE_S = 0.02
 
 
 @dataclass(frozen=True)

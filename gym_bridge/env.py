@@ -121,7 +121,7 @@ class GaitforgeEnv(gym.Env, Generic[TaskT]):
             if self.connect_info is not None:
                 try:
                     self._client.call("Close", {}, timeout_s=_CLOSE_TIMEOUT_S)
-                except Exception:  # noqa: BLE001 - best effort at shutdown; the stack is stopped below
+                except Exception:
                     pass
             self._client.close()
             self._client = None

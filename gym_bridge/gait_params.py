@@ -19,9 +19,10 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from gym_bridge.config import CYCLE_S, RobotConfig
+from gym_bridge.config import RobotConfig
 from gym_bridge.driver import Calls
 from gym_bridge.state import has_fallen, team_heading_rad
+from nao.model import CYCLE_S
 from walk_engine import load_params
 from walk_engine.params import param_bounds
 

@@ -61,7 +61,7 @@ class _WorkerProcess:
                "--monitor-port", str(server.monitor_port), "--type", str(robot_type), "--reset-mode", reset_mode,
                "--control", f"tcp://{server.host}:0"]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._log, text=True,
-                                     preexec_fn=die_with_parent)  # noqa: PLW1509
+                                     preexec_fn=die_with_parent)
         self.address = self._wait_ready(start_timeout_s)
 
     def _wait_ready(self, timeout_s: float) -> str:

@@ -2,7 +2,7 @@
 
 Pure functions: quaternion heading, fall test, foot heights/forces and the
 :class:`~gym_bridge.rewards.RewardInputs` of one cycle. Robot facts come from
-:mod:`walk_engine.nao_model`; nothing here talks to a worker.
+:mod:`nao.model`; nothing here talks to a worker.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from gym_bridge.rewards import RewardConfig, RewardInputs, reference_heights_m
-from walk_engine.nao_model import nao_model
+from nao.model import nao_model
 
 #: Standard gravity used for the robot weight, m/s^2.
 GRAVITY_MPS2 = 9.81

@@ -146,7 +146,7 @@ class GaitforgeVectorEnv(VectorEnv):
         for client in self.clients:
             try:
                 client.call("Close", {}, timeout_s=5.0)
-            except Exception:  # noqa: BLE001 - best effort; the processes are stopped below
+            except Exception:
                 pass
             client.close()
         self.clients = []

@@ -45,12 +45,12 @@ import numpy as np
 from gymnasium import spaces
 
 from control_protocol.schema import DEFAULT_ACTION_JOINTS
-from gym_bridge.config import CYCLE_S, RobotConfig
+from gym_bridge.config import RobotConfig
 from gym_bridge.driver import Calls
 from gym_bridge.rewards import RewardConfig, compute_reward
 from gym_bridge.state import has_fallen, reward_inputs, team_heading_rad
+from nao.model import CYCLE_S, nao_model
 from walk_engine import WalkParams, load_params
-from walk_engine.nao_model import nao_model
 from walk_engine.params import PARAM_SPECS
 
 OBS_LAYOUT = {

@@ -31,11 +31,11 @@ REPO = Path(__file__).resolve().parent.parent
 if str(REPO) not in sys.path:  # run as a script from a checkout
     sys.path.insert(0, str(REPO))
 
+from agent_client.local_server import on_server_start  # noqa: E402
 from algorithms.config import ConfigError, load_config  # noqa: E402
 from algorithms.evaluate import evaluate_run, format_table2, rows_to_json  # noqa: E402
 from algorithms.run_folder import default_run_dir  # noqa: E402
 from algorithms.train import train  # noqa: E402
-from agent_client.local_server import on_server_start  # noqa: E402
 
 if TYPE_CHECKING:
     from viewer.web import ViewerThread
@@ -133,7 +133,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"interrupted; every server and worker stopped; run folder {run_dir} kept", file=sys.stderr)
         return 130
-    except Exception as exc:  # noqa: BLE001 - one clear line instead of a traceback; details in train.log
+    except Exception as exc:
         trace_log = logging.getLogger("demo.failure")  # the traceback goes to RUN/train.log only
         trace_log.propagate = False
         trace_log.addHandler(handler)

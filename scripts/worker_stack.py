@@ -70,7 +70,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             [sys.executable, "-m", "agent_client", "--host", server.host, "--port", str(server.agent_port),
              "--monitor-port", str(server.monitor_port), "--type", str(args.robot_type),
              "--reset-mode", args.reset_mode, "--control", args.control],
-            stdout=subprocess.PIPE, text=True, cwd=REPO, preexec_fn=die_with_parent)  # noqa: PLW1509
+            stdout=subprocess.PIPE, text=True, cwd=REPO, preexec_fn=die_with_parent)
         assert worker.stdout is not None
         for line in worker.stdout:
             if line.startswith(READY_PREFIX):

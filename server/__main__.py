@@ -1,7 +1,8 @@
 """``python -m server`` / ``gaitforge-server`` / a link named ``rcssserver3d``: run the server.
 
 Exit codes: 0 after SIGINT/SIGTERM (clean stop), 2 for bad settings (a game log file that
-cannot be written included), 3 when a port cannot be bound (taken). Logs go to stderr; stdout gets exactly one line, the listening addresses.
+cannot be written included), 3 when a port cannot be bound (taken). Logs go to stderr; stdout gets exactly one line, the
+listening addresses.
 """
 
 from __future__ import annotations

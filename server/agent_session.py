@@ -20,9 +20,9 @@ from simwire import FrameDecoder
 from simwire.text import clip
 
 if TYPE_CHECKING:
+    from nao.model import NaoModel
     from server.effectors import Action, Problem
     from server.perception import PerceptionFormatter
-    from walk_engine.nao_model import NaoModel
 
 log = logging.getLogger("server.session")
 

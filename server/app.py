@@ -28,18 +28,32 @@ import time
 from collections.abc import Callable, Iterable
 from typing import Any
 
+from nao.model import nao_model
+from server import field as fld
 from server.agent_session import AgentSession, ClientClosed, Connection, MonitorSession
 from server.config import ServerSettings, physics_settings
-from server import field as fld
 from server.effectors import (
-    BeamRequest, InitRequest, JointVelocity, PassRequest, Problem, SayRequest, SceneRequest, SynRequest,
+    BeamRequest,
+    InitRequest,
+    JointVelocity,
+    PassRequest,
+    Problem,
+    SayRequest,
+    SceneRequest,
+    SynRequest,
     parse_agent_message,
 )
 from server.game_log import GameLog, GameLogError
 from server.game_state import BeamRejected, GameState, InitRejected
 from server.limits import (
-    ACCEPT_BACKOFF_S, AGENT_MAX_TOKENS, FLOOD_DROP_WINDOWS, MONITOR_CYCLE_BYTE_BUDGET, MONITOR_CYCLE_PARSE_BUDGET_S,
-    MONITOR_MAX_COMMANDS, MONITOR_MAX_TOKENS, InputBudget,
+    ACCEPT_BACKOFF_S,
+    AGENT_MAX_TOKENS,
+    FLOOD_DROP_WINDOWS,
+    MONITOR_CYCLE_BYTE_BUDGET,
+    MONITOR_CYCLE_PARSE_BUDGET_S,
+    MONITOR_MAX_COMMANDS,
+    MONITOR_MAX_TOKENS,
+    InputBudget,
 )
 from server.log_limit import LogLimiter
 from server.monitor_port import MonitorPort
@@ -48,7 +62,6 @@ from server.referee import BasicReferee
 from server.senses import AgentSenses, vision_config
 from server.world_health import WorldHealth
 from simwire import FrameTooLarge, encode_frame, parse_sexp_tolerant
-from walk_engine.nao_model import nao_model
 
 log = logging.getLogger("server")
 

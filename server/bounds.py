@@ -21,7 +21,7 @@ game time              0 .. ``MAX_GAME_TIME_S`` s   a game is 600 s
 score                  0 .. ``MAX_SCORE``           integer
 battery, temperature   0 .. ``MAX_BATTERY``         SimSpark's AgentState scale
 uniform number         1 .. 11 (init: 0 = pick)     SimSpark's team size
-joint angle            the joint's own range        ``walk_engine.nao_model``, +-``JOINT_SLACK_DEG``
+joint angle            the joint's own range        ``nao.model``, +-``JOINT_SLACK_DEG``
 =====================  ===========================  ==========================================
 
 Hinge velocities are not rejected here: SimSpark clamps them to the joint's speed limit and so

@@ -16,14 +16,13 @@ import math
 import re
 from collections.abc import Collection
 from dataclasses import dataclass, field
-from functools import lru_cache
-from typing import Union
+from functools import cache
 
+from nao.model import ROBOT_TYPES, nao_model
 from server import bounds
 from server.hearing import say_message_error
 from simwire import format_sexp, parse_sexp_tolerant
 from simwire.text import check_name, clip
-from walk_engine.nao_model import ROBOT_TYPES, nao_model
 
 #: The scene files gaitforge builds (path suffix -> needs a robot-type argument).
 SCENE_FILES = {"nao/nao.rsg": False, "nao/nao_hetero.rsg": True}
@@ -81,7 +80,7 @@ class PassRequest:
     pass
 
 
-Action = Union[JointVelocity, SceneRequest, InitRequest, BeamRequest, SayRequest, SynRequest, PassRequest]
+Action = JointVelocity | SceneRequest | InitRequest | BeamRequest | SayRequest | SynRequest | PassRequest
 
 
 @dataclass(frozen=True)
@@ -98,7 +97,7 @@ class ParsedMessage:
     problems: list[Problem] = field(default_factory=list)
 
 
-@lru_cache(maxsize=None)
+@cache
 def all_hinge_effectors() -> frozenset[str]:
     """Hinge effector names of every Nao type (he1 .. lle6, rle7/lle7)."""
     return frozenset(name for t in ROBOT_TYPES for name in nao_model(t).effector_names)

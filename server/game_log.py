@@ -91,7 +91,7 @@ class _SegmentFile:
 
     def __init__(self, path: Path) -> None:
         self.path = path
-        self._raw = open(path, "wb", buffering=0)  # noqa: SIM115 - closed by close()
+        self._raw = open(path, "wb", buffering=0)
         self._stream: gzip.GzipFile | bz2.BZ2File | None = None
         if path.name.endswith(".gz"):
             # One gzip member (RoboViz reads only the first), its name field empty: the same bytes every run.

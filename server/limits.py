@@ -3,7 +3,8 @@
 Sized from real traffic (protocol.md, "Limits and bad input"; bench/agent_flood.py):
 
 - The largest honest agent message is a type-4 Nao's 24 hinge velocities plus ``(syn)``,
-  ``(say ..)`` and ``(beam ..)``: 398 bytes and 109 tokens; scene + init are 83 bytes. FC Portugal's agent reads into an 8 KiB buffer. So a frame may carry at most
+  ``(say ..)`` and ``(beam ..)``: 398 bytes and 109 tokens; scene + init are 83 bytes.
+  FC Portugal's agent reads into an 8 KiB buffer. So a frame may carry at most
   :data:`MAX_FRAME_BYTES` (8 KiB, 20x the largest honest message) on both ports, and an agent
   message is read for at most :data:`AGENT_MAX_TOKENS` tokens. A trainer's ``gfReset`` with every
   joint is 398 bytes, so 8 KiB also holds resets for a whole team in one frame.

@@ -41,13 +41,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache, lru_cache
 
 import numpy as np
 
+from nao.model import BEAM_TORSO_HEIGHT_M, NaoModel, nao_model
 from server import field as fld
 from server.game_state import PLAY_MODES
-from walk_engine.nao_model import BEAM_TORSO_HEIGHT_M, NaoModel, nao_model
 
 #: A transform element must change by more than this to be resent in a partial update.
 PARTIAL_UPDATE_THRESHOLD = 0.005
@@ -358,7 +358,7 @@ def _body_looks(model: NaoModel, side: str, unum: int) -> tuple[_BodyLook, ...]:
     return tuple(looks)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _robot_template(robot_type: int, side: str, unum: int) -> tuple[_BodyLook, ...]:
     return _body_looks(nao_model(robot_type), side, unum)
 

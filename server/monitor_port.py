@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from nao.model import BEAM_TORSO_HEIGHT_M
 from server import bounds
 from server import field as fld
 from server.effectors import Problem
@@ -34,13 +35,29 @@ from server.game_log import GameLog, GameLogError
 from server.game_state import TEAM_YAW_OFFSET_DEG
 from server.monitor import MonitorClientView, MonitorGameState, MonitorRobot, MonitorSnapshot
 from server.trainer import (
-    AgentCommand, BallCommand, DropBallCommand, GetAckCommand, KickOffCommand, KillCommand, KillSimCommand,
-    LogCutCommand, PlayerRef, PlayModeCommand, ReposCommand, ReqFullStateCommand, ResetRobotCommand, ScoreCommand, SelectCommand,
-    TRAINER_COMMAND_NAMES, TimeCommand, TrainerCommand, TrainerCommandError, parse_trainer_command,
+    TRAINER_COMMAND_NAMES,
+    AgentCommand,
+    BallCommand,
+    DropBallCommand,
+    GetAckCommand,
+    KickOffCommand,
+    KillCommand,
+    KillSimCommand,
+    LogCutCommand,
+    PlayerRef,
+    PlayModeCommand,
+    ReposCommand,
+    ReqFullStateCommand,
+    ResetRobotCommand,
+    ScoreCommand,
+    SelectCommand,
+    TimeCommand,
+    TrainerCommand,
+    TrainerCommandError,
+    parse_trainer_command,
 )
 from simwire import encode_frame, format_sexp
 from simwire.text import clip
-from walk_engine.nao_model import BEAM_TORSO_HEIGHT_M
 
 log = logging.getLogger("server.monitor")
 

@@ -3,7 +3,8 @@
 Order: ``time``, ``GS``, [gaitforge ``GT``], ``hear``..., ``GYR``, ``ACC``, then the joint and
 foot-pressure perceptors in ``NaoModel.sense_order`` with ``See`` at its ("See", "") slot.
 Numbers are ``%.2f`` as rcssserver3d 0.7.x writes them, or ``%.3f`` as the SimSpark-SPL fork does
-(``decimals``; the same format as ``simwire.fmt_fixed``; ``nan`` stays ``nan``), integers are integers, single spaces inside a predicate, none between predicates.
+(``decimals``; the same format as ``simwire.fmt_fixed``; ``nan`` stays ``nan``), integers are
+integers, single spaces inside a predicate, none between predicates.
 
 Speed: this runs for every agent every cycle, so each robot type's text is one ``%``
 template per combination of feet in contact, built once and cached.
@@ -14,7 +15,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-from walk_engine.nao_model import NaoModel
+from nao.model import NaoModel
 
 Vec3 = Sequence[float]
 
@@ -59,10 +60,9 @@ class GroundTruth:
 def format_ground_truth(gt: GroundTruth) -> str:
     """``(GT (pos x y z) (rot qx qy qz qw) (vel vx vy vz) (com x y z) (lf x y z) (rf x y z))``, 3 decimals."""
     p, q, v, c, lf, rf = gt.torso_pos_m, gt.torso_quat_xyzw, gt.torso_vel_mps, gt.com_m, gt.lfoot_pos_m, gt.rfoot_pos_m
-    return ("(GT (pos %.3f %.3f %.3f) (rot %.3f %.3f %.3f %.3f) (vel %.3f %.3f %.3f) (com %.3f %.3f %.3f) "
-            "(lf %.3f %.3f %.3f) (rf %.3f %.3f %.3f))") % (
-        p[0], p[1], p[2], q[0], q[1], q[2], q[3], v[0], v[1], v[2], c[0], c[1], c[2],
-        lf[0], lf[1], lf[2], rf[0], rf[1], rf[2])
+    return (f"(GT (pos {p[0]:.3f} {p[1]:.3f} {p[2]:.3f}) (rot {q[0]:.3f} {q[1]:.3f} {q[2]:.3f} {q[3]:.3f}) "
+            f"(vel {v[0]:.3f} {v[1]:.3f} {v[2]:.3f}) (com {c[0]:.3f} {c[1]:.3f} {c[2]:.3f}) "
+            f"(lf {lf[0]:.3f} {lf[1]:.3f} {lf[2]:.3f}) (rf {rf[0]:.3f} {rf[1]:.3f} {rf[2]:.3f}))")
 
 
 class PerceptionFormatter:

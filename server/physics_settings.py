@@ -2,7 +2,7 @@
 
 The defaults are the tuned choice documented in ``docs/physics.md``; every field
 carries its unit in the name or the comment. The Nao itself (sizes, masses,
-joints, motor torque, drag) is not here: it lives in ``walk_engine.nao_model``.
+joints, motor torque, drag) is not here: it lives in ``nao.model``.
 """
 
 from __future__ import annotations
@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
+from nao.model import CYCLE_S
 
 #: Names of the constraint solvers ``PhysicsSettings.solver`` accepts.
 SOLVERS = ("dantzig", "pgs")
@@ -20,7 +21,7 @@ class PhysicsSettings:
     """Simulation constants of one :class:`server.world.World`."""
 
     #: One server cycle, s (SimSpark's simulation step). ``time_s`` advances by this per ``step()``.
-    cycle_s: float = 0.02
+    cycle_s: float = CYCLE_S
     #: Constraint solver: "dantzig" solves motors, stops and contacts exactly as one LCP (SimSpark's
     #: ``dWorldStep`` is ODE's big-matrix solver too); "pgs" is Bullet's iterative sequential impulse,
     #: which needs substeps and the motor drift correction below to hold a standing robot.

@@ -29,8 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as pb
 
+from nao.model import MAX_MOTOR_TORQUE_NM, Body, NaoModel
 from server.physics_settings import PhysicsSettings
-from walk_engine.nao_model import MAX_MOTOR_TORQUE_NM, Body, NaoModel
 
 Vec3 = tuple[float, float, float]
 TORSO_LINK = -1

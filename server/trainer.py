@@ -50,14 +50,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Union
 
 from server import bounds
 from server.game_log import check_label
 from server.game_state import PLAY_MODES
 from simwire import format_sexp, parse_sexp_tolerant
-from simwire.text import clip
 from simwire.sexp import SExp, finite_number
+from simwire.text import clip
 
 Vec3 = tuple[float, float, float]
 
@@ -169,11 +168,11 @@ class LogCutCommand:
     discard: bool = False
 
 
-TrainerCommand = Union[
-    AgentCommand, BallCommand, PlayModeCommand, KickOffCommand, DropBallCommand, SelectCommand, KillCommand,
-    ReposCommand, TimeCommand, ScoreCommand, ReqFullStateCommand, KillSimCommand, GetAckCommand, ResetRobotCommand,
-    LogCutCommand,
-]
+TrainerCommand = (
+    AgentCommand | BallCommand | PlayModeCommand | KickOffCommand | DropBallCommand | SelectCommand | KillCommand
+    | ReposCommand | TimeCommand | ScoreCommand | ReqFullStateCommand | KillSimCommand | GetAckCommand
+    | ResetRobotCommand | LogCutCommand
+)
 
 
 class TrainerCommandError(ValueError):

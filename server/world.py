@@ -27,16 +27,15 @@ import ctypes
 import math
 import os
 import sys
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Iterable, Sequence
 
 import numpy as np
 import pybullet as pb
 
+from nao.model import BODY_DRAG, MAX_MOTOR_TORQUE_NM, NaoModel, nao_model
 from server.physics_settings import PhysicsSettings
 from server.robot_builder import TORSO_LINK, BuiltRobot, build_robot
-from walk_engine.nao_model import BODY_DRAG, MAX_MOTOR_TORQUE_NM, NaoModel, nao_model
 
 __all__ = ["BALL_MASS_KG", "BALL_RADIUS_M", "PhysicsSettings", "RobotSense", "World"]
 

@@ -25,8 +25,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from nao.model import BEAM_TORSO_HEIGHT_M
 from server.game_state import TEAM_YAW_OFFSET_DEG
-from walk_engine.nao_model import BEAM_TORSO_HEIGHT_M
 
 #: Beyond the 60 m x 60 m ground with a margin, m.
 MAX_XY_M = 40.0

@@ -9,9 +9,8 @@ from __future__ import annotations
 
 import math
 import re
-from typing import Union
 
-SExp = Union[str, list["SExp"]]
+SExp = str | list["SExp"]
 
 #: An S-expression token: a parenthesis or a run of anything but parentheses and whitespace.
 _TOKEN = re.compile(r"[()]|[^()\s]+")

@@ -23,9 +23,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
+from helpers_agent import RawAgent
 
 from agent_client.launcher import die_with_parent
-from helpers_agent import RawAgent
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 READY_RE = re.compile(r"listening: agents (\S+):(\d+), monitor (\S+):(\d+)")
@@ -92,7 +92,7 @@ def process_gone(pid: int) -> bool:
         return True
 
 
-def wait_gone(pids: "set[int] | list[int]", timeout_s: float = 20.0) -> set[int]:
+def wait_gone(pids: set[int] | list[int], timeout_s: float = 20.0) -> set[int]:
     """Wait up to ``timeout_s`` for every pid to be gone; return those still running (then killed)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline and not all(process_gone(p) for p in pids):
@@ -114,7 +114,7 @@ class ServerProcess:
     host: str = "127.0.0.1"
     agent_port: int = 0
     monitor_port: int = 0
-    _stdout_lines: "queue.Queue[str | None]" = field(default_factory=queue.Queue)
+    _stdout_lines: queue.Queue[str | None] = field(default_factory=queue.Queue)
 
     def log_text(self) -> str:
         """Everything the server logged to stderr so far."""
@@ -167,7 +167,7 @@ def start_server(args: Sequence[str], stderr_path: Path, env: Mapping[str, str] 
     stderr_file = open(stderr_path, "wb")
     proc = subprocess.Popen(argv, cwd=REPO_ROOT, env=full_env, stdout=subprocess.PIPE, stderr=stderr_file,
                             stdin=subprocess.DEVNULL, text=True,
-                            preexec_fn=_child_setup(preexec))  # noqa: PLW1509
+                            preexec_fn=_child_setup(preexec))
     stderr_file.close()
     sp = ServerProcess(proc, stderr_path)
 

@@ -91,8 +91,8 @@ class RawAgent:
         """True if no byte arrives within ``wait_s`` (the connection stays usable)."""
         self.sock.settimeout(wait_s)
         try:
-            data = self.sock.recv(1, socket.MSG_PEEK)
-        except (socket.timeout, TimeoutError):
+            self.sock.recv(1, socket.MSG_PEEK)
+        except TimeoutError:
             return True
         finally:
             self.sock.settimeout(DEFAULT_TIMEOUT_S)
@@ -116,7 +116,7 @@ class RawAgent:
         if "unum" not in p.gs:
             raise AssertionError(f"no (unum ...) in GS after init: {p.text[:200]}")
         if beam is not None:
-            p = self.exchange("(beam %g %g %g)" % beam + tail)
+            p = self.exchange("(beam {:g} {:g} {:g})".format(*beam) + tail)
         return p
 
     def close(self) -> None:
@@ -158,7 +158,7 @@ def drive_until_answered(driver: RawAgent, other: RawAgent, text: str | bytes, m
         p_driver = driver.exchange("(syn)")
         try:
             return p_driver, other.recv(wait_s)
-        except (socket.timeout, TimeoutError):
+        except TimeoutError:
             continue
         finally:
             other.sock.settimeout(DEFAULT_TIMEOUT_S)

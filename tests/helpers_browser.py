@@ -64,7 +64,7 @@ class HeadlessBrowser:
         profile_dir.mkdir(parents=True, exist_ok=True)
         log_file = open(self.log_path, "wb")
         self.proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=log_file, stdin=subprocess.DEVNULL,
-                                     preexec_fn=die_with_parent)  # noqa: PLW1509
+                                     preexec_fn=die_with_parent)
         log_file.close()
         self._next_id = 0
         self._stack = ExitStack()
@@ -147,7 +147,7 @@ class HeadlessBrowser:
     def close(self) -> None:
         try:
             self._stack.close()
-        except Exception:  # noqa: BLE001 - the browser is going away anyway
+        except Exception:
             pass
         if self.proc.poll() is None:
             self.proc.terminate()

@@ -21,8 +21,8 @@ class Node:
     matrix: np.ndarray | None = None
     #: Option lists of a leaf, e.g. {"load": ["models/naobody0.obj"], "sSc": [...]}.
     options: dict[str, list] = field(default_factory=dict)
-    children: list["Node"] = field(default_factory=list)
-    parent: "Node | None" = None
+    children: list[Node] = field(default_factory=list)
+    parent: Node | None = None
 
     def world_matrix(self) -> np.ndarray:
         m = np.eye(4)
@@ -167,7 +167,6 @@ class MonitorClient:
 
         Returns how many were read (a real-time server never falls silent: ``max_s`` ends it).
         """
-        import socket
         import time
 
         n = 0
@@ -175,7 +174,7 @@ class MonitorClient:
         while time.monotonic() < deadline:
             try:
                 self.read_one(wait_s)
-            except (socket.timeout, TimeoutError):
+            except TimeoutError:
                 return n
             n += 1
         return n
@@ -186,7 +185,7 @@ class MonitorClient:
         except OSError:
             pass
 
-    def __enter__(self) -> "MonitorClient":
+    def __enter__(self) -> MonitorClient:
         return self
 
     def __exit__(self, *exc: object) -> None:

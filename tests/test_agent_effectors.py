@@ -9,8 +9,8 @@ import pytest
 
 from agent_client.__main__ import EXIT_CONNECT, build_parser, join_signed_values, main
 from agent_client.effectors import beam_message, init_message, joint_velocity_message, scene_message
+from nao.model import nao_model
 from simwire import parse_sexp
-from walk_engine.nao_model import nao_model
 
 
 def test_scene_messages():
@@ -32,7 +32,7 @@ def test_init_and_beam():
 
 def test_joint_velocities_compact_ordered_and_finite():
     order = nao_model(4).effector_names
-    velocities = {name: 0.0 for name in order}
+    velocities = dict.fromkeys(order, 0.0)
     velocities.update({"he1": 1.23456, "rle3": -0.00001, "lle7": math.nan, "lae2": math.inf})
     text = joint_velocity_message(velocities, order)
     exprs = parse_sexp(text)

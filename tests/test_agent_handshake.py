@@ -17,8 +17,8 @@ import pytest
 
 from agent_client.agent import AgentConfig, NaoAgent, default_beam
 from agent_client.connection import ServerDisconnected
+from nao.model import nao_model
 from simwire import encode_frame, parse_sexp, read_frame
-from walk_engine.nao_model import nao_model
 
 
 class ScriptedServer:
@@ -33,7 +33,7 @@ class ScriptedServer:
         self.garbage_every = garbage_every
         self.acc_text = acc_text
         self.received: list[list] = []
-        self.joint_deg = {name: 0.0 for name in nao_model(0).joint_names}
+        self.joint_deg = dict.fromkeys(nao_model(0).joint_names, 0.0)
         self.error: BaseException | None = None
         self.thread = threading.Thread(target=self._serve, daemon=True)
         self.thread.start()
@@ -67,7 +67,7 @@ class ScriptedServer:
                     conn.sendall(encode_frame(self._perception(k, gs)))
         except ConnectionError:
             pass  # the agent hung up: a normal end of the script
-        except BaseException as exc:  # noqa: BLE001 - reported by the test
+        except BaseException as exc:
             self.error = exc
         finally:
             self.listener.close()
@@ -86,7 +86,7 @@ class ConstantTargetEngine:
 
     def step(self, command, sensors):
         self.sensors.append(sensors)
-        return {name: self.target_deg for name in nao_model(0).joint_names}
+        return dict.fromkeys(nao_model(0).joint_names, self.target_deg)
 
 
 def p_servo(targets_deg, measured_deg, robot_type=0):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from agent_client.perception import parse_perception
-from walk_engine.nao_model import nao_model
+from nao.model import nao_model
 
 # simspark-protocol.md section 3.8, joined into one line as it is on the wire.
 EXAMPLE_3_8 = (

@@ -10,12 +10,12 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import child_pids
 
 from agent_client.agent import AgentConfig, NaoAgent
-from conftest import child_pids
 from agent_client.local_server import LocalServer
+from nao.model import nao_model
 from walk_engine import servo_velocities
-from walk_engine.nao_model import nao_model
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -44,7 +44,7 @@ class TargetEngine:
 
 
 def test_handshake_unum_team_and_joints_follow_targets(server):
-    targets = {name: 0.0 for name in nao_model(0).joint_names}
+    targets = dict.fromkeys(nao_model(0).joint_names, 0.0)
     targets.update({"hj1": 30.0, "laj1": -40.0, "raj2": -20.0})
     agent = NaoAgent(
         AgentConfig(port=server.agent_port, unum=3, team="Alpha", beam=(-5.0, 1.0, 0.0), recv_timeout_s=20.0),

@@ -100,7 +100,7 @@ def test_every_transition_goes_to_common_and_only_better_episodes_to_excellent()
 def test_screening_unit_keeps_robots_episodes_apart() -> None:
     replay = make_hetero(num_envs=2)
     # interleaved steps of two robots: robot 0 good, robot 1 bad
-    for t in range(4):
+    for _t in range(4):
         for i, (r, tag) in enumerate([(1.0, 10.0), (-1.0, 20.0)]):
             obs, act, rew, nxt, term = transitions(1, r, tag)
             replay.add(obs, act, rew, nxt, term, env_indices=np.array([i]))

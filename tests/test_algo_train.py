@@ -181,7 +181,7 @@ def test_trains_end_to_end(name: str, built: Callable[..., Any]) -> None:
 @pytest.mark.parametrize("name", NAMES)
 def test_same_seed_same_result(name: str, built: Callable[..., Any]) -> None:
     a, b, c = built(name, seed=5), built(name, seed=5), built(name, seed=6)
-    log_a, log_b, log_c = run(a, BUDGET[name]), run(b, BUDGET[name]), run(c, BUDGET[name])
+    log_a, log_b, _log_c = run(a, BUDGET[name]), run(b, BUDGET[name]), run(c, BUDGET[name])
     assert [m["reward"] for m in log_a] == [m["reward"] for m in log_b]
     assert fingerprint(a) == fingerprint(b)
     assert fingerprint(a) != fingerprint(c)

@@ -8,13 +8,13 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 import zmq
-
 from conftest import free_port
+
 from control_protocol import ControlClient, RemoteError
 from control_protocol.codec import decode, encode
 from control_protocol.schema import make_request
 from gym_bridge.launch import LocalStack
-from walk_engine.nao_model import nao_model
+from nao.model import nao_model
 
 
 @pytest.fixture(scope="module")

@@ -43,7 +43,7 @@ class FcpComm:
     found a message waiting and sent nothing.
     """
 
-    def __init__(self, port: int, unum: int, robot_type: int, team: str, others: list["FcpComm"],
+    def __init__(self, port: int, unum: int, robot_type: int, team: str, others: list[FcpComm],
                  join: bool = True) -> None:
         self.unum = unum
         self.sock = socket.create_connection(("127.0.0.1", port), timeout=DEADLOCK_S)
@@ -66,7 +66,7 @@ class FcpComm:
             self.receive()
         assert self.side is not None, f"agent {unum}: no team side after joining (FCP exits here)"
 
-    def _receive_async(self, others: list["FcpComm"]) -> None:
+    def _receive_async(self, others: list[FcpComm]) -> None:
         if not others:
             self.receive()
             return
@@ -102,7 +102,7 @@ class FcpComm:
         while True:
             try:
                 msg = self._read_one()
-            except (socket.timeout, TimeoutError):
+            except TimeoutError:
                 raise AssertionError(f"agent {self.unum}: no message for {DEADLOCK_S} s: deadlock") from None
             n += 1
             m = TIME_RE.search(msg)

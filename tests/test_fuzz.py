@@ -22,12 +22,23 @@ from control_protocol.codec import CodecError, decode, encode
 from control_protocol.schema import METHODS, RequestError, parse_request
 from server import bounds
 from server.effectors import (
-    MAX_PREDICATES, MAX_PROBLEMS, BeamRequest, InitRequest, JointVelocity, SayRequest, SceneRequest,
+    MAX_PREDICATES,
+    MAX_PROBLEMS,
+    BeamRequest,
+    InitRequest,
+    JointVelocity,
+    SayRequest,
+    SceneRequest,
     parse_agent_message,
 )
 from server.limits import AGENT_MAX_TOKENS
 from server.trainer import (
-    AgentCommand, BallCommand, ResetRobotCommand, ScoreCommand, TimeCommand, parse_trainer_commands,
+    AgentCommand,
+    BallCommand,
+    ResetRobotCommand,
+    ScoreCommand,
+    TimeCommand,
+    parse_trainer_commands,
 )
 from simwire import FrameDecoder, FrameTooLarge, encode_frame, format_sexp, parse_sexp, parse_sexp_tolerant
 from simwire.sexp import MAX_DEPTH

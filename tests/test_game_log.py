@@ -10,14 +10,14 @@ full state; bad paths and write errors are clear and never take the server down.
 from __future__ import annotations
 
 import bz2
-import zlib
 import signal
+import zlib
 from pathlib import Path
 
 import numpy as np
 import pytest
-
 from helpers_monitor import MonitorClient, MonitorModel
+
 from server.game_log import FLUSH_LINES, GameLog, check_label, split_name
 from server.monitor import MONITOR_INTERVAL_CYCLES, MonitorGameState, MonitorSnapshot
 from simwire.sexp import parse_sexp

@@ -91,7 +91,7 @@ def test_vector_env_steps_robots_and_autoresets() -> None:
         obs, _ = venv.reset(seed=1)
         assert obs.shape == (2, 30) and obs.dtype == np.float32
         zeros = np.zeros((2, 8), np.float32)
-        for k in range(3):
+        for _k in range(3):
             obs, rew, term, trunc, info = venv.step(zeros)
         assert trunc.all() and not term.any() and info["_R1"].all()
         obs, rew, term, trunc, info = venv.step(zeros)  # NEXT_STEP: this step resets both

@@ -8,24 +8,30 @@ import numpy as np
 import pytest
 
 from gym_bridge.rewards import (
-    RewardConfig, RewardInputs, body_shaking, compute_reward, periodic_imitation, reference_heights_m, stability,
+    RewardConfig,
+    RewardInputs,
+    body_shaking,
+    compute_reward,
+    periodic_imitation,
+    reference_heights_m,
     speed_tracking,
+    stability,
 )
 from gym_bridge.state import foot_rows, has_fallen, heading_rad, reward_inputs, tilt_deg
-from walk_engine.nao_model import nao_model
+from nao.model import nao_model
 
 CFG = RewardConfig(force_scale_n=20.0)
 
 
 def inputs(**changes: object) -> RewardInputs:
-    base = dict(
-        ref_height_m=np.array([0.02, 0.0]), foot_height_m=np.array([0.01, 0.0]),
-        foot_force_n=np.array([10.0, 30.0]), foot_speed_mps=np.array([0.3, 0.1]),
-        foot_pos_m=np.array([[0.0, 0.05, 0.01], [0.0, -0.05, 0.01]]),
-        foot_cop_local_m=np.array([[0.01, 0.02, -0.01], [0.0, 0.0, -0.01]]),
-        model_yaw_rad=0.0, com_m=np.array([0.03, 0.0, 0.3]), torso_vel_mps=np.array([0.3, 0.1, 0.0]),
-        heading_rad=0.2, target_heading_rad=0.0, command_vel_mps=np.array([0.4, 0.0]),
-    )
+    base = {
+        "ref_height_m": np.array([0.02, 0.0]), "foot_height_m": np.array([0.01, 0.0]),
+        "foot_force_n": np.array([10.0, 30.0]), "foot_speed_mps": np.array([0.3, 0.1]),
+        "foot_pos_m": np.array([[0.0, 0.05, 0.01], [0.0, -0.05, 0.01]]),
+        "foot_cop_local_m": np.array([[0.01, 0.02, -0.01], [0.0, 0.0, -0.01]]),
+        "model_yaw_rad": 0.0, "com_m": np.array([0.03, 0.0, 0.3]), "torso_vel_mps": np.array([0.3, 0.1, 0.0]),
+        "heading_rad": 0.2, "target_heading_rad": 0.0, "command_vel_mps": np.array([0.4, 0.0]),
+    }
     base.update(changes)
     return RewardInputs(**base)  # type: ignore[arg-type]
 

@@ -20,11 +20,17 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-
 from conftest import (
-    REPO_ROOT, ServerProcess, child_pids, good_agent, running_server, start_server, wait_gone,
+    REPO_ROOT,
+    ServerProcess,
+    child_pids,
+    good_agent,
+    running_server,
+    start_server,
+    wait_gone,
 )
 from helpers_agent import RawAgent, assert_disconnected, drive_until_answered
+
 from server.limits import FLOOD_DROP_WINDOWS, MAX_FRAME_BYTES
 from simwire import encode_frame, read_frame
 
@@ -179,7 +185,7 @@ def test_flooding_connection_is_throttled_then_dropped(server, good):
         while not stop.is_set():
             try:
                 flood.send(frame * 16)
-            except socket.timeout:
+            except TimeoutError:
                 continue  # throttled: the server is not reading
             except OSError:
                 dropped.set()
@@ -315,7 +321,7 @@ def closed_by_server(sock: socket.socket, timeout_s: float) -> bool:
             pass
     except ConnectionResetError:
         pass
-    except (socket.timeout, TimeoutError):
+    except TimeoutError:
         return False
     return True
 

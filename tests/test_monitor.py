@@ -7,7 +7,9 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from helpers_monitor import MonitorModel
 
+from nao.model import nao_model
 from server.game_state import GameState
 from server.monitor import (
     MonitorClientView,
@@ -37,8 +39,6 @@ from server.trainer import (
     TimeCommand,
     parse_trainer_commands,
 )
-from helpers_monitor import MonitorModel
-from walk_engine.nao_model import nao_model
 
 
 def robot(key: object, torso: tuple[float, float, float], yaw_deg: float = 0.0, robot_type: int = 0,
@@ -356,7 +356,8 @@ def test_type4_foot_and_toe_mesh_scales_follow_naolegtoe_rsg() -> None:
     foot_y = total - toe_len
     # Foot: (setScale $FootSizeX (eval $FootSizeX * (eval $FootSizeY / $TotalFootLength)) $FootSizeX)
     foot = (foot_x, foot_x * foot_y / total, foot_x)
-    # Toe: (setScale $FootSizeX (eval $FootSizeX * (eval $ToeSizeY / $FootSizeY)) (eval $FootSizeX * (eval $ToeSizeZ / $FootSizeZ)))
+    # Toe: (setScale $FootSizeX (eval $FootSizeX * (eval $ToeSizeY / $FootSizeY))
+    #                          (eval $FootSizeX * (eval $ToeSizeZ / $FootSizeZ)))
     toe = (foot_x, foot_x * toe_len / foot_y, foot_x * toe_z / foot_z)
     assert toe[1] == pytest.approx(0.0228258, abs=1e-7)  # not 0.0177588 (ToeSizeY / TotalFootLength)
     mon = MonitorModel()

@@ -6,7 +6,6 @@ import signal
 from collections.abc import Iterator
 
 import pytest
-
 from conftest import ServerProcess, start_server
 from helpers_agent import RawAgent, drive_until_answered
 from helpers_monitor import MonitorClient, parse_see
@@ -133,7 +132,7 @@ def test_gf_reset_restores_the_exact_start_state(tmp_path):
             reset = ("(gfReset (unum 1) (team Left) (pos -4 1 0.38) (yaw -90) "
                      "(joints (rlj3 20) (llj3 20) (rlj4 -40) (llj4 -40) (rlj5 20) (llj5 20) (laj1 -90) (rae1 -90)))")
             episodes = []
-            for episode in range(2):
+            for _episode in range(2):
                 first = trainer(mon, a, reset, cycles=2)
                 texts = [first] + [a.exchange("(syn)") for _ in range(15)]
                 episodes.append(texts)

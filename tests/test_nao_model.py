@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from walk_engine.nao_model import ROBOT_TYPES, nao_model
+from nao.model import ROBOT_TYPES, nao_model
 
 
 @pytest.mark.parametrize("robot_type", ROBOT_TYPES)

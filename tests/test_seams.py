@@ -16,9 +16,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import process_gone
 
 import gym_bridge
-from conftest import process_gone
 from agent_client.agent import BEAM_LANDING_CYCLES, CYCLE_S, AgentConfig, NaoAgent
 from agent_client.local_server import LocalServer
 from agent_client.perception import Perception
@@ -272,7 +272,7 @@ def test_worker_engine_drives_joints_with_its_sets_servo() -> None:
     # The same targets through the plain servo at the set's gain (joints still at the build pose, 0):
     from walk_engine import servo_velocities
 
-    by_hand = servo_velocities(engine.last_targets_deg, {n: 0.0 for n in agent.model.joint_names}, 0, gain=0.3)
+    by_hand = servo_velocities(engine.last_targets_deg, dict.fromkeys(agent.model.joint_names, 0.0), 0, gain=0.3)
     assert velocities == pytest.approx(by_hand)
     assert velocities != pytest.approx(servo_velocities(engine.last_targets_deg,
-                                                        {n: 0.0 for n in agent.model.joint_names}, 0))
+                                                        dict.fromkeys(agent.model.joint_names, 0.0), 0))

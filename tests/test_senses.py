@@ -8,10 +8,10 @@ from typing import Any
 import numpy as np
 import pytest
 
+from nao.model import nao_model
 from server.config import ConfigError, load_settings
 from server.senses import AgentSenses, vision_config
 from server.spatial import yaw_quat_xyzw
-from walk_engine.nao_model import nao_model
 
 
 class StandingWorld:

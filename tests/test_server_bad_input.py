@@ -11,9 +11,9 @@ import struct
 from collections.abc import Iterator
 
 import pytest
-
 from conftest import ServerProcess, good_agent, running_server
 from helpers_agent import Perception, RawAgent, assert_disconnected, drive_until_answered
+
 from simwire import encode_frame
 
 MAX_FRAME_BYTES = 4096
@@ -136,7 +136,7 @@ def test_init_for_a_taken_unum_leaves_the_agent_without_team(server, good):
 
 
 def test_third_team_name_is_rejected(server, good):
-    with bad_agent(server, good, team="Second") as b, server.agent() as c:
+    with bad_agent(server, good, team="Second"), server.agent() as c:
         drive_until_answered(good, c, "(scene rsg/agent/nao/nao_hetero.rsg 3)")
         send_bad(server, good, c, "(init (teamname Third))", r"invalid teamname 'Third': both sides are taken")
     assert_good_still_served(good)

@@ -8,8 +8,8 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from conftest import start_server
+
 from server.config import ConfigError, ServerSettings, load_settings, physics_settings
 
 

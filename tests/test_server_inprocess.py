@@ -12,11 +12,11 @@ from collections.abc import Iterator
 from types import SimpleNamespace
 
 import pytest
-
 from helpers_agent import RawAgent, drive_until_answered, wait_until
+
+from nao.model import nao_model
 from server.app import SimServer
 from server.config import load_settings
-from walk_engine.nao_model import nao_model
 
 
 class FakeWorld:
@@ -31,7 +31,7 @@ class FakeWorld:
     def add_robot(self, robot_type, torso_pos_m=(0, 0, 0), model_yaw_deg=0.0) -> int:
         rid = len(self.robots)
         model = nao_model(robot_type)
-        self.robots[rid] = {"model": model, "deg": {j: 0.0 for j in model.joint_names},
+        self.robots[rid] = {"model": model, "deg": dict.fromkeys(model.joint_names, 0.0),
                             "v": {j.effector: 0.0 for j in model.joints}}
         return rid
 
@@ -56,7 +56,7 @@ class FakeWorld:
         r = self.robots[rid]
         foot = ((0.0, 0.0, -0.01), (0.0, 0.0, 22.6))
         return SimpleNamespace(gyro_dps=(0, 0, 0), acc_mps2=(0, 0, 9.81), joint_deg=dict(r["deg"]),
-                               frp={n: foot for n in r["model"].frp_bodies})
+                               frp=dict.fromkeys(r["model"].frp_bodies, foot))
 
     # Poses for vision, hearing and the monitor (issue #3): every body at one fixed spot, ball at the centre.
     def body_pose(self, rid, body_name):

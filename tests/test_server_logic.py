@@ -7,13 +7,19 @@ import random
 
 import pytest
 
+from nao.model import nao_model
 from server.effectors import (
-    BeamRequest, InitRequest, JointVelocity, SayRequest, SceneRequest, SynRequest, parse_agent_message,
+    BeamRequest,
+    InitRequest,
+    JointVelocity,
+    SayRequest,
+    SceneRequest,
+    SynRequest,
+    parse_agent_message,
 )
 from server.game_state import BeamRejected, GameState, InitRejected
 from server.perception import GroundTruth, PerceptionFormatter, format_ground_truth, format_gs, format_time
 from simwire import fmt2
-from walk_engine.nao_model import nao_model
 
 # -- effectors -------------------------------------------------------------------------------------
 
@@ -177,7 +183,7 @@ def test_perception_matches_the_reference_example_exactly():
     """simspark-protocol.md 3.8, without hear and See: the robot standing with all joints at 0."""
     model = nao_model(0)
     fmt = PerceptionFormatter(model)
-    joints = {name: 0.0 for name in model.joint_names}
+    joints = dict.fromkeys(model.joint_names, 0.0)
     foot = ((0.0, -0.01, -0.01), (0.0, 0.0, 22.6))
     text = (format_time(104.36) + format_gs("(sl 0) (sr 0) (t 0.00) (pm BeforeKickOff))", 1, "left")
             + fmt.body((0.0, 0.0, 0.0), (0.0, 0.0, 9.81), joints, {"rf": foot, "lf": foot}))

@@ -6,9 +6,9 @@ import math
 import re
 
 import pytest
-
 from helpers_agent import ACC_RE, FRP_RE, GS_RE, GYR_RE, HJ_RE, TIME_RE, drive_until_answered
-from walk_engine.nao_model import nao_model
+
+from nao.model import nao_model
 
 #: he1 at 0.5 rad/s for one 20 ms cycle, degrees.
 HE1_STEP_DEG = math.degrees(0.5 * 0.02)

@@ -6,7 +6,6 @@ import signal
 from collections.abc import Iterator
 
 import pytest
-
 from conftest import ServerProcess, start_server
 from helpers_agent import RawAgent, drive_until_answered
 from helpers_monitor import MonitorClient, parse_see

@@ -175,7 +175,7 @@ def test_resume_drops_metrics_written_after_the_checkpoint(tmp_path: Path) -> No
 def test_real_algorithms_train_reload_and_repeat(tmp_path: Path, algorithm: str, robots: int, algo: str) -> None:
     try:
         algorithm_class(algorithm)
-    except Exception as exc:  # noqa: BLE001
+    except Exception as exc:
         pytest.skip(f"{algorithm} not available yet: {exc}")
     path = write_config(tmp_path / f"{algorithm}.toml", algorithm, 600, robots=robots, every=300, algo=algo)
     cfg = load_config(path, ["env.settings.max_episode_steps=100"])

@@ -21,7 +21,6 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-
 from conftest import child_pids, free_port
 
 REPO = Path(__file__).resolve().parent.parent
@@ -57,7 +56,7 @@ def test_compose_file_validates_and_takes_settings_from_the_environment() -> Non
 class WorkerStack:
     def __init__(self, control_port: int, log_path: Path) -> None:
         self.address = f"tcp://127.0.0.1:{control_port}"
-        self.log = open(log_path, "wb")  # noqa: SIM115 - closed in stop()
+        self.log = open(log_path, "wb")
         self.proc = subprocess.Popen([sys.executable, str(REPO / "scripts" / "worker_stack.py"), "--control",
                                       self.address], cwd=REPO, stdout=subprocess.PIPE, stderr=self.log, text=True)
         self.ready = threading.Event()

@@ -46,7 +46,7 @@ def test_algorithm_on_the_real_env(tmp_path: Path, name: str) -> None:
     cfg = load_config(config, CASES[name])
     budget = cfg.train.budget
     a = train(cfg, tmp_path / "a", progress=False)
-    b = train(cfg, tmp_path / "b", progress=False)
+    train(cfg, tmp_path / "b", progress=False)
     assert a.step >= budget and rows(tmp_path / "a"), "no episode reported"
     assert rows(tmp_path / "a") == rows(tmp_path / "b"), "same seed and config gave different results"
     assert (tmp_path / "a" / "default_params.toml").is_file()  # the base walk / search start, kept

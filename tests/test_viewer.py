@@ -30,14 +30,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import REPO_ROOT, ServerProcess, free_port, running_server, start_server
+from helpers_browser import HeadlessBrowser, chromium_path
+from helpers_monitor import MonitorClient, MonitorModel
 from matplotlib import colors as mcolors
 from matplotlib import image as mimage
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 from websockets.sync.client import connect
-
-from conftest import REPO_ROOT, ServerProcess, free_port, running_server, start_server
-from helpers_browser import HeadlessBrowser, chromium_path
-from helpers_monitor import MonitorClient, MonitorModel
 
 pytestmark = pytest.mark.timeout(180)
 
@@ -99,7 +98,7 @@ def start_viewer(args: list[str], log_path: Path) -> Viewer:
     err = open(log_path, "wb")
     proc = subprocess.Popen([sys.executable, "-m", "viewer", "--http-port", "0", *args], cwd=REPO_ROOT,
                             stdout=subprocess.PIPE, stderr=err, stdin=subprocess.DEVNULL, text=True,
-                            preexec_fn=die_with_parent)  # noqa: PLW1509
+                            preexec_fn=die_with_parent)
     err.close()
     assert proc.stdout is not None
     line = proc.stdout.readline()

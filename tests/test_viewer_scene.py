@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from nao.model import nao_model
 from server.monitor import MonitorClientView, MonitorGameState, MonitorRobot, MonitorSnapshot
 from viewer.looks import look_for
 from viewer.scene import SceneError, SceneState, iter_game_log
-from walk_engine.nao_model import nao_model
 
 
 def _yaw_quat(yaw_rad: float) -> np.ndarray:

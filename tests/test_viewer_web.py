@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_viewer_scene import _robot, _snapshot
 
 from server.monitor import MonitorClientView
-from test_viewer_scene import _robot, _snapshot
 from viewer.looks import look_for
 from viewer.scene import SceneState
 from viewer.web import (
@@ -31,7 +31,7 @@ from viewer.web import (
 )
 from viewer.web_protocol import Command, CommandError, encode_state, parse_command
 
-TWO_ROBOTS = lambda x=0.0: (_robot(1, 0, "left", 3, (-2.0 + x, 1.0), 0.5),  # noqa: E731
+TWO_ROBOTS = lambda x=0.0: (_robot(1, 0, "left", 3, (-2.0 + x, 1.0), 0.5),
                             _robot(2, 4, "right", 7, (3.0 - x, -1.0), math.pi))
 
 

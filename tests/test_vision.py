@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from nao.model import CAMERA_REL_TORSO_M, nao_model
 from server import field as fld
 from server.spatial import quat_xyzw_to_matrix, yaw_quat_xyzw
 from server.vision import (
@@ -18,7 +19,6 @@ from server.vision import (
     polar_of,
 )
 from simwire import parse_sexp
-from walk_engine.nao_model import CAMERA_REL_TORSO_M, nao_model
 
 NO_NOISE = VisionConfig(add_noise=False)
 

@@ -8,13 +8,13 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-
 from conftest import ServerProcess, start_server
 from helpers_agent import RawAgent, drive_until_answered
 from helpers_monitor import parse_see
+
+from nao.model import CAMERA_REL_TORSO_M
 from server import field as fld
 from server.spatial import quat_xyzw_to_matrix
-from walk_engine.nao_model import CAMERA_REL_TORSO_M
 
 EXACT = ["--sync", "--no-real-time", "--no-beam-noise", "--no-vision-noise", "--ground-truth"]
 

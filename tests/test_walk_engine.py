@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
+from nao.model import ROBOT_TYPES, nao_model
 from walk_engine import SensorInput, WalkCommand, WalkEngine, WalkParams
 from walk_engine.gait import StepSize, foot_targets, lipm_k, next_phase_start, shift_fraction
 from walk_engine.kinematics import leg_ik
-from walk_engine.nao_model import ROBOT_TYPES, nao_model
 
 UT_DEFAULT = WalkParams()  # UT's hand-tuned engine defaults: fg >= 0 and fg + fa <= 1
 SINE = WalkParams(swing_profile="sine", sine_h_mm=40.0, sine_dh_mm=-5.0, fraction_moving=0.4)
@@ -180,7 +180,7 @@ def test_engine_servo_uses_the_set_gain_and_remembers_the_pending_command():
     p = UT_DEFAULT.replace(servo_gain=0.3, servo_prediction=1.0)
     engine = WalkEngine(0, p)
     meas = {j.perceptor: 0.0 for j in nao_model(0).joints}
-    targets = {name: 0.0 for name in meas}
+    targets = dict.fromkeys(meas, 0.0)
     targets["rlj3"] = 10.0
     first = engine.servo(targets, meas)
     assert first["rle3"] == pytest.approx(3.0)  # 0.3 (rad/s)/deg x 10 deg

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
+from nao.model import ROBOT_TYPES, nao_model
 from walk_engine.kinematics import kinematics, leg_ik, rotation_matrix
-from walk_engine.nao_model import ROBOT_TYPES, nao_model
 
 SIDES = ("left", "right")
 

@@ -5,10 +5,16 @@ import math
 import numpy as np
 import pytest
 
+from nao.model import MAX_JOINT_SPEED_RPS
 from walk_engine import TiltEstimator, servo_velocities
-from walk_engine.foot_height import (gait_progress, imitation_reward, periodic_penalty, raised_cosine_fraction,
-                                     sine_reference_height, sine_reference_heights)
-from walk_engine.nao_model import MAX_JOINT_SPEED_RPS
+from walk_engine.foot_height import (
+    gait_progress,
+    imitation_reward,
+    periodic_penalty,
+    raised_cosine_fraction,
+    sine_reference_height,
+    sine_reference_heights,
+)
 
 
 def test_servo_is_p_on_the_degree_error_keyed_by_effector():

@@ -189,10 +189,11 @@ def test_position_source_choice_prefers_truth_and_labels_estimates():
 
 
 def test_set_play_mode_reaches_the_server_and_monitor_port_needs_host():
+    import socket
+
+    from agent_client.walk_test import set_play_mode
     from simwire.framing import read_frame
     from viewer.scene import SceneState
-    from agent_client.walk_test import set_play_mode
-    import socket
 
     with LocalServer(sync=False, real_time=True) as srv:  # cycles (and monitor messages) without agents
         set_play_mode("127.0.0.1", srv.monitor_port, "PlayOn")

@@ -8,8 +8,8 @@ import numpy as np
 import pybullet as pb
 import pytest
 
+from nao.model import BEAM_TORSO_HEIGHT_M, ROBOT_TYPES, nao_model
 from server.world import PhysicsSettings, RobotSense, World
-from walk_engine.nao_model import BEAM_TORSO_HEIGHT_M, ROBOT_TYPES, nao_model
 
 CYCLES_PER_S = 50
 #: Somewhere away from the ball at the centre spot.

@@ -13,8 +13,8 @@ import threading
 from collections.abc import Iterator
 
 import pytest
-
 from helpers_agent import RawAgent
+
 from server.app import SimServer
 from server.config import load_settings
 from server.world import World

@@ -2,7 +2,7 @@
 
 gaitforge ships no mesh files. A robot part is drawn as the shape the physics
 simulates for it (the boxes, spheres and capsule of the one Nao description,
-``walk_engine.nao_model``), sized by the mesh's ``sSc`` scale relative to the
+``nao.model``), sized by the mesh's ``sSc`` scale relative to the
 scale SimSpark's RSG files give that mesh, so the same table reads a
 gaitforge or an rcssserver3d stream. Field, goals and skybox meshes get no
 look: viewers draw the field themselves from the header's field constants.
@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
+from nao.model import ROBOT_TYPES, nao_model
 from viewer.scene import Drawable
-from walk_engine.nao_model import ROBOT_TYPES, nao_model
 
 RGBA = tuple[float, float, float, float]
 
@@ -81,7 +81,7 @@ def _nominal_scale(body_name: str, robot_type: int) -> float:
     return nao_model(robot_type).body(body_name).size_m[0]
 
 
-@lru_cache(maxsize=None)
+@cache
 def _unit_extent(mesh: str, robot_type: int) -> tuple[str, tuple[float, float, float]]:
     """``(shape, extent per unit of sSc)`` of a robot mesh, from the Nao description."""
     body_name, _ = _MESH_BODIES[mesh]

@@ -452,7 +452,7 @@ class PanelRenderer:
     def close(self) -> None:
         try:
             self._p.disconnect(physicsClientId=self._client)
-        except Exception:  # noqa: BLE001 - already gone
+        except Exception:
             pass
 
     def _new_body(self, key: LookKey) -> int:
@@ -823,7 +823,7 @@ def render_video(logs: Sequence[str | Path], out: str | Path, *, labels: Sequenc
             try:
                 if writer is not None:
                     writer.close()
-            except Exception:  # noqa: BLE001 - the original error matters
+            except Exception:
                 pass
             out_path.unlink(missing_ok=True)
     t_end = time.perf_counter()

@@ -566,7 +566,7 @@ class ViewerThread:
         asyncio.set_event_loop(self._loop)
         try:
             server = self._loop.run_until_complete(start_viewer(self.source, bind, http_port))
-        except BaseException as exc:  # noqa: BLE001 - handed to the starting thread
+        except BaseException as exc:
             self._error = exc
             self._ready.set()
             return

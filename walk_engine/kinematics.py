@@ -1,6 +1,6 @@
 """Forward kinematics, centre of mass and closed-form leg IK of the SimSpark Nao.
 
-Every number comes from :func:`walk_engine.nao_model.nao_model`; nothing here
+Every number comes from :func:`nao.model.nao_model`; nothing here
 re-types a dimension. Frames follow the model: torso frame, x = robot's right,
 y = forward, z = up, origin at the torso centre, metres. A joint angle rotates
 the child about the joint axis (right-hand rule), expressed in the build pose
@@ -19,13 +19,14 @@ problem.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from functools import lru_cache
-from typing import Literal, Mapping
+from functools import cache
+from typing import Literal
 
 import numpy as np
 
-from walk_engine.nao_model import NaoModel, nao_model
+from nao.model import NaoModel, nao_model
 
 Side = Literal["left", "right"]
 
@@ -83,7 +84,7 @@ class Kinematics:
         child_index = {j.child: k for k, j in enumerate(joints)}
         self._parent = np.array([child_index.get(j.parent, -1) for j in joints])  # -1: the torso
         depth = [0] * len(joints)
-        for k, j in enumerate(joints):  # parents come first (the model guarantees it)
+        for k, _j in enumerate(joints):  # parents come first (the model guarantees it)
             depth[k] = 0 if self._parent[k] < 0 else depth[self._parent[k]] + 1
         axes = np.array([_unit(j.axis) for j in joints])  # (n, 3)
         self._anchor = np.array([j.anchor_m for j in joints], dtype=float)  # (n, 3)
@@ -280,13 +281,13 @@ def _wrap(angle_rad: float) -> float:
     return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
 
 
-@lru_cache(maxsize=None)
+@cache
 def leg_ik(robot_type: int, side: Side) -> LegIK:
     """The (cached) IK solver of one leg."""
     return LegIK(robot_type, side)
 
 
-@lru_cache(maxsize=None)
+@cache
 def kinematics(robot_type: int = 0) -> Kinematics:
     """The (cached) FK/CoM model of one robot type."""
     return Kinematics(robot_type)

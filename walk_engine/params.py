@@ -23,10 +23,10 @@ import dataclasses
 import math
 import re
 import tomllib
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -196,13 +196,13 @@ class WalkParams:
             clean[int(t)] = {k: float(v) for k, v in changes.items()}
         object.__setattr__(self, "type_overrides", clean)
 
-    def for_type(self, robot_type: int) -> "WalkParams":
+    def for_type(self, robot_type: int) -> WalkParams:
         """The set with ``robot_type``'s overrides applied (and no overrides left)."""
         changes = self.type_overrides.get(robot_type, {})
         name = f"{self.name} [type {robot_type}]" if changes else self.name
         return dataclasses.replace(self, name=name, type_overrides={}, **changes)
 
-    def replace(self, **changes: float | str) -> "WalkParams":
+    def replace(self, **changes: float | str) -> WalkParams:
         """A copy with some parameters changed."""
         return dataclasses.replace(self, **changes)
 
@@ -211,7 +211,7 @@ class WalkParams:
         """The values of ``names`` as an array (len(names),)."""
         return np.array([getattr(self, n) for n in names], dtype=float)
 
-    def from_vector(self, names: Sequence[str], values: Iterable[float], clip: bool = True) -> "WalkParams":
+    def from_vector(self, names: Sequence[str], values: Iterable[float], clip: bool = True) -> WalkParams:
         """A copy with ``names`` set from ``values``, clipped to the bounds unless ``clip`` is False."""
         changes: dict[str, float] = {}
         for n, v in zip(names, values, strict=True):

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import math
-from typing import Mapping
+from collections.abc import Mapping
 
-from walk_engine.nao_model import nao_model
+from nao.model import nao_model
 
 #: UT's P gain: rad/s of command per degree of error (k1 = 0.15).
 UT_GAIN = 0.15

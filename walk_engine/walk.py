@@ -19,19 +19,18 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Literal, Mapping
+from typing import Literal
 
 import numpy as np
 
-from walk_engine.gait import (FootTarget, StepSize, cycle_phase, foot_targets, lipm_k, next_phase_start,
-                              stand_targets)
+from nao.model import CYCLE_S
+from walk_engine.gait import FootTarget, StepSize, cycle_phase, foot_targets, lipm_k, next_phase_start, stand_targets
 from walk_engine.kinematics import kinematics, leg_ik, rot_x, rot_y, rot_z
 from walk_engine.params import WalkParams, load_params
 from walk_engine.servo import servo_velocities
 
-#: Control period of the server, s.
-CYCLE_S = 0.02
 #: UT's averaging window of the CoM error, frames.
 COM_ERROR_FRAMES = 20
 #: A zero command turns into standing after this long, s (UT MotionCore).

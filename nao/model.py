@@ -11,16 +11,20 @@ aligned with the torso frame in the build pose, so joint axes are torso-frame
 vectors as well. A joint angle is the child body's rotation relative to its
 parent about ``axis`` (right-hand rule), in degrees on the wire.
 
-Pure data plus a few formulas: imports nothing else of gaitforge.
+Pure data plus a few formulas: imports nothing else of gaitforge. The ``nao``
+package is the one home of the robot's facts; the server, the agent, the walk
+engine and the tasks all import it.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from typing import Literal
 
+#: One simulation cycle, s (SimSpark's 20 ms step; every perception is one cycle).
+CYCLE_S = 0.02
 #: SimSpark's default joint speed limit, pi * 351.77 / 180 rad/s.
 MAX_JOINT_SPEED_RPS = math.pi * 351.77 / 180.0
 #: Maximum motor torque of every hinge, N*m (hingejoint.rsg setMaxMotorForce).
@@ -92,7 +96,8 @@ class Body:
         # dMassSetCapsule with unit density, then scaled to the total mass.
         m_cyl = math.pi * r * r * length
         m_caps = 4.0 / 3.0 * math.pi * r**3
-        i_xy = m_cyl * (0.25 * r * r + length * length / 12.0) + m_caps * (0.4 * r * r + 0.375 * r * length + 0.25 * length * length)
+        i_xy = (m_cyl * (0.25 * r * r + length * length / 12.0)
+                + m_caps * (0.4 * r * r + 0.375 * r * length + 0.25 * length * length))
         i_z = (0.5 * m_cyl + 0.4 * m_caps) * r * r
         scale = m / (m_cyl + m_caps)
         return (i_xy * scale, i_xy * scale, i_z * scale)
@@ -184,7 +189,7 @@ def _side(lr: float, right: tuple[float, float], left: tuple[float, float]) -> t
     return right if lr > 0 else left
 
 
-@lru_cache(maxsize=None)
+@cache
 def nao_model(robot_type: int = 0) -> NaoModel:
     """Build the description of Nao type ``robot_type`` (0-4)."""
     if robot_type not in TYPE_PARAMS:

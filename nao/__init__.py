@@ -1,0 +1,37 @@
+"""nao: the one home of the simulated Nao's facts (pure data and formulas, no I/O).
+
+The server's model builder, the agent, the walk engine and the gym tasks all read the robot from
+here, so a number such as the 20 ms cycle or a joint limit is written once::
+
+    from nao import CYCLE_S, nao_model
+"""
+
+from nao.model import (
+    BEAM_TORSO_HEIGHT_M,
+    BODY_DRAG,
+    CAMERA_REL_TORSO_M,
+    CYCLE_S,
+    MAX_JOINT_SPEED_RPS,
+    MAX_MOTOR_TORQUE_NM,
+    ROBOT_TYPES,
+    Body,
+    Joint,
+    NaoModel,
+    TypeParams,
+    nao_model,
+)
+
+__all__ = [
+    "BEAM_TORSO_HEIGHT_M",
+    "BODY_DRAG",
+    "CAMERA_REL_TORSO_M",
+    "CYCLE_S",
+    "MAX_JOINT_SPEED_RPS",
+    "MAX_MOTOR_TORQUE_NM",
+    "ROBOT_TYPES",
+    "Body",
+    "Joint",
+    "NaoModel",
+    "TypeParams",
+    "nao_model",
+]
