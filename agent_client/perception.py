@@ -235,7 +235,7 @@ def parse_perception(payload: bytes | str) -> Perception:
         perception.errors.append(f"syntax: {syntax_error}")
     reader = _Reader(perception.errors)
     for expr in exprs:
-        if not expr or not isinstance(expr[0], str):
+        if not isinstance(expr, list) or not expr or not isinstance(expr[0], str):
             perception.errors.append(f"predicate without a name skipped: {_short(expr)}")
             continue
         handler = _HANDLERS.get(expr[0])
@@ -306,13 +306,13 @@ def _parse_hj(expr: list[SExp], p: Perception, r: _Reader) -> None:
                 pass  # the general path below reports it
     fields = _sublists(expr)
     name = r.atom(fields.get("n", []), "HJ.n")
-    ax = fields.get("ax")
+    ax_args = fields.get("ax")
     if name is None:
         return
-    if not ax:
+    if not ax_args:
         r.errors.append(f"HJ {name} without ax")
         return
-    p.joint_deg[name] = r.number(ax[0], f"HJ {name}")
+    p.joint_deg[name] = r.number(ax_args[0], f"HJ {name}")
 
 
 def _parse_uj(expr: list[SExp], p: Perception, r: _Reader) -> None:
@@ -338,7 +338,7 @@ def _parse_frp(expr: list[SExp], p: Perception, r: _Reader) -> None:
         p.foot_pressure[name] = FootPressure(center_m=c, force_n=f)
 
 
-def _polar(item: list[SExp], r: _Reader, where: str) -> np.ndarray | None:
+def _polar(item: SExp, r: _Reader, where: str) -> np.ndarray | None:
     """``(pol d h v)`` -> array (3,)."""
     if isinstance(item, list) and item and item[0] == "pol":
         return r.vector(item[1:], 3, where)
@@ -357,8 +357,9 @@ def _parse_see(expr: list[SExp], p: Perception, r: _Reader) -> None:
             vision.players.append(_parse_player(item, r))
         elif name == "L":
             ends = [_polar(a, r, "See.L") for a in args if isinstance(a, list) and a and a[0] == "pol"]
-            if len(ends) == 2 and ends[0] is not None and ends[1] is not None:
-                vision.lines_pol.append(np.stack(ends))
+            start, end = ends if len(ends) == 2 else (None, None)
+            if start is not None and end is not None:
+                vision.lines_pol.append(np.stack([start, end]))
             else:
                 r.errors.append(f"See.L: expected two (pol ...) endpoints: {_short(item)}")
         elif name == "mypos":
@@ -395,8 +396,8 @@ def _parse_player(item: list[SExp], r: _Reader) -> SeenPlayer:
 
 
 def _parse_hear(expr: list[SExp], p: Perception, r: _Reader) -> None:
-    args = expr[1:]
-    if any(not isinstance(a, str) for a in args):
+    args = [a for a in expr[1:] if isinstance(a, str)]
+    if len(args) != len(expr) - 1:
         r.errors.append(f"hear with nested lists: {_short(expr)}")
         return
     if len(args) >= 4:  # UP/SPL: TEAM TIME DIR MSG

@@ -27,6 +27,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -200,10 +201,10 @@ class WalkParams:
         """The set with ``robot_type``'s overrides applied (and no overrides left)."""
         changes = self.type_overrides.get(robot_type, {})
         name = f"{self.name} [type {robot_type}]" if changes else self.name
-        return dataclasses.replace(self, name=name, type_overrides={}, **changes)
+        return self.replace(name=name, type_overrides={}, **changes)
 
-    def replace(self, **changes: float | str) -> WalkParams:
-        """A copy with some parameters changed."""
+    def replace(self, **changes: Any) -> WalkParams:
+        """A copy with some parameters changed (names checked by ``dataclasses.replace``)."""
         return dataclasses.replace(self, **changes)
 
     # -- vectors for optimisers -------------------------------------------------
