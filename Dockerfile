@@ -15,6 +15,7 @@ COPY walk_engine walk_engine
 COPY gym_bridge gym_bridge
 COPY control_protocol control_protocol
 COPY algorithms algorithms
+COPY experiments experiments
 COPY simwire simwire
 COPY viewer viewer
 COPY configs configs

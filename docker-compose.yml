@@ -59,7 +59,7 @@ services:
     depends_on:
       - worker
     command: >-
-      sh -c 'sleep 5 && exec python -m algorithms.train
+      sh -c 'sleep 5 && exec python -m experiments.train
       --config "${GAITFORGE_CONFIG:-configs/cmaes.toml}"
       --out "runs/${GAITFORGE_RUN:-compose}"
       --set env.robots=${GAITFORGE_WORKERS:-2}

@@ -12,7 +12,7 @@
    traces (``hip_angle.png``, ``com_sway.png``, ``zmp.png``).
 
 Ctrl-C stops at the next generation, every server and worker is stopped, and the run folder
-stays (continue the training with ``python -m algorithms.train --out RUN --resume``).
+stays (continue the training with ``python -m experiments.train --out RUN --resume``).
 """
 
 from __future__ import annotations
@@ -32,10 +32,10 @@ if str(REPO) not in sys.path:  # run as a script from a checkout
     sys.path.insert(0, str(REPO))
 
 from agent_client.local_server import on_server_start  # noqa: E402
-from algorithms.config import ConfigError, load_config  # noqa: E402
-from algorithms.evaluate import evaluate_run, format_table2, rows_to_json  # noqa: E402
-from algorithms.run_folder import default_run_dir  # noqa: E402
-from algorithms.train import train  # noqa: E402
+from experiments.config import ConfigError, load_config  # noqa: E402
+from experiments.evaluate import evaluate_run, format_table2, rows_to_json  # noqa: E402
+from experiments.run_folder import default_run_dir  # noqa: E402
+from experiments.train import train  # noqa: E402
 
 if TYPE_CHECKING:
     from viewer.web import ViewerThread
@@ -58,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--distance", type=float, default=15.0, help="straight-walk distance, m (default %(default)s)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                    help="more config overrides (see python -m algorithms.train --help)")
+                    help="more config overrides (see python -m experiments.train --help)")
     ap.add_argument("--out", default=None, help="run folder (default runs/demo-<UTC time>)")
     ap.add_argument("--viewer-port", type=int, default=8080, help="port of the browser viewer that shows the "
                     "run's robots (default %(default)s, taken if free; 0: any free port; -1: no viewer)")
@@ -123,7 +123,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         result = train(cfg, run_dir)
         if result.interrupted:
             print(f"interrupted after {result.step} evaluations; run folder {run_dir} kept "
-                  f"(continue: python -m algorithms.train --out {run_dir} --resume)", file=sys.stderr)
+                  f"(continue: python -m experiments.train --out {run_dir} --resume)", file=sys.stderr)
             return 130
         train_s = time.monotonic() - started
         print(f"training done in {train_s / 60:.1f} min: best 10 s walk {result.best_score:.2f} m; now "

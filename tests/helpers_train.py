@@ -83,7 +83,7 @@ def make_params_run(folder: Any) -> Any:
     import shutil
     from pathlib import Path
 
-    from algorithms.evaluate import default_params_path
+    from experiments.evaluate import default_params_path
 
     run = Path(folder)
     run.mkdir()

@@ -355,9 +355,9 @@ def _kill_9_leaves_no_child(argv: list[str], children: int, tmp_path: Path) -> N
             proc.wait(10)
 
 
-def test_kill_9_of_algorithms_train_leaves_no_server_or_worker(tmp_path: Path):
+def test_kill_9_of_experiments_train_leaves_no_server_or_worker(tmp_path: Path):
     cfg = REPO_ROOT / "configs" / "cmaes.toml"
-    argv = [sys.executable, "-m", "algorithms.train", "--config", str(cfg), "--out", str(tmp_path / "run"),
+    argv = [sys.executable, "-m", "experiments.train", "--config", str(cfg), "--out", str(tmp_path / "run"),
             "--no-progress", "--set", "env.robots=1", "--set", "train.budget=1000"]
     _kill_9_leaves_no_child(argv, 2, tmp_path)
 

@@ -1,4 +1,4 @@
-"""``python -m algorithms.train`` end to end on a stock Gymnasium env (Pendulum-v1), tiny budgets.
+"""``python -m experiments.train`` end to end on a stock Gymnasium env (Pendulum-v1), tiny budgets.
 
 The toy algorithm (tests/helpers_train.py) exercises the trainer itself in a second; the real
 DDPG / Parallel DDPG / PPO run a few hundred steps each. Checked: the run folder's files, the
@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from algorithms.config import load_config
-from algorithms.run_folder import RunFolder
-from algorithms.train import algorithm_class, build_env, train
+from experiments.config import load_config
+from experiments.run_folder import RunFolder
+from experiments.train import algorithm_class, build_env, train
 
 REPO = Path(__file__).resolve().parent.parent
 TESTS = Path(__file__).resolve().parent
@@ -50,7 +50,7 @@ progress = false
 
 def cli(*args: str, timeout_s: float = 120.0) -> subprocess.CompletedProcess[str]:
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(TESTS), str(REPO)]))
-    return subprocess.run([sys.executable, "-m", "algorithms.train", *args], cwd=REPO, env=env, text=True,
+    return subprocess.run([sys.executable, "-m", "experiments.train", *args], cwd=REPO, env=env, text=True,
                           capture_output=True, timeout=timeout_s)
 
 
@@ -129,7 +129,7 @@ def test_ctrl_c_checkpoints_and_resume_finishes(tmp_path: Path) -> None:
     cfg = write_config(tmp_path / "toy.toml", TOY, 2_000_000, algo="max_episode_steps = 200")
     run = tmp_path / "run"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(TESTS), str(REPO)]))
-    proc = subprocess.Popen([sys.executable, "-m", "algorithms.train", "--config", str(cfg), "--out", str(run)],
+    proc = subprocess.Popen([sys.executable, "-m", "experiments.train", "--config", str(cfg), "--out", str(run)],
                             cwd=REPO, env=env, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 60

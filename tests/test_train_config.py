@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from algorithms.config import (
+from experiments.config import (
     ConfigError,
     apply_overrides,
     build_algo_config,
@@ -41,7 +41,7 @@ class ToyConfig:
 
 
 def test_every_shipped_config_loads_and_names_its_algorithm_config() -> None:
-    from algorithms.train import algorithm_class
+    from experiments.train import algorithm_class
 
     names = {p.stem for p in CONFIGS}
     assert {"parallel_ddpg", "ddpg", "ppo", "a3c", "cmaes"} <= names
@@ -64,7 +64,7 @@ def test_per_cycle_configs_share_the_paper_budget_and_network() -> None:
 
 
 def test_swapping_the_algorithm_is_one_line() -> None:
-    from algorithms.train import algorithm_class
+    from experiments.train import algorithm_class
 
     cfg = load_config(REPO / "configs" / "parallel_ddpg.toml", ["algorithm=ddpg"])
     algo_cfg = build_algo_config(algorithm_class("ddpg").Config, cfg.algo, cfg.source, cfg.algorithm)

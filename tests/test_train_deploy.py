@@ -115,7 +115,7 @@ x0_from_env = true
 popsize = 4
 """)
     run = tmp_path / "run"
-    trainer = subprocess.Popen([sys.executable, "-m", "algorithms.train", "--config", str(config), "--out", str(run)],
+    trainer = subprocess.Popen([sys.executable, "-m", "experiments.train", "--config", str(config), "--out", str(run)],
                                cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     spawned: set[int] = set()
     try:

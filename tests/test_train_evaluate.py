@@ -1,4 +1,4 @@
-"""``algorithms.evaluate`` and ``algorithms.compare``: Table 2 rows, traces and their math, CLIs."""
+"""``experiments.evaluate`` and ``experiments.compare``: Table 2 rows, traces and their math, CLIs."""
 
 from __future__ import annotations
 
@@ -11,17 +11,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from algorithms.compare import binned_means, compare
-from algorithms.config import load_config
-from algorithms.evaluate import (
+from experiments.compare import binned_means, compare
+from experiments.config import load_config
+from experiments.evaluate import (
     Table2Row,
     com_sway_m,
     format_table2,
     make_sample,
     row_from_summary,
 )
-from algorithms.run_folder import moving_average
-from algorithms.train import train
+from experiments.run_folder import moving_average
+from experiments.train import train
 
 REPO = Path(__file__).resolve().parent.parent
 TESTS = Path(__file__).resolve().parent
@@ -71,7 +71,7 @@ def test_evaluate_a_parameter_set_run_with_baseline(tmp_path: Path) -> None:
 
     run = make_params_run(tmp_path / "run")
     out = tmp_path / "table.json"
-    proc = subprocess.run([sys.executable, "-m", "algorithms.evaluate", str(run), "--distance", "1", "--trials", "1",
+    proc = subprocess.run([sys.executable, "-m", "experiments.evaluate", str(run), "--distance", "1", "--trials", "1",
                            "--baseline", "--json", str(out)], cwd=REPO, capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "cmaes (best)" in proc.stdout and "default params" in proc.stdout
@@ -86,10 +86,10 @@ def test_evaluate_a_parameter_set_run_with_baseline(tmp_path: Path) -> None:
 
 
 def test_evaluate_rejects_what_is_not_a_run(tmp_path: Path) -> None:
-    proc = subprocess.run([sys.executable, "-m", "algorithms.evaluate", str(tmp_path)], cwd=REPO,
+    proc = subprocess.run([sys.executable, "-m", "experiments.evaluate", str(tmp_path)], cwd=REPO,
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "not a run folder" in proc.stderr
-    proc = subprocess.run([sys.executable, "-m", "algorithms.evaluate", str(tmp_path), "--trials", "0"], cwd=REPO,
+    proc = subprocess.run([sys.executable, "-m", "experiments.evaluate", str(tmp_path), "--trials", "0"], cwd=REPO,
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
 

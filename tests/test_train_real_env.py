@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from algorithms.config import load_config
-from algorithms.train import make_algorithm, train
+from experiments.config import load_config
+from experiments.train import make_algorithm, train
 
 REPO = Path(__file__).resolve().parent.parent
 CLOCK_COLUMNS = {"time_s", "wall_s"}
@@ -81,7 +81,7 @@ def observation_space(env):
 
 def test_evaluate_a_multi_robot_policy_run(tmp_path: Path) -> None:
     """A policy trained with 2 robots is evaluated on one robot, beside the zero-offset baseline."""
-    from algorithms.evaluate import evaluate_run
+    from experiments.evaluate import evaluate_run
 
     cfg = load_config(REPO / "configs" / "parallel_ddpg.toml", CASES["parallel_ddpg"])
     train(cfg, tmp_path / "run", progress=False)

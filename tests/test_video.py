@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from algorithms.walk_video import check_video_path, record_walk
+from experiments.walk_video import check_video_path, record_walk
 from viewer.video import (
     Camera,
     PanelRenderer,
@@ -141,7 +141,7 @@ def test_evaluate_video_records_best_and_default_side_by_side(tmp_path: Path) ->
 
     run = make_params_run(tmp_path / "myrun")
     out = tmp_path / "walks.mp4"
-    proc = subprocess.run([sys.executable, "-m", "algorithms.evaluate", str(run), "--distance", "0.5", "--trials", "1",
+    proc = subprocess.run([sys.executable, "-m", "experiments.evaluate", str(run), "--distance", "0.5", "--trials", "1",
                            "--no-traces", "--video", str(out)], cwd=REPO, capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stderr[-3000:]
     logs = sorted(tmp_path.glob("walks-*.log.gz"))
@@ -157,7 +157,7 @@ def test_evaluate_video_refuses_a_policy_run_before_evaluating(tmp_path: Path) -
     run = tmp_path / "policy"
     run.mkdir()
     (run / "config.toml").write_text('algorithm = "ppo"\n[env]\nid = "gaitforge/WalkControl-v0"\n')
-    proc = subprocess.run([sys.executable, "-m", "algorithms.evaluate", str(run), "--video", str(tmp_path / "v.mp4")],
+    proc = subprocess.run([sys.executable, "-m", "experiments.evaluate", str(run), "--video", str(tmp_path / "v.mp4")],
                           cwd=REPO, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "gait-parameter runs" in proc.stderr
     with pytest.raises(VideoError, match=r"\.mp4 or \.gif"):

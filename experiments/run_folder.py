@@ -13,7 +13,7 @@ Layout (``RUN`` is ``runs/<config name>-<UTC time>`` unless ``--out`` names it):
                                 (the gait-parameter search starts there; the per-cycle task walks on it)
     RUN/learning_curve.png      reward over steps
     RUN/train.log               the training log
-    RUN/eval/                   algorithms.evaluate output (table.json, traces)
+    RUN/eval/                   experiments.evaluate output (table.json, traces)
 
 Nothing here knows about algorithms or environments.
 """
@@ -31,7 +31,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from algorithms.config import dump_toml, read_toml
+from experiments.config import dump_toml, read_toml
 
 #: Columns every metrics CSV starts with; scalar extras of the first row follow.
 CORE_COLUMNS = ("step", "episodes", "reward", "time_s", "wall_s")
@@ -116,12 +116,12 @@ class RunFolder:
         """Raise :class:`RunFolderError` unless this looks like a run folder (has config.toml)."""
         if not self.config_path.is_file():
             raise RunFolderError(f"{self.path}: not a run folder (no config.toml); train one with "
-                                 "python -m algorithms.train --config configs/NAME.toml --out DIR")
+                                 "python -m experiments.train --config configs/NAME.toml --out DIR")
         return self
 
     # config
     def write_config(self, doc: Mapping[str, Any]) -> None:
-        header = "# Resolved run config written by algorithms.train (re-run with --config this file).\n"
+        header = "# Resolved run config written by experiments.train (re-run with --config this file).\n"
         atomic_write_text(self.config_path, header + dump_toml(doc))
 
     def read_config_doc(self) -> dict[str, Any]:

@@ -1,4 +1,4 @@
-"""``python -m algorithms.evaluate RUN --distance 15 --trials 100 [--json PATH]``: Table 2 and gait traces.
+"""``python -m experiments.evaluate RUN --distance 15 --trials 100 [--json PATH]``: Table 2 and gait traces.
 
 For a **parameter-set run** (the gait-parameter task; the run folder holds
 ``best_params.toml``) the trials are ``agent_client.walk_test``'s straight walk:
@@ -25,7 +25,7 @@ polygons), plus the per-cycle ``trace.csv`` they are drawn from.
 
 ``--video FILE`` (gait-parameter runs): one more walk each of the best and the
 default parameters, recorded as game logs and rendered side by side into an
-MP4 or GIF (algorithms/walk_video.py, viewer/video.py).
+MP4 or GIF (experiments/walk_video.py, viewer/video.py).
 """
 
 from __future__ import annotations
@@ -45,9 +45,9 @@ from typing import Any
 
 import numpy as np
 
-from algorithms.run_folder import RunFolder, RunFolderError
+from experiments.run_folder import RunFolder, RunFolderError
 
-log = logging.getLogger("algorithms.evaluate")
+log = logging.getLogger("experiments.evaluate")
 
 CYCLE_S = 0.02
 #: Hip pitch perceptors (right, left): lj3 of each leg (lj1 yaw-pitch, lj2 roll, lj3 pitch).
@@ -390,8 +390,8 @@ def evaluate_policy_run(run: RunFolder, *, distance_m: float, trials: int, seed:
     """
     import torch
 
-    from algorithms.config import apply_overrides, build_algo_config, validate
-    from algorithms.train import algorithm_class, build_env
+    from experiments.config import apply_overrides, build_algo_config, validate
+    from experiments.train import algorithm_class, build_env
 
     if run.checkpoint_info() is None:
         raise RunFolderError(f"{run.path}: no checkpoint to evaluate")
@@ -555,8 +555,8 @@ def rows_to_json(rows: Sequence[Table2Row]) -> list[dict[str, Any]]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m algorithms.evaluate", description=__doc__.split("\n\n")[0])
-    ap.add_argument("run", metavar="RUN", help="run folder written by algorithms.train")
+    ap = argparse.ArgumentParser(prog="python -m experiments.evaluate", description=__doc__.split("\n\n")[0])
+    ap.add_argument("run", metavar="RUN", help="run folder written by experiments.train")
     ap.add_argument("--distance", type=float, default=15.0, help="metres to walk (default %(default)s)")
     ap.add_argument("--trials", type=int, default=100, help="trials per row (default %(default)s)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the evaluation server/env (default %(default)s)")
@@ -569,7 +569,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--json", metavar="PATH", help="write the rows here (default RUN/eval/table.json)")
     ap.add_argument("--video", metavar="FILE",
                     help="also record one walk of the best and one of the default parameters (gait-parameter runs) "
-                         "and render them side by side to FILE (.mp4 or .gif; algorithms/walk_video.py)")
+                         "and render them side by side to FILE (.mp4 or .gif; experiments/walk_video.py)")
     ap.add_argument("-v", "--verbose", action="store_true")
     return ap
 
@@ -587,7 +587,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, on_term)
     if args.video:  # refuse before the long evaluation, not after
-        from algorithms.walk_video import check_video_path, run_walk_entries
+        from experiments.walk_video import check_video_path, run_walk_entries
         from viewer.video import VideoError
 
         try:
@@ -601,7 +601,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                    baseline=args.baseline, traces=not args.no_traces, timeout_s=args.timeout_s,
                                    which=args.policy)
         if args.video:
-            from algorithms.walk_video import video_of_run
+            from experiments.walk_video import video_of_run
 
             walks, stats = video_of_run(args.run, args.video, distance_m=args.distance, seed=args.seed,
                                         timeout_s=args.timeout_s)

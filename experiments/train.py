@@ -1,16 +1,16 @@
-"""``python -m algorithms.train`` / ``gaitforge-train``: train one algorithm from a run config.
+"""``python -m experiments.train`` / ``gaitforge-train``: train one algorithm from a run config.
 
 Examples::
 
-    python -m algorithms.train --config configs/parallel_ddpg.toml
-    python -m algorithms.train --config configs/cmaes.toml --set train.budget=60 --out runs/cma
-    python -m algorithms.train --out runs/cma --resume            # continue after a crash or Ctrl-C
-    python -m algorithms.train --out runs/cma --resume --set train.budget=120   # train further
+    python -m experiments.train --config configs/parallel_ddpg.toml
+    python -m experiments.train --config configs/cmaes.toml --set train.budget=60 --out runs/cma
+    python -m experiments.train --out runs/cma --resume            # continue after a crash or Ctrl-C
+    python -m experiments.train --out runs/cma --resume --set train.budget=120   # train further
 
 The env is built from ``[env]`` (see :func:`build_env`): for ``gaitforge/...`` ids
 the gym bridge starts the local servers and agent workers itself, or attaches to
 ``env.servers``/``env.workers`` when the config names them. The run folder
-(:mod:`algorithms.run_folder`) gets the resolved config, a metrics CSV, a
+(:mod:`experiments.run_folder`) gets the resolved config, a metrics CSV, a
 checkpoint every ``train.checkpoint_every`` steps and at the end, the best
 result and a learning-curve PNG.
 
@@ -45,7 +45,7 @@ from typing import Any
 
 import numpy as np
 
-from algorithms.config import (
+from experiments.config import (
     ConfigError,
     RunConfig,
     apply_overrides,
@@ -54,9 +54,9 @@ from algorithms.config import (
     resolved_document,
     validate,
 )
-from algorithms.run_folder import RunFolder, RunFolderError, default_run_dir, plot_curves
+from experiments.run_folder import RunFolder, RunFolderError, default_run_dir, plot_curves
 
-log = logging.getLogger("algorithms.train")
+log = logging.getLogger("experiments.train")
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -494,7 +494,7 @@ def write_curve(run: RunFolder, cfg: RunConfig) -> Path | None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m algorithms.train", description=__doc__.split("\n\n")[0],
+    ap = argparse.ArgumentParser(prog="python -m experiments.train", description=__doc__.split("\n\n")[0],
                                  epilog="Exit codes: 0 done, 1 failed, 2 bad config, 130 interrupted.")
     ap.add_argument("--config", metavar="TOML", help="run config (configs/*.toml); with --resume: the run's own")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -549,7 +549,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
-        print(f"stopped; resume from the last checkpoint with: python -m algorithms.train --out {run_dir} "
+        print(f"stopped; resume from the last checkpoint with: python -m experiments.train --out {run_dir} "
               "--resume", file=sys.stderr)
         return EXIT_INTERRUPTED
     except Exception as exc:
@@ -563,7 +563,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                "best_score": result.best_score, "wall_s": round(result.wall_s, 1), "interrupted": result.interrupted}
     print(json.dumps(summary))
     if result.interrupted:
-        print(f"interrupted at step {result.step}; continue with: python -m algorithms.train --out {run_dir} "
+        print(f"interrupted at step {result.step}; continue with: python -m experiments.train --out {run_dir} "
               "--resume", file=sys.stderr)
         return EXIT_INTERRUPTED
     return EXIT_OK

@@ -1,4 +1,4 @@
-"""``python -m algorithms.evaluate RUN --video FILE``: straight walks recorded as game logs and rendered side by side.
+"""``python -m experiments.evaluate RUN --video FILE``: straight walks recorded as game logs and rendered side by side.
 
 Each entry (label, walk parameter file) gets one straight walk of
 ``agent_client.walk_test`` (beam, settle, walk ``distance_m`` along +x with the
@@ -21,10 +21,10 @@ from pathlib import Path
 
 from agent_client.local_server import LocalServer
 from agent_client.walk_test import TrialResult, WalkTestConfig, run_walk_test
-from algorithms.run_folder import RunFolder
+from experiments.run_folder import RunFolder
 from viewer.video import DEFAULT_FPS, DEFAULT_SIZE, WRITERS, VideoError, VideoStats, render_video
 
-log = logging.getLogger("algorithms.walk_video")
+log = logging.getLogger("experiments.walk_video")
 
 
 @dataclass

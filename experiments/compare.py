@@ -1,9 +1,9 @@
-"""``python -m algorithms.compare RUN [RUN ...] [--out DIR]``: several runs side by side.
+"""``python -m experiments.compare RUN [RUN ...] [--out DIR]``: several runs side by side.
 
 * ``learning_curves.png``: every run's reward over env steps on one plot (paper Fig. 5). With
   ``--bin STEPS`` (default 300, the paper's) each point is the mean reward of the episodes that
   ended in that many steps; ``--bin 0`` plots every episode with a moving average instead.
-* The Table 2 rows of every run that ``algorithms.evaluate`` has evaluated (``RUN/eval/table.json``),
+* The Table 2 rows of every run that ``experiments.evaluate`` has evaluated (``RUN/eval/table.json``),
   printed together and written to ``DIR/table.json``.
 
 The reward of the per-cycle task and of the gait-parameter task are different quantities: put
@@ -20,8 +20,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from algorithms.evaluate import Table2Row, format_table2
-from algorithms.run_folder import RunFolder, RunFolderError, plot_curves
+from experiments.evaluate import Table2Row, format_table2
+from experiments.run_folder import RunFolder, RunFolderError, plot_curves
 
 
 def binned_means(steps: Sequence[float], rewards: Sequence[float], bin_steps: int) -> tuple[list[float], list[float]]:
@@ -89,7 +89,7 @@ def compare(run_paths: Sequence[str | Path], out_dir: str | Path, *, bin_steps: 
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m algorithms.compare", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m experiments.compare", description=__doc__.split("\n\n")[0])
     ap.add_argument("runs", nargs="+", metavar="RUN", help="run folders")
     ap.add_argument("--out", metavar="DIR", default="runs/compare", help="output folder (default %(default)s)")
     ap.add_argument("--bin", type=int, default=300, metavar="STEPS",
@@ -106,7 +106,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if rows:
         print(format_table2(rows))
     else:
-        print("(no run has been evaluated yet: python -m algorithms.evaluate RUN)")
+        print("(no run has been evaluated yet: python -m experiments.evaluate RUN)")
     print(f"wrote {plot}", file=sys.stderr)
     return 0
 
