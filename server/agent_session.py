@@ -12,6 +12,7 @@ import logging
 import socket
 import time
 from collections import deque
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from server.limits import InputBudget
@@ -22,6 +23,7 @@ from simwire.text import clip
 if TYPE_CHECKING:
     from nao.model import NaoModel
     from server.effectors import Action, Problem
+    from server.game_state import Uniform
     from server.perception import PerceptionFormatter
 
 log = logging.getLogger("server.session")
@@ -172,45 +174,75 @@ class Connection:
                 pass
 
 
+@dataclass
+class Robot:
+    """The robot an agent controls, from its ``(scene ...)`` on, and the world it lives in."""
+
+    #: The World holding it (replaced when world health rebuilds a poisoned world).
+    world: Any
+    #: Its id in that world.
+    robot_id: int
+    #: Nao type, 0-4.
+    robot_type: int
+    model: NaoModel
+    #: Writes its perceptions (one per robot type, shared by the robots of that type).
+    formatter: PerceptionFormatter
+    #: The hinge effector names its joint-velocity messages may use.
+    hinge_effectors: frozenset[str] = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.hinge_effectors = frozenset(self.model.effector_names)
+
+
+@dataclass
+class SyncState:
+    """Sync mode (``--sync``): where the agent stands in the perception / ``(syn)`` exchange."""
+
+    #: Sent (syn) at least once: from then on the server waits for it.
+    synced_once: bool = False
+    #: A perception was sent and its (syn) has not come yet; monotonic send time, s.
+    awaiting_syn_since: float | None = None
+    #: Before the first (syn): frames not yet answered with a perception.
+    unanswered: int = 0
+
+    @property
+    def owes_syn(self) -> bool:
+        """The server must wait for this agent's (syn) before the next cycle."""
+        return self.synced_once and self.awaiting_syn_since is not None
+
+
+@dataclass
+class PerceptionState:
+    """The agent's next perception and what goes into it."""
+
+    #: Built at the end of the last cycle, ready to send (encoded frame); None: nothing to send.
+    frame: bytes | None = None
+    #: The next GS carries (unum N) (team side) once (set by a successful init).
+    announce_uniform: bool = False
+    #: ``frame`` is the one carrying it (once sent, the announcement is done).
+    frame_announces_uniform: bool = False
+    #: Perceptions built for this agent's robot so far (SimSpark's mPerceptorCycle; See fires when % 3 == 0).
+    perceptor_cycle: int = 0
+
+
 class AgentSession(Connection):
-    """An agent connection and the robot it controls (once it sent ``scene``)."""
+    """An agent connection: its robot (after ``scene``), uniform (after ``init``) and sync state."""
 
     kind = "agent"
 
     def __init__(self, conn_id: int, sock: socket.socket, addr: Any, max_frame_bytes: int,
                  max_send_buffer_bytes: int, budget: InputBudget | None = None) -> None:
         super().__init__(conn_id, sock, addr, max_frame_bytes, max_send_buffer_bytes, budget)
-        # -- robot (after scene) --
-        self.robot_id: int | None = None
-        self.robot_type: int | None = None
-        self.model: NaoModel | None = None
-        self.world: Any = None
-        self.formatter: PerceptionFormatter | None = None
-        self.hinge_effectors: frozenset[str] | None = None
+        #: A valid (scene ...) was accepted (the robot is built before the next physics step).
         self.scene_seen = False
-        # -- team (after a successful init) --
-        self.side: str | None = None
-        self.team_name: str | None = None
-        self.unum: int | None = None
-        #: The next GS carries (unum N) (team side) once.
-        self.announce_uniform = False
-        # -- effectors that run before the next physics step, in this order --
+        #: Scene, init and beam requests carried out before the next physics step, in that order.
         self.queued: dict[str, Action] = {}
-        # -- sync and pacing --
-        #: Sent (syn) at least once: from then on the server waits for it in sync mode.
-        self.synced_once = False
-        #: Sync mode: a perception was sent and its (syn) has not come yet; monotonic send time.
-        self.awaiting_syn_since: float | None = None
-        #: Sync mode, before the first (syn): frames not yet answered with a perception.
-        self.unanswered = 0
-        #: The perception built at the end of the last cycle, ready to send (encoded frame).
-        self.perception: bytes | None = None
-        #: That perception carries the one-time (unum N) (team side) of GS.
-        self.perception_has_uniform = False
-        #: Perceptions built for this agent's robot so far (SimSpark's mPerceptorCycle; See fires when % 3 == 0).
-        self.perceptor_cycle = 0
-        #: The last accepted say of this cycle (for hearing, issue #3).
-        self.said: str | None = None
+        #: None until the scene request was carried out.
+        self.robot: Robot | None = None
+        #: Team side, name and number; None until a successful init.
+        self.uniform: Uniform | None = None
+        self.sync = SyncState()
+        self.perception = PerceptionState()
 
     @property
     def handshaken(self) -> bool:
@@ -218,7 +250,8 @@ class AgentSession(Connection):
         return self.scene_seen
 
     def label(self) -> str:
-        who = f"{self.team_name} #{self.unum} ({self.side})" if self.unum is not None else "no team"
+        u = self.uniform
+        who = f"{u.team_name} #{u.unum} ({u.side})" if u is not None else "no team"
         return f"agent #{self.id} {self.peer} [{who}]"
 
 
@@ -226,8 +259,3 @@ class MonitorSession(Connection):
     """A monitor / trainer connection on the monitor port."""
 
     kind = "monitor"
-
-    def __init__(self, conn_id: int, sock: socket.socket, addr: Any, max_frame_bytes: int,
-                 max_send_buffer_bytes: int, budget: InputBudget | None = None) -> None:
-        super().__init__(conn_id, sock, addr, max_frame_bytes, max_send_buffer_bytes, budget)
-        self.commands_seen = 0

@@ -5,16 +5,18 @@ One thread, one ``selectors`` loop, non-blocking sockets. One cycle follows SimS
 
 1. **start**: read every pending frame; hinge velocities are applied at once, scene /
    init / beam are queued. Sync mode keeps reading until every agent that has synced at
-   least once answered its last perception with ``(syn)`` (see :meth:`SimServer._sync_ready`).
+   least once answered its last perception with ``(syn)`` (see :meth:`SimServer._sync_ready_agents`).
 2. **sense**: send each agent the perception built at the end of the previous cycle.
 3. **step**: run the queued scene / init / beam, step every world 20 ms, advance the game clock.
 4. **pace**: real-time mode waits (serving I/O) until 20 ms of wall time have passed.
 5. **end**: build every robot's perception for the next cycle; monitor updates.
 
-The senses and services beyond the agent loop sit behind the methods marked ``HOOK``: vision
-(``_vision_text``), hearing (``_on_say`` / ``_hear_text``), monitor / trainer commands
-(``_handle_monitor_command`` / ``_send_monitor_updates``) and the world lookup
-(``_world_for_new_robot``; ``--world per-agent`` gives every robot its own World).
+The cycle runs for the agents that take part in it: all of them, except with ``--world
+per-agent --sync``, where every world has its own clock and only the agents whose ``(syn)``
+came (and their worlds) take part, so a slow agent never holds up the others.
+
+Vision and hearing are server/senses.py, the monitor port and trainer commands
+server/monitor_port.py, the world's health checks server/world_health.py.
 """
 
 from __future__ import annotations
@@ -25,12 +27,12 @@ import random
 import selectors
 import socket
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from typing import Any
 
 from nao.model import nao_model
 from server import field as fld
-from server.agent_session import AgentSession, ClientClosed, Connection, MonitorSession
+from server.agent_session import AgentSession, ClientClosed, Connection, MonitorSession, Robot
 from server.config import ServerSettings, physics_settings
 from server.effectors import (
     BeamRequest,
@@ -56,6 +58,7 @@ from server.limits import (
     InputBudget,
 )
 from server.log_limit import LogLimiter
+from server.monitor import MONITOR_INTERVAL_CYCLES
 from server.monitor_port import MonitorPort
 from server.perception import GroundTruth, PerceptionFormatter, format_ground_truth, format_gs, format_time
 from server.referee import BasicReferee
@@ -67,8 +70,6 @@ log = logging.getLogger("server")
 
 #: Vision fires when the agent's perceptor cycle is a multiple of this (naoneckhead.rsg setInterval 3).
 VISION_INTERVAL_CYCLES = 3
-#: Monitor updates go out every this many cycles (SimSpark's 0.04 s monitor step).
-MONITOR_INTERVAL_CYCLES = 2
 #: Longest single wait in the sync loop, s, so timeouts and stop requests are noticed.
 MAX_POLL_S = 0.5
 _LISTEN_BACKLOG = 64
@@ -132,7 +133,7 @@ class SimServer:
                                                  settings.ground_truth or settings.training_fields),
                                   settings.seed, settings.decimals)
         #: Monitor views and trainer commands (issue #3).
-        self.monitor_service = MonitorPort(self, self.send, self.drop_agent, seed=settings.seed)
+        self.monitor_service = MonitorPort(self, self._send, self._drop, seed=settings.seed)
         #: Goals and kick-offs in the shared world (no full referee).
         self.referee = BasicReferee()
         #: NaN / escaped robots and balls after each step, and their repair (server/world_health.py).
@@ -151,7 +152,11 @@ class SimServer:
         return self.cycle * self.cycle_s
 
     def bind(self) -> None:
-        """Create the listening sockets and the shared world. Raises BindError with a clear message."""
+        """Create the listening sockets, the shared world and the game log.
+
+        Raises BindError with a clear message, or GameLogError when ``--game-log`` cannot be written
+        (both after closing everything).
+        """
         s = self.settings
         for tag, port, what in ((_AGENT_LISTENER, s.agent_port, "agent"), (_MONITOR_LISTENER, s.monitor_port, "monitor")):
             self._listeners[tag] = self._listen(s.host, port, what)
@@ -161,19 +166,13 @@ class SimServer:
         if s.world_mode == "shared":
             self._shared_world = self._new_world()
         if s.game_log:
-            self._open_game_log()
-
-    def _open_game_log(self) -> None:
-        """HOOK: ``--game-log``: the monitor port writes every monitor cycle to it (server/game_log.py).
-
-        Raises GameLogError (after closing everything) when the file cannot be written.
-        """
-        try:
-            self.monitor_service.game_log = GameLog(self.settings.game_log)
-        except GameLogError:
-            self.close()
-            raise
-        self.monitor_service.cut_log_per_episode = self.settings.game_log_per_episode
+            # The monitor port writes every monitor cycle to it (server/game_log.py).
+            try:
+                self.monitor_service.game_log = GameLog(s.game_log)
+            except GameLogError:
+                self.close()
+                raise
+            self.monitor_service.cut_log_per_episode = s.game_log_per_episode
 
     def _listen(self, host: str, port: int, what: str) -> socket.socket:
         try:
@@ -254,56 +253,66 @@ class SimServer:
     def run_cycle(self) -> None:
         """One full server cycle (see the module docstring)."""
         self._new_budget_windows()
-        if self.settings.sync and self.settings.world_mode == "per-agent":
-            self._run_isolated_sync_cycle()
-            return
-        self._start_cycle()
+        agents = self._start_cycle()
         if self._stop:
             return
-        self._sense_agents()
-        self._step()
+        self._sense_agents(agents)
+        self._step(agents)
         self._pace()
-        self._end_cycle()
+        self._end_cycle(agents)
 
-    def _start_cycle(self) -> None:
+    @property
+    def _worlds_step_alone(self) -> bool:
+        """``--world per-agent --sync``: each world steps when its own agent is ready."""
+        return self.settings.sync and self.settings.world_mode == "per-agent"
+
+    def _start_cycle(self) -> list[AgentSession]:
+        """Take in the agents' frames (in sync mode: until a cycle may run); returns the agents taking part."""
         if not self.settings.sync:
             idle = not self.settings.real_time and not any(
-                a.robot_id is not None or a.queued or a.inbox for a in self.agents.values())
+                a.robot is not None or a.queued or a.inbox for a in self.agents.values())
             # Free-running with no robot: block until something happens instead of spinning.
             self._poll(None if idle else 0.0)
             self._process_all_agent_frames()
-            return
+            return list(self.agents.values())
+        if self._worlds_step_alone:
+            self._poll(0.0)  # take in every frame already there: more worlds per pass, fewer passes
         while not self._stop:
             self._process_all_agent_frames()
-            if self._sync_ready():
-                return
+            ready = self._sync_ready_agents()
+            if ready:
+                return ready
             self._poll(self._sync_wait_s())
             self._drop_silent_agents()
+        return []
 
-    def _sync_ready(self) -> bool:
-        """Sync mode: may the next cycle run?
+    def _sync_ready_agents(self) -> list[AgentSession]:
+        """Sync mode: the agents whose cycle may run now (empty: wait).
 
-        Not while an agent that has synced once still owes the ``(syn)`` for its last
-        perception. And only if there is something to do: a queued scene/init/beam, a synced
-        agent with a robot, or an agent before its first ``(syn)`` with an unanswered
-        message. So an idle server does not spin, and a new agent is answered message by
-        message without ever being waited for.
+        An agent is held while it owes the ``(syn)`` for its last perception (after its first
+        ``(syn)``), and has work when it has a queued scene/init/beam, or a robot and either has
+        synced or has an unanswered message (before its first ``(syn)``). So an idle server
+        does not spin, and a new agent is answered message by message without ever being
+        waited for. One shared clock: the cycle runs for all agents when none is held and one
+        has work. Worlds stepping alone: it runs for each agent not held that has work.
         """
-        work = False
-        for a in self.agents.values():
-            if a.synced_once and a.awaiting_syn_since is not None:
-                return False
-            if a.queued or (a.robot_id is not None and (a.synced_once or a.unanswered > 0)):
-                work = True
-        return work
+        def has_work(a: AgentSession) -> bool:
+            return bool(a.queued) or (a.robot is not None and (a.sync.synced_once or a.sync.unanswered > 0))
+
+        agents = list(self.agents.values())
+        if self._worlds_step_alone:
+            return [a for a in agents if not a.closed and not a.sync.owes_syn and has_work(a)]
+        if any(a.sync.owes_syn for a in agents) or not any(has_work(a) for a in agents):
+            return []
+        return agents
 
     def _sync_wait_s(self) -> float:
         timeout = self.settings.sync_timeout_s
         if timeout <= 0:
             return MAX_POLL_S
         now = time.monotonic()
-        waits = [a.awaiting_syn_since + timeout - now for a in self.agents.values()
-                 if a.synced_once and a.awaiting_syn_since is not None]
+        waits = [a.sync.awaiting_syn_since + timeout - now for a in self.agents.values()
+                 if a.sync.synced_once and a.sync.awaiting_syn_since is not None]
         return max(0.0, min([MAX_POLL_S, *waits]))
 
     def _drop_silent_agents(self) -> None:
@@ -312,80 +321,46 @@ class SimServer:
             return
         now = time.monotonic()
         for a in list(self.agents.values()):
-            if a.synced_once and a.awaiting_syn_since is not None and now - a.awaiting_syn_since > timeout:
+            since = a.sync.awaiting_syn_since
+            if a.sync.synced_once and since is not None and now - since > timeout:
                 self._drop(a, f"no (syn) for {timeout:g} s in sync mode (--sync-timeout)", logging.WARNING)
 
-    def _sense_agents(self, agents: Iterable[AgentSession] | None = None) -> None:
+    def _sense_agents(self, agents: list[AgentSession]) -> None:
         sync = self.settings.sync
         now = time.monotonic()
-        for a in list(self.agents.values() if agents is None else agents):
-            frame = a.perception
+        for a in agents:
+            p = a.perception
+            frame = p.frame
             if frame is None or a.closed:
                 continue
             if sync:
-                if a.synced_once:
-                    a.awaiting_syn_since = now
-                elif a.unanswered > 0:
-                    a.unanswered -= 1
+                if a.sync.synced_once:
+                    a.sync.awaiting_syn_since = now
+                elif a.sync.unanswered > 0:
+                    a.sync.unanswered -= 1
                 else:
                     continue  # never flood an agent that has not synced yet
-            a.perception = None
-            if a.announce_uniform and a.perception_has_uniform:
-                a.announce_uniform = False
+            p.frame = None
+            if p.announce_uniform and p.frame_announces_uniform:
+                p.announce_uniform = False
             self._send(a, frame)
 
-    def _step(self) -> None:
-        for a in list(self.agents.values()):
+    def _step(self, agents: list[AgentSession]) -> None:
+        """Carry out the queued scene / init / beam, step the worlds, advance the clocks."""
+        for a in agents:
             if a.queued and not a.closed:
                 self._guarded(a, self._run_queued, a)
-        for world in list(self._worlds()):
+        if self.settings.world_mode == "shared":
+            worlds = [self._shared_world] if self._shared_world is not None else []
+        else:
+            worlds = [a.robot.world for a in agents if a.robot is not None and not a.closed]
+        for world in worlds:
             world.step()
             self._check_health(world)
         self.game.advance(self.cycle_s)
         if self._shared_world is not None:
             self.referee.update(self.game, self._shared_world, self.cycle_s)
         self.cycle += 1
-
-    def _agent_sync_ready(self, a: AgentSession) -> bool:
-        """Per-agent worlds in sync mode: may ``a``'s world step now? (:meth:`_sync_ready` for one agent)."""
-        if a.closed or (a.synced_once and a.awaiting_syn_since is not None):
-            return False
-        return bool(a.queued) or (a.robot_id is not None and (a.synced_once or a.unanswered > 0))
-
-    def _run_isolated_sync_cycle(self) -> None:
-        """``--world per-agent --sync``: step every world whose own agent is ready; wait only if none is.
-
-        The same cycle as :meth:`run_cycle` (sense, queued effectors, step, perception) for
-        just the ready agents, so each world keeps its own clock and a slow agent never holds
-        up the others. The game clock and the monitor cycle count these loop passes.
-        """
-        ready: list[AgentSession] = []
-        self._poll(0.0)  # take in every frame already there: more worlds per pass, fewer passes
-        while not self._stop:
-            self._process_all_agent_frames()
-            ready = [a for a in self.agents.values() if self._agent_sync_ready(a)]
-            if ready:
-                break
-            self._poll(self._sync_wait_s())
-            self._drop_silent_agents()
-        if self._stop:
-            return
-        self._sense_agents(ready)
-        for a in ready:
-            if a.queued and not a.closed:
-                self._guarded(a, self._run_queued, a)
-            if a.robot_id is not None and not a.closed:
-                a.world.step()
-                self._check_health(a.world)
-        self.game.advance(self.cycle_s)
-        self.cycle += 1
-        self._pace()
-        for a in ready:
-            a.said = None
-            if a.robot_id is not None and not a.closed:
-                self._guarded(a, self._build_perception, a)
-        if self.cycle % MONITOR_INTERVAL_CYCLES == 0:
-            self._send_monitor_updates()
 
     def _pace(self) -> None:
         """Real-time mode: serve I/O until this cycle's 20 ms of wall time are over."""
@@ -403,13 +378,13 @@ class SimServer:
                 break
             self._poll(remaining)
 
-    def _end_cycle(self) -> None:
-        for a in list(self.agents.values()):
-            a.said = None
-            if a.robot_id is not None and not a.closed:
-                self._guarded(a, self._build_perception, a)
+    def _end_cycle(self, agents: list[AgentSession]) -> None:
+        """Build the next perception of every robot that took part; the monitor's every 2nd cycle."""
+        for a in agents:
+            if a.robot is not None and not a.closed:
+                self._guarded(a, self._build_perception, a, a.robot)
         if self.cycle % MONITOR_INTERVAL_CYCLES == 0:
-            self._send_monitor_updates()
+            self.monitor_service.send_updates()
 
     # -- I/O -----------------------------------------------------------------------------------
 
@@ -589,9 +564,10 @@ class SimServer:
             self._update_interest(conn)
             self.log_limit.log(log, logging.INFO, "connected", "%s connected", conn.label())
             if isinstance(conn, MonitorSession):
-                self._on_monitor_connected(conn)
+                self.monitor_service.connected(conn)  # SimSpark sends a new monitor a full state at once
 
     def _send(self, conn: Connection, frame: bytes) -> None:
+        """Queue an encoded frame for any client (a failing client is dropped with a log line)."""
         try:
             if conn.send_frame(frame):
                 self._update_interest(conn)
@@ -613,24 +589,18 @@ class SimServer:
         if isinstance(conn, AgentSession):
             self.agents.pop(conn.id, None)
             self.health.forget(conn.id)
-            if conn.robot_id is not None:
-                self._on_robot_removed(conn)
-                conn.world.remove_robot(conn.robot_id)
-                if conn.world is not self._shared_world:
-                    conn.world.close()
-            if conn.side is not None and conn.unum is not None:
-                self.game.release(conn.side, conn.unum)
-        else:
+            robot = conn.robot
+            if robot is not None:
+                self.senses.robot_removed(conn)
+                self.monitor_service.robot_removed(conn.id)
+                robot.world.remove_robot(robot.robot_id)
+                if robot.world is not self._shared_world:
+                    robot.world.close()
+            if conn.uniform is not None:
+                self.game.release(conn.uniform.side, conn.uniform.unum)
+        elif isinstance(conn, MonitorSession):
             self.monitors.pop(conn.id, None)
-            self._on_monitor_disconnected(conn)
-
-    def send(self, conn: Connection, frame: bytes) -> None:
-        """Queue an encoded frame for any client (a failing client is dropped with a log line)."""
-        self._send(conn, frame)
-
-    def drop_agent(self, conn: Connection, reason: str) -> None:
-        """Disconnect a client with a log line (its robot and uniform go with it)."""
-        self._drop(conn, reason)
+            self.monitor_service.disconnected(conn)
 
     # -- agent messages ------------------------------------------------------------------------
 
@@ -669,18 +639,20 @@ class SimServer:
         except UnicodeDecodeError:
             a.report(Problem("non-ascii", "message has non-ASCII bytes; they were replaced"))
             text = frame.decode("ascii", errors="replace")
-        msg = parse_agent_message(text, a.hinge_effectors, max_tokens=AGENT_MAX_TOKENS)
+        robot = a.robot
+        msg = parse_agent_message(text, robot.hinge_effectors if robot is not None else None,
+                                  max_tokens=AGENT_MAX_TOKENS)
         for problem in msg.problems:
             a.report(problem)
         for action in msg.actions:
             if isinstance(action, JointVelocity):
-                if a.robot_id is None:
+                if robot is None:
                     a.report(Problem("no-robot", f"({action.effector} ...) before the robot exists (send scene first)"))
                 else:
-                    a.world.set_joint_velocity(a.robot_id, action.effector, action.velocity_rps)
+                    robot.world.set_joint_velocity(robot.robot_id, action.effector, action.velocity_rps)
             elif isinstance(action, SynRequest):
-                a.synced_once = True
-                a.awaiting_syn_since = None
+                a.sync.synced_once = True
+                a.sync.awaiting_syn_since = None
             elif isinstance(action, SceneRequest):
                 if a.scene_seen:
                     a.report(Problem("second-scene", "second (scene ...) ignored: this agent already has a robot"))
@@ -690,8 +662,9 @@ class SimServer:
             elif isinstance(action, InitRequest):
                 if not a.scene_seen:
                     a.report(Problem("init-early", "(init ...) before (scene ...) ignored"))
-                elif a.unum is not None:
-                    a.report(Problem("init-again", f"(init ...) ignored: already {a.team_name} #{a.unum}"))
+                elif a.uniform is not None:
+                    a.report(Problem("init-again", f"(init ...) ignored: already {a.uniform.team_name} "
+                                                   f"#{a.uniform.unum}"))
                 else:
                     a.queued["init"] = action
             elif isinstance(action, BeamRequest):
@@ -700,12 +673,15 @@ class SimServer:
                 else:
                     a.queued["beam"] = action
             elif isinstance(action, SayRequest):
-                a.said = action.message
-                self._on_say(a, action.message)
+                # SimSpark broadcasts a say at parse time, to the robots of the speaker's world.
+                world_agents = self._world_agents(robot.world) if robot is not None else []
+                dropped = self.senses.say(a, action.message, self.game.game_time_s, world_agents)
+                if dropped is not None:
+                    a.report(Problem("say", f"(say {action.message}) dropped: {dropped}"))
             elif isinstance(action, PassRequest):
-                self._on_pass(a)
-        if self.settings.sync and not a.synced_once and a.scene_seen:
-            a.unanswered += 1
+                a.report(Problem("pass", "(pass) ignored: pass mode is not implemented"))
+        if self.settings.sync and not a.sync.synced_once and a.scene_seen:
+            a.sync.unanswered += 1
 
     def _run_queued(self, a: AgentSession) -> None:
         """Carry out scene, init and beam (in that order) just before the physics step."""
@@ -713,43 +689,44 @@ class SimServer:
         scene = queued.get("scene")
         if isinstance(scene, SceneRequest):
             self._create_robot(a, scene.robot_type)
-        if a.robot_id is None:
+        robot = a.robot
+        if robot is None:
             return
         init = queued.get("init")
         if isinstance(init, InitRequest):
             try:
-                uniform = self.game.request_uniform(init.team_name, init.unum, a.robot_type or 0)
+                uniform = self.game.request_uniform(init.team_name, init.unum, robot.robot_type)
             except InitRejected as exc:
                 a.report(Problem("init-rejected", f"init rejected: {exc}; the agent stays without a team"))
             else:
-                a.side, a.team_name, a.unum = uniform.side, uniform.team_name, uniform.unum
-                a.announce_uniform = True
-                a.world.teleport(a.robot_id, uniform.torso_pos_m, uniform.model_yaw_deg)
-                self._on_uniform(a)
-                log.info("%s initialised as %s #%d on the %s side", a.label(), a.team_name, a.unum, a.side)
+                a.uniform = uniform
+                a.perception.announce_uniform = True
+                robot.world.teleport(robot.robot_id, uniform.torso_pos_m, uniform.model_yaw_deg)
+                self.senses.uniform_granted(a)
+                log.info("%s initialised as %s #%d on the %s side", a.label(), uniform.team_name, uniform.unum,
+                         uniform.side)
         beam = queued.get("beam")
         if isinstance(beam, BeamRequest):
-            if a.side is None:
+            if a.uniform is None:
                 a.report(Problem("beam-no-team", "(beam ...) ignored: no successful (init ...) yet"))
             else:
                 try:
-                    pos, yaw = self.game.beam_target(a.side, beam.x_m, beam.y_m, beam.rot_deg)
+                    pos, yaw = self.game.beam_target(a.uniform.side, beam.x_m, beam.y_m, beam.rot_deg)
                 except BeamRejected as exc:
                     a.report(Problem("beam-rejected", str(exc)))
                 else:
-                    a.world.teleport(a.robot_id, pos, yaw)
+                    robot.world.teleport(robot.robot_id, pos, yaw)
 
     def _create_robot(self, a: AgentSession, robot_type: int) -> None:
         model = nao_model(robot_type)
-        world = self._world_for_new_robot(a)
+        # One shared world, or a fresh one per agent (--world per-agent).
+        world = self._shared_world if self.settings.world_mode == "shared" else self._new_world()
         pos = self._staging_position(a, model.sole_z_m)
-        a.robot_id = world.add_robot(robot_type, torso_pos_m=pos, model_yaw_deg=0.0)
-        a.world, a.robot_type, a.model = world, robot_type, model
-        a.hinge_effectors = frozenset(model.effector_names)
+        robot_id = world.add_robot(robot_type, torso_pos_m=pos, model_yaw_deg=0.0)
         fmt = self._formatters.get(robot_type)
         if fmt is None:
             fmt = self._formatters[robot_type] = PerceptionFormatter(model, self.settings.decimals)
-        a.formatter = fmt
+        a.robot = Robot(world, robot_id, robot_type, model, fmt)
         self.senses.robot_created(a)
         log.info("%s: robot type %d created", a.label(), robot_type)
 
@@ -761,28 +738,34 @@ class SimServer:
 
     # -- perceptions ---------------------------------------------------------------------------
 
-    def _build_perception(self, a: AgentSession) -> None:
-        sense = a.world.sense(a.robot_id)
+    def _build_perception(self, a: AgentSession, robot: Robot) -> None:
+        """The agent's next perception (time, GS, GT, hear, See on vision cycles, body), kept for sending."""
+        world = robot.world
+        sense = world.sense(robot.robot_id)
         tail = self.game.gs_tail()
-        a.perception_has_uniform = a.announce_uniform
-        now_s = a.world.time_s if self.settings.world_mode == "per-agent" else self.time_s  # own clock per world
+        p = a.perception
+        p.frame_announces_uniform = p.announce_uniform
+        now_s = world.time_s if self.settings.world_mode == "per-agent" else self.time_s  # own clock per world
+        uniform = a.uniform if p.announce_uniform else None
         parts = [format_time(now_s, self.settings.decimals),
-                 format_gs(tail, a.unum, a.side) if a.announce_uniform else format_gs(tail)]
+                 format_gs(tail, uniform.unum, uniform.side) if uniform is not None else format_gs(tail)]
         if self.settings.ground_truth:
-            parts.append(self._ground_truth_text(a))
-        hear = self._hear_text(a)
+            parts.append(self._ground_truth_text(robot))
+        hear = self.senses.hear_text(a)
         if hear:
             parts.append(hear)
         # See in every 3rd perception, the robot's first (the reply to scene) included, as in SimSpark.
-        vision = self._vision_text(a) if a.perceptor_cycle % VISION_INTERVAL_CYCLES == 0 else ""
-        a.perceptor_cycle += 1
-        parts.append(a.formatter.body(sense.gyro_dps, sense.acc_mps2, sense.joint_deg, sense.frp, vision))
+        vision = (self.senses.see_text(a, self._world_agents(world), self.cycle)
+                  if p.perceptor_cycle % VISION_INTERVAL_CYCLES == 0 else "")
+        p.perceptor_cycle += 1
+        parts.append(robot.formatter.body(sense.gyro_dps, sense.acc_mps2, sense.joint_deg, sense.frp, vision))
         # Every client text in it passed the text rule; "replace" keeps a slip from dropping the agent.
-        a.perception = encode_frame("".join(parts).encode("ascii", errors="replace"))
+        p.frame = encode_frame("".join(parts).encode("ascii", errors="replace"))
 
-    def _ground_truth_text(self, a: AgentSession) -> str:
+    @staticmethod
+    def _ground_truth_text(robot: Robot) -> str:
         """The gaitforge ``(GT ...)`` perceptor, field frame (protocol.md)."""
-        w, rid = a.world, a.robot_id
+        w, rid = robot.world, robot.robot_id
         pos, quat = w.torso_pose(rid)
         vel = w.torso_velocity(rid)
         lin = vel[0] if len(vel) == 2 else vel  # (linear, angular) or just linear
@@ -791,10 +774,15 @@ class SimServer:
 
     # -- worlds --------------------------------------------------------------------------------
 
+    def _world_agents(self, world: Any) -> list[AgentSession]:
+        """The agents whose robot lives in ``world``."""
+        return [o for o in self.agents.values() if o.robot is not None and o.robot.world is world and not o.closed]
+
     def _check_health(self, world: Any) -> None:
         """After a step: repair NaN or escaped robots and balls instead of running on (server/world_health.py)."""
         agents = self._world_agents(world)
-        report = self.health.inspect(world, {a.id: a.robot_id for a in agents}, self.cycle)
+        report = self.health.inspect(world, {a.id: a.robot.robot_id for a in agents if a.robot is not None},
+                                     self.cycle)
         if report.healthy:
             return
         if report.broken:
@@ -803,12 +791,14 @@ class SimServer:
         by_id = {a.id: a for a in agents}
         for key, reason in report.escaped.items():
             a = by_id[key]
-            pos, yaw = self.health.safe_pose(a.id, a.side)
+            robot = a.robot
+            assert robot is not None  # _world_agents has robots only
+            pos, yaw = self.health.safe_pose(a.id, a.uniform.side if a.uniform is not None else None)
             reset = getattr(world, "reset_robot", None)
             if reset is not None:
-                reset(a.robot_id, pos, yaw, {})
+                reset(robot.robot_id, pos, yaw, {})
             else:
-                world.teleport(a.robot_id, pos, yaw)
+                world.teleport(robot.robot_id, pos, yaw)
             self.health.robot_reset(a.id, self.cycle)
             self.log_limit.log(log, logging.WARNING, "health", "world health: %s: %s; robot reset at (%.2f, %.2f)",
                                a.label(), reason, pos[0], pos[1])
@@ -824,12 +814,14 @@ class SimServer:
             if hasattr(old, attr):
                 setattr(new, attr, getattr(old, attr))
         for a in agents:
+            robot = a.robot
+            assert robot is not None  # _world_agents has robots only
             self.senses.robot_removed(a)  # keyed by the old world
-            pos, yaw = self.health.safe_pose(a.id, a.side)
-            a.robot_id = new.add_robot(a.robot_type or 0, torso_pos_m=pos, model_yaw_deg=yaw)
-            a.world = new
+            pos, yaw = self.health.safe_pose(a.id, a.uniform.side if a.uniform is not None else None)
+            robot.robot_id = new.add_robot(robot.robot_type, torso_pos_m=pos, model_yaw_deg=yaw)
+            robot.world = new
             self.senses.robot_created(a)
-            if a.side is not None:
+            if a.uniform is not None:
                 self.senses.uniform_granted(a)
             self.health.robot_reset(a.id, self.cycle)
         if old is self._shared_world:
@@ -844,52 +836,10 @@ class SimServer:
         assert self._world_factory is not None
         return self._world_factory(seed)
 
-    def _world_for_new_robot(self, a: AgentSession) -> Any:
-        """HOOK: the World a new robot lives in (one shared world, or a fresh one per agent)."""
-        if self.settings.world_mode == "shared":
-            return self._shared_world
-        return self._new_world()
-
-    def _worlds(self) -> Iterable[Any]:
-        """Every world that steps this cycle (each once)."""
-        if self.settings.world_mode == "shared":
-            return (self._shared_world,) if self._shared_world is not None else ()
-        return [a.world for a in self.agents.values() if a.robot_id is not None]
-
-    # -- HOOKS for issue #3: vision, hearing (server/senses.py), monitor (server/monitor_port.py) --
-
-    def _world_agents(self, world: Any) -> list[AgentSession]:
-        """The agents whose robot lives in ``world``."""
-        return [o for o in self.agents.values() if o.robot_id is not None and o.world is world and not o.closed]
-
-    def _vision_text(self, a: AgentSession) -> str:
-        """HOOK: the ``(See ...)`` predicate on vision cycles (server/senses.py)."""
-        return self.senses.see_text(a, self._world_agents(a.world), self.cycle)
-
-    def _on_say(self, a: AgentSession, message: str) -> None:
-        """HOOK: a valid ``(say MSG)`` was parsed (SimSpark broadcasts it at parse time)."""
-        problem = self.senses.say(a, message, self.game.game_time_s, self._world_agents(a.world))
-        if problem is not None:
-            a.report(Problem("say", f"(say {message}) dropped: {problem}"))
-
-    def _hear_text(self, a: AgentSession) -> str:
-        """HOOK: the ``(hear ...)`` predicates for this agent's next perception."""
-        return self.senses.hear_text(a)
-
-    def _on_uniform(self, a: AgentSession) -> None:
-        """HOOK: the agent got its team and unum (e.g. to register it as a listener)."""
-        self.senses.uniform_granted(a)
-
-    def _on_robot_removed(self, a: AgentSession) -> None:
-        """HOOK: the agent's robot is about to be removed."""
-        self.senses.robot_removed(a)
-        self.monitor_service.robot_removed(a.id)
-
-    def _on_pass(self, a: AgentSession) -> None:
-        """HOOK: ``(pass)``; pass mode is not implemented."""
-        a.report(Problem("pass", "(pass) ignored: pass mode is not implemented"))
+    # -- monitor messages ----------------------------------------------------------------------
 
     def _handle_monitor_frame(self, m: MonitorSession, frame: bytes) -> None:
+        """Trainer commands, each applied at once (server/monitor_port.py)."""
         exprs, error = parse_sexp_tolerant(frame.decode("ascii", errors="replace"), max_tokens=MONITOR_MAX_TOKENS)
         if error is not None:
             m.report(Problem("malformed", f"malformed S-expression ({error})"))
@@ -898,22 +848,4 @@ class SimServer:
                                          f"{MONITOR_MAX_COMMANDS} are carried out"))
             exprs = exprs[:MONITOR_MAX_COMMANDS]
         for expr in exprs:
-            self._handle_monitor_command(m, expr)
-
-    def _handle_monitor_command(self, m: MonitorSession, expr: Any) -> None:
-        """HOOK: one trainer command, applied at once (server/monitor_port.py)."""
-        m.commands_seen += 1
-        self.monitor_service.handle_command(m, expr)
-
-    def _send_monitor_updates(self) -> None:
-        """HOOK: monitor state every MONITOR_INTERVAL_CYCLES cycles (server/monitor_port.py)."""
-        self.monitor_service.send_updates()
-
-    def _on_monitor_connected(self, m: MonitorSession) -> None:
-        """HOOK: a monitor connected (SimSpark sends it a full state at once)."""
-        self.monitor_service.connected(m)
-
-    def _on_monitor_disconnected(self, m: MonitorSession) -> None:
-        """HOOK: a monitor is gone."""
-        self.monitor_service.disconnected(m)
-
+            self.monitor_service.handle_command(m, expr)

@@ -139,18 +139,19 @@ class MonitorPort:
         robots = []
         ball_world = None
         for a in sorted(self._agents_with_robot(), key=lambda x: x.id):
+            robot, uniform = a.robot, a.uniform
             if ball_world is None:
-                ball_world = a.world
-            pos, quat = _body_poses(a.world, a.robot_id, a.model)
-            robots.append(MonitorRobot(a.id, a.robot_type, a.side or "none", a.unum or 0, pos, quat,
-                                       a.id == self.selected))
+                ball_world = robot.world
+            pos, quat = _body_poses(robot.world, robot.robot_id, robot.model)
+            side, unum = (uniform.side, uniform.unum) if uniform is not None else ("none", 0)
+            robots.append(MonitorRobot(a.id, robot.robot_type, side, unum, pos, quat, a.id == self.selected))
         if ball_world is None:
             ball_world = getattr(self.server, "_shared_world", None)
         ball = ball_world.ball_state()[0] if ball_world is not None else fld.BALL_START_POS_M
         return MonitorSnapshot(state, tuple(float(c) for c in ball), tuple(robots))
 
     def _agents_with_robot(self) -> list[Any]:
-        return [a for a in self.server.agents.values() if a.robot_id is not None and not a.closed]
+        return [a for a in self.server.agents.values() if a.robot is not None and not a.closed]
 
     # -- trainer commands --------------------------------------------------------------------------
 
@@ -202,16 +203,16 @@ class MonitorPort:
             log.info("killsim from %s", m.label())
             self.server.request_stop()
         elif isinstance(cmd, ResetRobotCommand):
-            a = self._player(cmd.player)
+            robot = self._player(cmd.player).robot
             joints: dict[str, float] = {}
             for name, deg in cmd.joint_deg.items():
                 try:
-                    joint = a.model.joint(name)
+                    joint = robot.model.joint(name)
                 except KeyError:
-                    raise ValueError(f"unknown joint {clip(name, 20)!r} for robot type {a.robot_type}") from None
+                    raise ValueError(f"unknown joint {clip(name, 20)!r} for robot type {robot.robot_type}") from None
                 joints[joint.perceptor] = bounds.joint_deg(deg, f"joint {joint.perceptor}", joint.min_deg,
                                                            joint.max_deg)
-            a.world.reset_robot(a.robot_id, cmd.pos_m, cmd.model_yaw_deg, joints)
+            robot.world.reset_robot(robot.robot_id, cmd.pos_m, cmd.model_yaw_deg, joints)
             if self.cut_log_per_episode and self.game_log is not None and self.game_log.active:
                 try:
                     self.game_log.cut()  # a new episode, a new file
@@ -231,8 +232,9 @@ class MonitorPort:
             raise ValueError(f"unsupported command {cmd!r}")
 
     def _player(self, ref: PlayerRef) -> Any:
+        """The agent with a robot wearing ``ref``'s uniform (raises ValueError when there is none)."""
         for a in self._agents_with_robot():
-            if a.unum == ref.unum and (a.side or "none") == ref.side:
+            if a.uniform is not None and a.uniform.unum == ref.unum and a.uniform.side == ref.side:
                 return a
         raise ValueError(f"no player {ref.unum} on team {ref.side.capitalize()}")
 
@@ -240,7 +242,7 @@ class MonitorPort:
         if ref is not None:
             return self._player(ref)
         a = self.server.agents.get(self.selected) if self.selected is not None else None
-        if a is None or a.robot_id is None:
+        if a is None or a.robot is None:
             raise ValueError("no player given and none selected")
         return a
 
@@ -249,11 +251,12 @@ class MonitorPort:
             self._clear_selected()
             return
         a = self._player(cmd.player)
+        robot = a.robot
         if cmd.pos_m is not None:
-            a.world.translate(a.robot_id, cmd.pos_m)
+            robot.world.translate(robot.robot_id, cmd.pos_m)
         if cmd.move is not None:
             x, y, z, yaw = cmd.move
-            a.world.teleport(a.robot_id, (x, y, z), yaw)
+            robot.world.teleport(robot.robot_id, (x, y, z), yaw)
         for value in (cmd.battery, cmd.temperature):  # UP: temperature sets the battery too
             if value is not None:
                 self.battery[a.id] = value
@@ -263,16 +266,17 @@ class MonitorPort:
         if self.selected is None:
             return
         a = self.server.agents.get(self.selected)
-        if a is None or a.robot_id is None:
+        if a is None or a.robot is None:
             return
-        pos, _ = a.world.torso_pose(a.robot_id)
-        toward_own_goal = 1.0 if a.side == "right" else -1.0
+        robot = a.robot
+        pos, _ = robot.world.torso_pose(robot.robot_id)
+        toward_own_goal = 1.0 if _side(a) == "right" else -1.0
         x = float(pos[0]) + toward_own_goal * fld.FREE_KICK_MOVE_DIST_M
         y = float(pos[1])
         if abs(x) > fld.HALF_LENGTH_M:  # near its goal line: sideways instead, toward the centre line
             x = float(pos[0])
             y -= math.copysign(fld.FREE_KICK_MOVE_DIST_M, y if y != 0 else 1.0)
-        a.world.translate(a.robot_id, (x, y, float(pos[2])))
+        robot.world.translate(robot.robot_id, (x, y, float(pos[2])))
 
     def _select(self, cmd: SelectCommand) -> None:
         if cmd.clear:
@@ -280,8 +284,8 @@ class MonitorPort:
         elif cmd.player is not None:
             self.selected = self._player(cmd.player).id
         else:
-            players = sorted((a for a in self._agents_with_robot() if a.unum is not None),
-                             key=lambda a: (a.side != "left", a.unum))
+            players = sorted((a for a in self._agents_with_robot() if a.uniform is not None),
+                             key=lambda a: (a.uniform.side != "left", a.uniform.unum))
             if not players:
                 self.selected = None
                 return
@@ -291,12 +295,11 @@ class MonitorPort:
 
     def _repos(self, a: Any) -> None:
         """Move the player off the pitch on its own half, beyond the -y touch line, facing the opponent goal."""
-        side = a.side or "left"
-        unum = a.unum or 0
+        side, unum = (a.uniform.side, a.uniform.unum) if a.uniform is not None else ("left", 0)
         x_team = -(1.0 + 1.2 * unum)
         y_team = -(fld.HALF_WIDTH_M + 0.6)
         x, y = (x_team, y_team) if side == "left" else (-x_team, -y_team)
-        a.world.teleport(a.robot_id, (x, y, BEAM_TORSO_HEIGHT_M), TEAM_YAW_OFFSET_DEG.get(side, 0.0))
+        a.robot.world.teleport(a.robot.robot_id, (x, y, BEAM_TORSO_HEIGHT_M), TEAM_YAW_OFFSET_DEG.get(side, 0.0))
 
     def _kick_off(self, side: str) -> None:
         game = self.server.game
@@ -315,14 +318,15 @@ class MonitorPort:
             x, y = _out_of_penalty_area(float(pos[0]), float(pos[1]))
             world.set_ball((x, y, fld.BALL_RADIUS_M), (0.0, 0.0, 0.0))
         for a in self._agents_with_robot():
-            ball, _ = a.world.ball_state()
-            torso, _ = a.world.torso_pose(a.robot_id)
+            robot = a.robot
+            ball, _ = robot.world.ball_state()
+            torso, _ = robot.world.torso_pose(robot.robot_id)
             d = np.asarray(torso[:2], dtype=float) - np.asarray(ball[:2], dtype=float)
             dist = float(np.hypot(*d))
             if dist < DROP_BALL_CLEAR_M:
-                direction = d / dist if dist > 1e-9 else np.array([-1.0 if a.side != "right" else 1.0, 0.0])
+                direction = d / dist if dist > 1e-9 else np.array([-1.0 if _side(a) != "right" else 1.0, 0.0])
                 target = np.asarray(ball[:2], dtype=float) + direction * DROP_BALL_CLEAR_M
-                a.world.translate(a.robot_id, (float(target[0]), float(target[1]), float(torso[2])))
+                robot.world.translate(robot.robot_id, (float(target[0]), float(target[1]), float(torso[2])))
         self.server.game.set_play_mode("PlayOn")
 
     def _all_worlds(self) -> list[Any]:
@@ -331,9 +335,14 @@ class MonitorPort:
         if shared is not None:
             worlds.append(shared)
         for a in self._agents_with_robot():
-            if all(a.world is not w for w in worlds):
-                worlds.append(a.world)
+            if all(a.robot.world is not w for w in worlds):
+                worlds.append(a.robot.world)
         return worlds
+
+
+def _side(a: Any) -> str:
+    """The agent's team side, ``"none"`` before init."""
+    return a.uniform.side if a.uniform is not None else "none"
 
 
 def _out_of_penalty_area(x_m: float, y_m: float) -> tuple[float, float]:

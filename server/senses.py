@@ -24,15 +24,40 @@ from server.vision import ROBOT_MARKERS, RobotMarkers, VisionConfig, VisionPerce
 DEFAULT_VIEW_CONE_DEG = 120.0
 
 
-class AgentLike(Protocol):
-    """What this module reads from a server-side agent session."""
+class RobotLike(Protocol):
+    """What this module reads of an agent's robot (:class:`server.agent_session.Robot`)."""
 
-    id: int
-    robot_id: int | None
-    world: Any
-    side: str | None
-    team_name: str | None
-    unum: int | None
+    @property
+    def world(self) -> Any: ...
+    @property
+    def robot_id(self) -> int: ...
+
+
+class UniformLike(Protocol):
+    """What this module reads of an agent's uniform (:class:`server.game_state.Uniform`)."""
+
+    @property
+    def side(self) -> str: ...
+    @property
+    def team_name(self) -> str: ...
+    @property
+    def unum(self) -> int: ...
+
+
+class AgentLike(Protocol):
+    """What this module reads from a server-side agent session (:class:`server.agent_session.AgentSession`)."""
+
+    @property
+    def id(self) -> int: ...
+    @property
+    def robot(self) -> RobotLike | None: ...
+    @property
+    def uniform(self) -> UniformLike | None: ...
+
+
+def _side(a: AgentLike) -> str:
+    """The agent's team side, ``"none"`` before init (hearing and vision treat it as a team of its own)."""
+    return a.uniform.side if a.uniform is not None else "none"
 
 
 def vision_config(noise: bool = True, view_cone_deg: float = DEFAULT_VIEW_CONE_DEG,
@@ -59,23 +84,30 @@ class AgentSenses:
     # -- robots come and go ------------------------------------------------------------------------
 
     def robot_created(self, a: AgentLike) -> None:
+        """``a``'s robot was built (or rebuilt in a fresh world): it gets a vision perceptor and ears."""
+        assert a.robot is not None
         rng = np.random.default_rng([self.seed % (1 << 63), a.id])  # SeedSequence wants entropy >= 0
         self._perceptors[a.id] = VisionPerceptor(self.config, rng)
-        self._hub(a.world).add_listener(a.id, a.side or "none")
+        self._hub(a.robot.world).add_listener(a.id, _side(a))
 
     def uniform_granted(self, a: AgentLike) -> None:
-        hub = self._hubs.get(a.world)
+        """``a`` got its team and number: it hears as a member of its team."""
+        hub = self._hubs.get(a.robot.world) if a.robot is not None else None
         if hub is not None:
-            hub.set_team(a.id, a.side or "none")
+            hub.set_team(a.id, _side(a))
 
     def robot_removed(self, a: AgentLike) -> None:
+        """``a``'s robot is about to leave its world (still ``a.robot.world``)."""
         self._perceptors.pop(a.id, None)
-        hub = self._hubs.get(a.world)
+        if a.robot is None:
+            return
+        world = a.robot.world
+        hub = self._hubs.get(world)
         if hub is not None:
             hub.remove_listener(a.id)
             if hub.empty:
-                del self._hubs[a.world]  # do not keep a closed per-agent world alive
-        self._marker_cache.pop(a.world, None)
+                del self._hubs[world]  # do not keep a closed per-agent world alive
+        self._marker_cache.pop(world, None)
 
     def _hub(self, world: Any) -> HearingHub:
         hub = self._hubs.get(world)
@@ -88,13 +120,13 @@ class AgentSenses:
     def see_text(self, a: AgentLike, world_agents: Iterable[AgentLike], cycle: int) -> str:
         """The ``(See ...)`` of agent ``a``; ``world_agents`` are all agents with a robot in its world."""
         perceptor = self._perceptors.get(a.id)
-        if perceptor is None or a.robot_id is None:
+        if perceptor is None or a.robot is None:
             return ""
-        world = a.world
-        head_pos, head_quat = world.body_pose(a.robot_id, "head")
+        world = a.robot.world
+        head_pos, head_quat = world.body_pose(a.robot.robot_id, "head")
         ball_pos, _ = world.ball_state()
         robots = self._markers(world, world_agents, cycle)
-        return perceptor.percept(head_pos, head_quat, a.side or "none", ball_pos, robots).sexp(self.decimals)
+        return perceptor.percept(head_pos, head_quat, _side(a), ball_pos, robots).sexp(self.decimals)
 
     def _markers(self, world: Any, world_agents: Iterable[AgentLike], cycle: int) -> list[RobotMarkers]:
         cached = self._marker_cache.get(world)
@@ -102,11 +134,11 @@ class AgentSenses:
             return cached[1]
         robots: list[RobotMarkers] = []
         for other in world_agents:
-            if other.robot_id is None or other.team_name is None or other.unum is None:
+            if other.robot is None or other.uniform is None:
                 continue  # team-less robots are never seen
-            parts = tuple((name, tuple(float(c) for c in world.body_pose(other.robot_id, name)[0]))
-                          for name in ROBOT_MARKERS)
-            robots.append(RobotMarkers(other.id, other.team_name, other.unum, parts))  # type: ignore[arg-type]
+            rid = other.robot.robot_id
+            parts = tuple((name, _xyz(world.body_pose(rid, name)[0])) for name in ROBOT_MARKERS)
+            robots.append(RobotMarkers(other.id, other.uniform.team_name, other.uniform.unum, parts))
         self._marker_cache[world] = (cycle, robots)
         return robots
 
@@ -114,16 +146,20 @@ class AgentSenses:
 
     def say(self, a: AgentLike, message: str, game_time_s: float, world_agents: Iterable[AgentLike]) -> str | None:
         """Broadcast ``(say message)`` of ``a`` in its world; returns why it was dropped, if it was."""
-        if a.robot_id is None:
+        if a.robot is None:
             return "say before the robot exists (send scene first)"
-        world = a.world
-        positions = {o.id: world.torso_pose(o.robot_id)[0] for o in world_agents if o.robot_id is not None}
-        return self._hub(world).say(a.id, a.side or "none", a.team_name, positions[a.id], message, game_time_s,
-                                    positions)
+        world = a.robot.world
+        positions = {o.id: world.torso_pose(o.robot.robot_id)[0] for o in world_agents if o.robot is not None}
+        team_name = a.uniform.team_name if a.uniform is not None else None
+        return self._hub(world).say(a.id, _side(a), team_name, positions[a.id], message, game_time_s, positions)
 
     def hear_text(self, a: AgentLike) -> str:
         """The ``(hear ...)`` predicates of ``a``'s next perception (also refills its capacity)."""
-        hub = self._hubs.get(a.world)
+        hub = self._hubs.get(a.robot.world) if a.robot is not None else None
         if hub is None:
             return ""
         return "".join(m.sexp(self.decimals) for m in hub.collect(a.id))
+
+
+def _xyz(pos: Any) -> tuple[float, float, float]:
+    return float(pos[0]), float(pos[1]), float(pos[2])

@@ -280,7 +280,8 @@ class _FakeWorld:
 
 def _port_with_one_robot():
     world = _FakeWorld()
-    agent = SimpleNamespace(id=1, robot_id=0, world=world, model=nao_model(0), robot_type=0, side="left", unum=1,
+    robot = SimpleNamespace(robot_id=0, world=world, model=nao_model(0), robot_type=0)
+    agent = SimpleNamespace(id=1, robot=robot, uniform=SimpleNamespace(side="left", team_name="T", unum=1),
                             closed=False)
     server = SimpleNamespace(agents={1: agent}, monitors={}, game=GameState(random.Random(0)), _shared_world=world)
 

@@ -36,13 +36,23 @@ class StandingWorld:
 
 
 @dataclass
+class Robot:
+    world: Any
+    robot_id: int
+
+
+@dataclass
+class Uniform:
+    unum: int
+    side: str = "left"
+    team_name: str = "T"
+
+
+@dataclass
 class Agent:
     id: int
-    robot_id: int | None
-    world: Any
-    side: str | None = "left"
-    team_name: str | None = "T"
-    unum: int | None = 1
+    robot: Robot | None
+    uniform: Uniform | None
 
 
 def setup(shared: bool) -> tuple[AgentSenses, list[Agent]]:
@@ -51,14 +61,14 @@ def setup(shared: bool) -> tuple[AgentSenses, list[Agent]]:
     w2 = w1 if shared else StandingWorld()
     w1.add(0, (-2.0, 0.0, 0.4))
     w2.add(1 if shared else 0, (-1.0, 0.0, 0.4))
-    agents = [Agent(1, 0, w1, unum=1), Agent(2, 1 if shared else 0, w2, unum=2)]
+    agents = [Agent(1, Robot(w1, 0), Uniform(1)), Agent(2, Robot(w2, 1 if shared else 0), Uniform(2))]
     for a in agents:
         senses.robot_created(a)
     return senses, agents
 
 
 def peers(agents: list[Agent], a: Agent) -> list[Agent]:
-    return [o for o in agents if o.world is a.world]
+    return [o for o in agents if o.robot is not None and a.robot is not None and o.robot.world is a.robot.world]
 
 
 def test_shared_world_robots_see_and_hear_each_other() -> None:
@@ -80,7 +90,7 @@ def test_separate_worlds_are_isolated() -> None:
 
 def test_team_less_robots_are_invisible_and_cannot_speak() -> None:
     senses, (a, b) = setup(shared=True)
-    b.team_name, b.unum, b.side = None, None, None
+    b.uniform = None
     assert "(id 2)" not in senses.see_text(a, peers([a, b], a), cycle=0)
     assert "no team" in (senses.say(b, "hi", 0.0, peers([a, b], b)) or "")
 
@@ -88,7 +98,7 @@ def test_team_less_robots_are_invisible_and_cannot_speak() -> None:
 def test_removed_robot_frees_its_world() -> None:
     senses, (a, b) = setup(shared=False)
     senses.robot_removed(b)
-    assert b.world not in senses._hubs  # a closed per-agent world is not kept alive
+    assert b.robot is not None and b.robot.world not in senses._hubs  # a closed per-agent world is not kept alive
     assert senses.see_text(b, [], cycle=0) == ""
 
 

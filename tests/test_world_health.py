@@ -71,12 +71,12 @@ def test_a_nan_world_is_rebuilt_and_its_robots_stand_again(inproc, caplog):
     with RawAgent(server.address()[1]) as a:
         a.handshake(0, team="Health", beam=(-3.0, 0.0, 0.0))
         z0, _ = torso_z(a, 20)
-        poisoned = server.agents[next(iter(server.agents))].world
+        poisoned = server.agents[next(iter(server.agents))].robot.world
         t_before = a.exchange("(syn)").time_s
         poisoned.poison = "ball"
         z, texts = torso_z(a, 60)
         assert "the world was rebuilt" in caplog.text and "ball position is (nan, nan, nan)" in caplog.text
-        assert server.agents[next(iter(server.agents))].world is not poisoned
+        assert server.agents[next(iter(server.agents))].robot.world is not poisoned
         assert 0.25 < z < 0.6 and abs(z - z0) < 0.1
         assert not any("nan" in t for t in texts[2:]), "percepts still carry NaN after the repair"
         assert a.exchange("(syn)").time_s > t_before  # the clock went on
@@ -88,11 +88,11 @@ def test_a_robot_below_the_floor_is_reset_at_its_last_healthy_spot(inproc, caplo
     with RawAgent(server.address()[1]) as a:
         a.handshake(0, team="Health", beam=(-3.0, 1.0, 0.0))
         torso_z(a, 20)
-        world = server.agents[next(iter(server.agents))].world
+        world = server.agents[next(iter(server.agents))].robot.world
         world.poison = "robot-below-floor"
         z, _ = torso_z(a, 60)
         assert "robot reset at (-3.0" in caplog.text and "torso position" in caplog.text
-        assert server.agents[next(iter(server.agents))].world is world  # a robot problem: the world stays
+        assert server.agents[next(iter(server.agents))].robot.world is world  # a robot problem: the world stays
         assert 0.25 < z < 0.6
         gt = a.exchange("(syn)").ground_truth["pos"]
         assert abs(gt[0] + 3.0) < 0.2 and abs(gt[1] - 1.0) < 0.2
