@@ -7,36 +7,28 @@ offsets on top of a base pose for a number of 20 ms cycles, and returns the raw
 state. Rewards are computed by the trainer (:mod:`gym_bridge`) from that state and
 from ``GetReward``'s raw ingredients.
 
-Methods (params -> result; arrays are numpy, float64 unless stated):
+Methods (params -> result; the results are typed in :mod:`control_protocol.types`, the one
+home of their keys, units and shapes):
 
 ``Connect {host?, port?, robot_type?, team?}``
     Connect to the simulation server and do the handshake (again if connected).
-    -> ``{robot_type, unum, side, joint_names, frp_names, cycle_s, reset_modes}``.
+    -> :class:`~control_protocol.types.ConnectInfo`.
 ``Reset {beam?: [x_m, y_m, rot_deg], walk_params?: {name: value}, base?: "walk"|"bias",
 command?: [vx, vy, turn], action_joints?: [names], settle_cycles?: int, reset_mode?: str}``
     A clean start: the robot put back at ``beam`` (team frame) with all joints at 0 and
     zero velocities, the walk engine rebuilt with ``walk_params`` (over the worker's
     parameter set for this robot type, its type overrides applied first) and reset, then
     ``settle_cycles`` cycles standing (base pose, no offsets).
-    -> state.
+    -> :class:`~control_protocol.types.WorkerState`.
 ``Step {cycles?: int = 1, offsets_deg?: (k,) for action_joints, command?: [vx, vy, turn],
 stop_below_torso_z_m?: float}``
     Targets = base (the walk engine's output for ``command``, or the fixed bias pose)
     + offsets; servoed for ``cycles`` cycles (stops early once the ground-truth torso
-    is lower than ``stop_below_torso_z_m``). -> state plus ``cycles_run``.
-``GetState {}`` -> state (the last one, no cycle run).
-``GetReward {}`` -> raw reward ingredients since the last Reset: ``cycles``, ``torso_start_m``,
-    ``torso_now_m``, ``progress_m`` (3,), ``min_torso_z_m``.
+    is lower than ``stop_below_torso_z_m``). -> :class:`~control_protocol.types.StepResult`.
+``GetState {}`` -> :class:`~control_protocol.types.WorkerState` (the last one, no cycle run).
+``GetReward {}`` -> :class:`~control_protocol.types.RewardIngredients` since the last Reset.
 ``Close {exit?: bool}``
     Disconnect from the server; with ``exit`` the worker process ends after replying.
-
-State: ``time_s``, ``cycle`` (since Reset), ``joint_deg`` / ``joint_vel_dps`` / ``targets_deg``
-(J,) in ``joint_names`` order, ``gyro_dps`` (3,), ``acc_mps2`` (3,), ``frp_center_m`` /
-``frp_force_n`` (F, 3) and ``frp_contact`` (F,) bool in ``frp_names`` order, ground truth
-(``torso_pos_m``, ``torso_quat_xyzw`` (4,), ``torso_vel_mps``, ``com_m``, ``left_foot_m``,
-``right_foot_m``, ``left_foot_vel_mps``, ``right_foot_vel_mps``; NaN without ``--ground-truth``),
-``has_ground_truth``, walk engine ``phase`` (cycle fraction in [0, 1)), ``phase_vector`` (2,),
-``support_foot``, ``walking``, ``perception_errors`` (list of str).
 """
 
 from __future__ import annotations
@@ -59,6 +51,7 @@ from agent_client.control import READY_PREFIX, ControlEndpoint, SimError
 from agent_client.effectors import SYN, validate_team_name
 from agent_client.perception import Perception
 from control_protocol.schema import DEFAULT_ACTION_JOINTS, ErrorKind, RequestError
+from control_protocol.types import ConnectInfo, RewardIngredients, StepResult, WorkerState
 from nao.model import BEAM_TORSO_HEIGHT_M, nao_model
 from simwire import encode_frame
 from simwire.framing import FrameDecoder, FrameTooLarge
@@ -72,7 +65,7 @@ BASES = ("walk", "bias")
 #: Default beam for Reset: UT's walk-forward start (-12, 0) facing the opponent goal.
 DEFAULT_BEAM = (-12.0, 0.0, 0.0)
 DEFAULT_SETTLE_CYCLES = 50
-#: The paper's 8 actuated leg joints: hip roll, hip pitch, knee, ankle pitch of each leg.
+#: Most cycles one Step (or one Reset's settling) may run.
 MAX_STEP_CYCLES = 5000
 #: Seconds to wait for the server's answer to a trainer (monitor port) reset.
 TRAINER_REPLY_TIMEOUT_S = 2.0
@@ -222,7 +215,7 @@ class RobotWorker:
 
     # -- Connect / Close -----------------------------------------------------------------------
 
-    def connect(self, params: dict[str, Any]) -> dict[str, Any]:
+    def connect(self, params: dict[str, Any]) -> ConnectInfo:
         _check_keys(params, {"host", "port", "robot_type", "team"}, "Connect")
         changes: dict[str, Any] = {}
         if "host" in params:
@@ -253,9 +246,10 @@ class RobotWorker:
             raise
         self._config, self._base_params = config, base_params
         model = nao_model(self._config.robot_type)
-        assert self.agent is not None
+        agent = self.agent
+        assert agent is not None and agent.unum is not None and agent.side is not None  # set by the handshake
         return {
-            "robot_type": self._config.robot_type, "unum": self.agent.unum, "side": self.agent.side,
+            "robot_type": self._config.robot_type, "unum": agent.unum, "side": agent.side,
             "joint_names": list(model.joint_names), "frp_names": list(model.frp_bodies), "cycle_s": CYCLE_S,
             "reset_modes": ["trainer", "reconnect"] if self.settings.monitor_port else ["reconnect"],
         }
@@ -289,7 +283,7 @@ class RobotWorker:
 
     # -- Reset ---------------------------------------------------------------------------------
 
-    def reset(self, params: dict[str, Any]) -> dict[str, Any]:
+    def reset(self, params: dict[str, Any]) -> WorkerState:
         _check_keys(params, {"beam", "walk_params", "base", "command", "action_joints", "settle_cycles",
                              "reset_mode"}, "Reset")
         assert self.engine is not None and self.agent is not None
@@ -432,7 +426,7 @@ class RobotWorker:
 
     # -- Step ----------------------------------------------------------------------------------
 
-    def step(self, params: dict[str, Any]) -> dict[str, Any]:
+    def step(self, params: dict[str, Any]) -> StepResult:
         _check_keys(params, {"cycles", "offsets_deg", "command", "stop_below_torso_z_m"}, "Step")
         assert self.engine is not None
         cycles = _int(params.get("cycles", 1), "cycles", 1, MAX_STEP_CYCLES)
@@ -460,9 +454,7 @@ class RobotWorker:
             if (stop_z is not None and gt is not None and gt.torso_pos_m is not None
                     and gt.torso_pos_m[2] < stop_z):
                 break
-        state = self.state()
-        state["cycles_run"] = run
-        return state
+        return {**self.state(), "cycles_run": run}
 
     def _cycle_once(self) -> None:
         """Answer the pending perception with this cycle's action and wait for the next one."""
@@ -479,8 +471,8 @@ class RobotWorker:
 
     # -- state ---------------------------------------------------------------------------------
 
-    def state(self) -> dict[str, Any]:
-        """The raw state of the newest perception (see the module docstring)."""
+    def state(self) -> WorkerState:
+        """The raw state of the newest perception."""
         assert self._perception is not None and self.engine is not None
         p, prev = self._perception, self._prev_perception
         model = nao_model(self._config.robot_type)
@@ -536,8 +528,8 @@ class RobotWorker:
             "perception_errors": list(p.errors[:5]),
         }
 
-    def reward_ingredients(self) -> dict[str, Any]:
-        """Raw facts a task's reward is built from, since the last Reset (see the module docstring)."""
+    def reward_ingredients(self) -> RewardIngredients:
+        """Raw facts a task's reward is built from, since the last Reset."""
         assert self._perception is not None
         gt = self._perception.ground_truth
         now = np.array(gt.torso_pos_m, float) if gt is not None and gt.torso_pos_m is not None \

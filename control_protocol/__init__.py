@@ -7,6 +7,9 @@
 - :mod:`control_protocol.client`: :class:`ControlClient`, the REQ side (timeouts, dead-worker
   detection, socket reset after a timeout), also usable split into ``send`` / ``receive`` so
   a trainer can drive N workers concurrently.
+- :mod:`control_protocol.types`: the results as TypedDicts (:class:`ConnectInfo`,
+  :class:`WorkerState`, :class:`StepResult`, :class:`RewardIngredients`), every key with its
+  unit and shape.
 
 The REP side (the worker) lives in :mod:`agent_client.control`. The protocol is documented in
 ``protocol.md`` ("Control protocol").
@@ -23,17 +26,22 @@ from control_protocol.schema import (
     WorkerDied,
     WorkerTimeout,
 )
+from control_protocol.types import ConnectInfo, RewardIngredients, StepResult, WorkerState
 
 __all__ = [
     "DEFAULT_MAX_MESSAGE_BYTES",
     "METHODS",
     "PROTOCOL_VERSION",
     "CodecError",
+    "ConnectInfo",
     "ControlClient",
     "ControlError",
     "ErrorKind",
     "RemoteError",
+    "RewardIngredients",
+    "StepResult",
     "WorkerDied",
+    "WorkerState",
     "WorkerTimeout",
     "decode",
     "encode",

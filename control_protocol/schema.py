@@ -12,7 +12,8 @@ Reply::
 ``id`` is an integer chosen by the client and echoed (``None`` when the request was
 too broken to read one). The methods are the paper's Table 1 (``Connect``, ``Reset``,
 ``Step``, ``GetState``, ``GetReward``) plus ``Close`` and ``Ping``; their params and
-results are documented in protocol.md and in :mod:`agent_client.worker`.
+results are documented in protocol.md, the results' keys with units and shapes in
+:mod:`control_protocol.types`.
 """
 
 from __future__ import annotations
@@ -46,6 +47,9 @@ class ErrorKind(StrEnum):
 
 class ControlError(RuntimeError):
     """Base class of everything the control client raises."""
+
+    #: Which robot of a vector env the failed worker drives (set by ``gym_bridge.driver.run_many``).
+    robot_index: int | None = None
 
 
 class RemoteError(ControlError):

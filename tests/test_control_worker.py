@@ -13,6 +13,7 @@ from conftest import free_port
 from control_protocol import ControlClient, RemoteError
 from control_protocol.codec import decode, encode
 from control_protocol.schema import make_request
+from control_protocol.types import ConnectInfo, RewardIngredients, StepResult, WorkerState
 from gym_bridge.launch import LocalStack
 from nao.model import nao_model
 
@@ -42,7 +43,9 @@ def test_connect_reset_step_state_reward(worker: tuple[LocalStack, ControlClient
     info = client.call("Connect", {"robot_type": 0})
     model = nao_model(0)
     assert info["joint_names"] == list(model.joint_names) and info["side"] == "left" and info["unum"] >= 1
+    assert set(info) == ConnectInfo.__required_keys__
     state = client.call("Reset", {"beam": [-12.0, 0.0, 0.0], "command": [1.0, 0.0, 0.0], "settle_cycles": 20})
+    assert set(state) == WorkerState.__required_keys__
     assert state["cycle"] == 0 and state["has_ground_truth"]
     assert abs(state["torso_pos_m"][0] + 12.0) < 0.1 and abs(state["torso_pos_m"][1]) < 0.1
     assert state["joint_deg"].shape == (len(model.joint_names),) and state["frp_force_n"].shape == (2, 3)
@@ -50,13 +53,13 @@ def test_connect_reset_step_state_reward(worker: tuple[LocalStack, ControlClient
     assert state["phase_vector"].shape == (2,)
     t0 = state["time_s"]
     state = client.call("Step", {"cycles": 25, "offsets_deg": np.zeros(8)})
-    assert state["cycles_run"] == 25 and state["cycle"] == 25
+    assert state["cycles_run"] == 25 and state["cycle"] == 25 and set(state) == StepResult.__required_keys__
     assert state["time_s"] == pytest.approx(t0 + 0.5, abs=1e-6)
     assert state["walking"]
     again = client.call("GetState")
     np.testing.assert_array_equal(again["joint_deg"], state["joint_deg"])
     raw = client.call("GetReward")
-    assert raw["cycles"] == 25
+    assert raw["cycles"] == 25 and set(raw) == RewardIngredients.__required_keys__
     np.testing.assert_allclose(raw["progress_m"], raw["torso_now_m"] - raw["torso_start_m"])
     assert raw["progress_m"][0] > 0.0  # walked toward +x
 
