@@ -9,18 +9,17 @@ or the ``gym_bridge:`` prefix):
 - ``gaitforge/WalkControl-v0`` (:class:`~gym_bridge.env.WalkControlEnv`, config
   :class:`~gym_bridge.walk_control.WalkControlConfig`): per-cycle joint offsets, reward eq. 22.
 
-:func:`make_vector_env` gives N robots stepped concurrently (:mod:`gym_bridge.vector`).
-
-Settings go in as ``config=`` (the task's config dataclass) and/or keyword overrides of its
-fields. With ``gymnasium.make`` put the time limit in the config,
-``gymnasium.make(WALK_CONTROL_ID, config=WalkControlConfig(max_episode_steps=200))``:
-Gymnasium takes a bare ``max_episode_steps=`` keyword for its own ``TimeLimit`` wrapper
-and the task never sees it.
+:func:`make_env` gives one robot (``gymnasium.make`` with the settings in the task's config),
+:func:`make_vector_env` N robots stepped concurrently (:mod:`gym_bridge.vector`). Settings go
+in as ``config=`` (the task's config dataclass) and/or keyword overrides of its fields; the
+env's time limit is one of them (:class:`~gym_bridge.env.GaitforgeEnv`). The seams: a
+:class:`~gym_bridge.task.Task` drives a :class:`~gym_bridge.task.World` (:mod:`gym_bridge.task`).
 """
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 
@@ -28,32 +27,58 @@ from gym_bridge.config import RobotConfig, with_overrides
 from gym_bridge.env import GaitforgeEnv, GaitParamsEnv, WalkControlEnv
 from gym_bridge.gait_params import UT_OPTIMIZED_PARAMS, GaitParamsConfig, GaitParamsTask
 from gym_bridge.rewards import RewardConfig
+from gym_bridge.task import Task, World
 from gym_bridge.vector import GaitforgeVectorEnv
 from gym_bridge.walk_control import OBS_LAYOUT, WalkControlConfig, WalkControlTask
 
 GAIT_PARAMS_ID = "gaitforge/GaitParams-v0"
 WALK_CONTROL_ID = "gaitforge/WalkControl-v0"
 
-#: env id -> (task class, config class)
-TASKS: dict[str, tuple[type, type]] = {
-    GAIT_PARAMS_ID: (GaitParamsTask, GaitParamsConfig),
-    WALK_CONTROL_ID: (WalkControlTask, WalkControlConfig),
+
+class TaskEntry(NamedTuple):
+    """A registered task: what builds it, from which config dataclass."""
+
+    task_cls: Callable[[Any], Task]
+    config_cls: type[RobotConfig]
+
+
+#: env id -> its task and config class.
+TASKS: dict[str, TaskEntry] = {
+    GAIT_PARAMS_ID: TaskEntry(GaitParamsTask, GaitParamsConfig),
+    WALK_CONTROL_ID: TaskEntry(WalkControlTask, WalkControlConfig),
 }
 
 
+def _entry(env_id: str) -> TaskEntry:
+    if env_id not in TASKS:
+        raise KeyError(f"unknown gaitforge env id {env_id!r}; known: {sorted(TASKS)}")
+    return TASKS[env_id]
+
+
+def make_env(env_id: str, *, config: RobotConfig | None = None, world: World | None = None,
+             **overrides: Any) -> gym.Env:
+    """One robot of task ``env_id``: ``gymnasium.make(env_id, config=...)`` (with Gymnasium's checks).
+
+    ``config`` and/or keyword ``overrides`` (fields of the task's config dataclass, the time
+    limit ``max_episode_steps`` included) make the task's config: an unknown name is a
+    TypeError, a bad value a ValueError, both before anything starts. ``world``: see
+    :class:`~gym_bridge.env.GaitforgeEnv`.
+    """
+    cfg = with_overrides(config, _entry(env_id).config_cls, overrides)
+    return gym.make(env_id, config=cfg, world=world)
+
+
 def make_vector_env(env_id: str, num_envs: int, *, config: RobotConfig | None = None,
-                    worker_addresses: list[str] | None = None, autoreset_mode: str = "NextStep",
-                    **overrides: Any) -> GaitforgeVectorEnv:
+                    worker_addresses: Sequence[str] | None = None, worlds: Sequence[World] | None = None,
+                    autoreset_mode: str = "NextStep", **overrides: Any) -> GaitforgeVectorEnv:
     """N robots of task ``env_id`` as one :class:`~gym_bridge.vector.GaitforgeVectorEnv`.
 
     ``config`` and/or keyword ``overrides`` (fields of the task's config dataclass) apply
-    to every robot. Without ``worker_addresses`` N servers and workers start on localhost.
+    to every robot. Without ``worker_addresses`` or ``worlds`` N servers and workers start on localhost.
     """
-    if env_id not in TASKS:
-        raise KeyError(f"unknown gaitforge env id {env_id!r}; known: {sorted(TASKS)}")
-    task_cls, config_cls = TASKS[env_id]
+    task_cls, config_cls = _entry(env_id)
     cfg = with_overrides(config, config_cls, overrides)
-    return GaitforgeVectorEnv(task_cls, cfg, num_envs, worker_addresses=worker_addresses,
+    return GaitforgeVectorEnv(task_cls, cfg, num_envs, worker_addresses=worker_addresses, worlds=worlds,
                               autoreset_mode=autoreset_mode)
 
 
@@ -74,7 +99,7 @@ def _register() -> None:
 _register()
 
 __all__ = [
-    "GAIT_PARAMS_ID", "OBS_LAYOUT", "UT_OPTIMIZED_PARAMS", "WALK_CONTROL_ID", "GaitParamsConfig", "GaitParamsEnv",
-    "GaitforgeEnv", "GaitforgeVectorEnv", "RewardConfig", "WalkControlConfig", "WalkControlEnv",
-    "make_vector_env", "with_overrides",
+    "GAIT_PARAMS_ID", "OBS_LAYOUT", "TASKS", "UT_OPTIMIZED_PARAMS", "WALK_CONTROL_ID", "GaitParamsConfig",
+    "GaitParamsEnv", "GaitforgeEnv", "GaitforgeVectorEnv", "RewardConfig", "Task", "TaskEntry", "WalkControlConfig",
+    "WalkControlEnv", "World", "make_env", "make_vector_env", "with_overrides",
 ]

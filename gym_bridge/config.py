@@ -13,7 +13,6 @@ from nao.model import CYCLE_S
 C = TypeVar("C", bound="RobotConfig")
 
 
-
 @dataclass(frozen=True)
 class RobotConfig:
     """Robot, start, fall test and connection (units in the names)."""
@@ -66,7 +65,7 @@ def with_overrides(config: C | None, cls: type[C], overrides: dict[str, Any]) ->
     fixed: dict[str, Any] = {}
     for key, value in overrides.items():
         current = getattr(base, key)
-        if isinstance(value, dict) and dataclasses.is_dataclass(current):
+        if isinstance(value, dict) and dataclasses.is_dataclass(current) and not isinstance(current, type):
             value = dataclasses.replace(current, **value)  # e.g. reward = {w1 = 0.5} from a TOML file
         elif isinstance(value, list):
             value = tuple(value)

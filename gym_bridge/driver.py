@@ -1,42 +1,41 @@
 """Running task call sequences against workers: one at a time, or N concurrently.
 
 A task describes a reset or a step as a generator that yields ``(method, params)``
-control calls, receives each result, and finally returns its value. :func:`run_one`
-drives one generator over one :class:`~control_protocol.ControlClient`;
-:func:`run_many` drives N generators over N clients in lockstep: every round it
-sends the next call of every unfinished generator, then gathers every reply, so
-the workers (and their servers) compute concurrently.
+control calls, receives each result, and finally returns its value
+(:data:`gym_bridge.task.Calls`). :func:`run_one` drives one generator over one
+:class:`~gym_bridge.task.World`; :func:`run_many` drives N generators over N worlds in
+lockstep: every round it sends the next call of every unfinished generator, then
+gathers every reply, so the workers (and their servers) compute concurrently.
 """
 
 from __future__ import annotations
 
-from collections.abc import Generator, Sequence
+from collections.abc import Sequence
 from typing import Any, TypeVar
 
-from control_protocol import ControlClient, ControlError
+from control_protocol import ControlError
+from gym_bridge.task import Call, Calls, World
 
 T = TypeVar("T")
-Call = tuple[str, dict[str, Any]]
-Calls = Generator[Call, Any, T]
 
 
-def run_one(client: ControlClient, calls: Calls[T]) -> T:
+def run_one(world: World, calls: Calls[T]) -> T:
     """Drive one call sequence to its return value."""
     try:
         call = next(calls)
         while True:
-            call = calls.send(client.call(*call))
+            call = calls.send(world.call(*call))
     except StopIteration as stop:
         return stop.value
 
 
-def run_many(clients: Sequence[ControlClient], calls: Sequence[Calls[Any] | None]) -> list[Any]:
-    """Drive ``calls[i]`` over ``clients[i]`` concurrently; ``None`` entries are skipped (result None).
+def run_many(worlds: Sequence[World], calls: Sequence[Calls[Any] | None]) -> list[Any]:
+    """Drive ``calls[i]`` over ``worlds[i]`` concurrently; ``None`` entries are skipped (result None).
 
     The first worker error is raised after every reply of that round was collected
-    (so no REQ socket is left half-way), naming the worker's index.
+    (so no REQ socket is left half-way), with its ``robot_index`` set and a note naming the worker.
     """
-    results: list[Any] = [None] * len(clients)
+    results: list[Any] = [None] * len(worlds)
     pending: dict[int, Call] = {}
     for i, gen in enumerate(calls):
         if gen is None:
@@ -50,21 +49,21 @@ def run_many(clients: Sequence[ControlClient], calls: Sequence[Calls[Any] | None
         error: tuple[int, ControlError] | None = None
         for i, (method, params) in pending.items():
             try:
-                clients[i].send(method, params)
+                worlds[i].send(method, params)
                 sent.append(i)
             except ControlError as exc:
                 error = error or (i, exc)
         replies: dict[int, Any] = {}
         for i in sent:
             try:
-                replies[i] = clients[i].receive()
+                replies[i] = worlds[i].receive()
             except ControlError as exc:
                 error = error or (i, exc)
         if error is not None:
-            index, exc = error
-            exc.robot_index = index  # type: ignore[attr-defined]
-            exc.add_note(f"(robot {index} of {len(clients)}, worker {clients[index].name})")
-            raise exc
+            index, failure = error
+            failure.robot_index = index
+            failure.add_note(f"(robot {index} of {len(worlds)}, worker {worlds[index].name})")
+            raise failure
         next_pending: dict[int, Call] = {}
         for i, reply in replies.items():
             gen = calls[i]

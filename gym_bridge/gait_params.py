@@ -19,9 +19,10 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from control_protocol.types import ConnectInfo, StepResult, WorkerState
 from gym_bridge.config import RobotConfig
-from gym_bridge.driver import Calls
 from gym_bridge.state import has_fallen, team_heading_rad
+from gym_bridge.task import Calls, ResetReturn, StepReturn
 from nao.model import CYCLE_S
 from walk_engine import load_params
 from walk_engine.params import param_bounds
@@ -89,32 +90,38 @@ class GaitParamsTask:
         values = self.lo + 0.5 * (a + 1.0) * (self.hi - self.lo)
         return dict(zip(self.config.param_names, values.tolist()))
 
+    @property
+    def max_episode_steps(self) -> None:
+        """No time limit: every episode is one walk, and that step terminates it."""
+        return None
+
     def connect_params(self) -> dict[str, Any]:
         return {"robot_type": self.config.robot_type}
 
-    def on_connect(self, info: dict[str, Any]) -> None:
-        self.side = info.get("side")
+    def on_connect(self, info: ConnectInfo) -> None:
+        self.side = info["side"]
 
-    def reset_calls(self, rng: np.random.Generator, options: dict[str, Any] | None) -> Calls[tuple[np.ndarray, dict]]:
+    def reset_calls(self, rng: np.random.Generator, options: dict[str, Any] | None) -> Calls[ResetReturn]:
         """No worker call: every step resets the robot itself."""
         yield from ()
         return self.start_obs.copy(), {"params": dict(self.base_params)}
 
-    def step_calls(self, action: np.ndarray) -> Calls[tuple[np.ndarray, float, bool, bool, dict]]:
+    def step_calls(self, action: np.ndarray) -> Calls[StepReturn]:
         cfg = self.config
         params = {**cfg.base_params, **self.denormalize(action)}
-        start = yield ("Reset", {"beam": list(cfg.beam), "walk_params": params, "base": "walk",
-                                 "command": [0.0, 0.0, 0.0], "settle_cycles": cfg.settle_cycles,
-                                 "reset_mode": cfg.reset_mode})
+        start: WorkerState = yield ("Reset", {"beam": list(cfg.beam), "walk_params": params, "base": "walk",
+                                              "command": [0.0, 0.0, 0.0], "settle_cycles": cfg.settle_cycles,
+                                              "reset_mode": cfg.reset_mode})
         cycles = max(1, int(round(cfg.walk_time_s / CYCLE_S)))
         walked = 0
         end = start
         while walked < cycles:  # in chunks, so no single request runs for minutes
             chunk = min(WALK_CHUNK_CYCLES, cycles - walked)
-            end = yield ("Step", {"cycles": chunk, "command": list(cfg.walk_command),
-                                  "stop_below_torso_z_m": cfg.fall_torso_z_m})
-            walked += int(end["cycles_run"])
-            if int(end["cycles_run"]) < chunk:
+            step: StepResult = yield ("Step", {"cycles": chunk, "command": list(cfg.walk_command),
+                                               "stop_below_torso_z_m": cfg.fall_torso_z_m})
+            end = step
+            walked += step["cycles_run"]
+            if step["cycles_run"] < chunk:
                 break  # it fell
         heading = team_heading_rad(self.side, cfg.beam[2])
         delta = np.asarray(end["torso_pos_m"], float) - np.asarray(start["torso_pos_m"], float)

@@ -8,14 +8,16 @@ reward 0) or SAME_STEP (reset within the same step; the last observation and inf
 go to ``infos["final_obs"]`` / ``infos["final_info"]``).
 
 By default it starts N servers and N workers on localhost and stops them on
-``close``; ``worker_addresses`` attaches to workers already running anywhere.
-Observations are ``(num_envs, *single shape)`` float32; infos follow Gymnasium's
+``close``; ``worker_addresses`` attaches to workers already running anywhere, ``worlds``
+drives N given :class:`~gym_bridge.task.World` objects (e.g. in-process fakes). Each
+robot's episode ends as the single env's does (the task's own time limit, see
+:class:`~gym_bridge.env.GaitforgeEnv`). Observations are ``(num_envs, *single shape)`` float32; infos follow Gymnasium's
 vector convention (``info[key]`` arrays plus ``info["_key"]`` masks).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -24,17 +26,15 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from control_protocol import ControlClient
+from control_protocol.types import ConnectInfo
 from gym_bridge.config import RobotConfig
-from gym_bridge.driver import Calls, run_many
-from gym_bridge.gait_params import GaitParamsTask
+from gym_bridge.driver import run_many
 from gym_bridge.launch import LocalStack
-from gym_bridge.walk_control import WalkControlTask
-
-Task = GaitParamsTask | WalkControlTask
+from gym_bridge.task import Calls, StepReturn, Task, World
 
 
-def _connect_calls(task: Task) -> Calls[dict[str, Any]]:
-    info = yield ("Connect", task.connect_params())
+def _connect_calls(task: Task) -> Calls[ConnectInfo]:
+    info: ConnectInfo = yield ("Connect", task.connect_params())
     task.on_connect(info)
     return info
 
@@ -45,14 +45,17 @@ class GaitforgeVectorEnv(VectorEnv):
     ``task_factory(config)`` builds one task; ``config`` is shared by all robots.
     """
 
-    def __init__(self, task_factory: Any, config: RobotConfig, num_envs: int, *,
-                 worker_addresses: Sequence[str] | None = None,
+    def __init__(self, task_factory: Callable[[Any], Task], config: RobotConfig, num_envs: int, *,
+                 worker_addresses: Sequence[str] | None = None, worlds: Sequence[World] | None = None,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP) -> None:
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
-        if worker_addresses is not None and len(worker_addresses) != num_envs:
-            raise ValueError(f"worker_addresses needs {num_envs} entries, got {len(worker_addresses)}")
-        if worker_addresses is None and config.worker_address is not None:
+        if worker_addresses is not None and worlds is not None:
+            raise ValueError("give worker_addresses or worlds, not both")
+        for name, given in (("worker_addresses", worker_addresses), ("worlds", worlds)):
+            if given is not None and len(given) != num_envs:
+                raise ValueError(f"{name} needs {num_envs} entries, got {len(given)}")
+        if worker_addresses is None and worlds is None and config.worker_address is not None:
             if num_envs != 1:
                 raise ValueError("config.worker_address names one worker; pass worker_addresses for several")
             worker_addresses = [config.worker_address]
@@ -68,18 +71,20 @@ class GaitforgeVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._stack: LocalStack | None = None
-        self.clients: list[ControlClient] = []
+        #: The robots' worlds (their workers' control clients), in robot order.
+        self.worlds: list[World] = []
         try:
-            if worker_addresses is None:
+            if worlds is not None:
+                self.worlds = list(worlds)
+            elif worker_addresses is not None:
+                self.worlds = [ControlClient(a, timeout_s=config.request_timeout_s) for a in worker_addresses]
+            else:
                 self._stack = LocalStack(num_envs, robot_types=config.robot_type, seed=config.server_seed,
                                          reset_mode=config.reset_mode, server_args=config.server_args,
                                          robots_per_server=config.robots_per_server)
-                for ep in self._stack.endpoints:
-                    self.clients.append(ControlClient(ep.address, timeout_s=config.request_timeout_s,
-                                                      is_alive=ep.is_alive))
-            else:
-                self.clients = [ControlClient(a, timeout_s=config.request_timeout_s) for a in worker_addresses]
-            self.connect_infos = run_many(self.clients, [_connect_calls(t) for t in self.tasks])
+                self.worlds = [ControlClient(ep.address, timeout_s=config.request_timeout_s, is_alive=ep.is_alive)
+                               for ep in self._stack.endpoints]
+            self.connect_infos: list[ConnectInfo] = run_many(self.worlds, [_connect_calls(t) for t in self.tasks])
         except BaseException:
             self.close()
             raise
@@ -107,14 +112,14 @@ class GaitforgeVectorEnv(VectorEnv):
                 self._rngs[i] = seeding.np_random(s)[0]
         if seed is not None:
             self._np_random, self._np_random_seed = seeding.np_random(seeds[0])
-        results = run_many(self.clients, [t.reset_calls(self._rngs[i], options) for i, t in enumerate(self.tasks)])
+        results = run_many(self.worlds, [t.reset_calls(self._rngs[i], options) for i, t in enumerate(self.tasks)])
         infos: dict[str, Any] = {}
         for i, (_, info) in enumerate(results):
             infos = self._add_info(infos, info, i)
         self._needs_reset[:] = False
         return np.stack([obs for obs, _ in results]), infos
 
-    def _step_calls(self, i: int, action: np.ndarray) -> Calls[tuple[np.ndarray, float, bool, bool, dict]]:
+    def _step_calls(self, i: int, action: np.ndarray) -> Calls[StepReturn]:
         task = self.tasks[i]
         if self.autoreset_mode is AutoresetMode.NEXT_STEP and self._needs_reset[i]:
             obs, info = yield from task.reset_calls(self._rngs[i], None)
@@ -130,7 +135,7 @@ class GaitforgeVectorEnv(VectorEnv):
         actions = np.asarray(actions)
         if actions.shape[0] != self.num_envs:
             raise ValueError(f"actions must have {self.num_envs} rows, got shape {actions.shape}")
-        results = run_many(self.clients, [self._step_calls(i, actions[i]) for i in range(self.num_envs)])
+        results = run_many(self.worlds, [self._step_calls(i, actions[i]) for i in range(self.num_envs)])
         obs = np.stack([r[0] for r in results])
         rewards = np.array([r[1] for r in results], dtype=np.float64)
         terminated = np.array([r[2] for r in results], dtype=bool)
@@ -143,13 +148,13 @@ class GaitforgeVectorEnv(VectorEnv):
         return obs, rewards, terminated, truncated, infos
 
     def close_extras(self, **kwargs: Any) -> None:
-        for client in self.clients:
+        for world in self.worlds:
             try:
-                client.call("Close", {}, timeout_s=5.0)
+                world.call("Close", {}, timeout_s=5.0)
             except Exception:
                 pass
-            client.close()
-        self.clients = []
+            world.close()
+        self.worlds = []
         if self._stack is not None:
             self._stack.close()
             self._stack = None

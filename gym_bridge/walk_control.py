@@ -20,11 +20,8 @@ Observation: (30,) float32 (:data:`OBS_LAYOUT`):
 ====== ==================================================================================
 
 Reward: eq. 22 (:mod:`gym_bridge.rewards`), every term in ``info``. Terminated on a fall,
-truncated after the config's ``max_episode_steps`` steps. Note that
-``gymnasium.make(id, max_episode_steps=N)`` does not set it: Gymnasium keeps that keyword
-for its own ``TimeLimit`` wrapper. Pass ``config=WalkControlConfig(max_episode_steps=N)``
-to ``gymnasium.make`` (or the keyword to :class:`~gym_bridge.env.WalkControlEnv` /
-:func:`gym_bridge.make_vector_env`, which hand it to the config).
+truncated after ``max_episode_steps`` steps: the env's own time limit (how to set it:
+:class:`~gym_bridge.env.GaitforgeEnv`).
 
 Base walk: by default the worker's own parameter set (``walk_engine/params/default.toml``
 as it is when the worker starts). ``walk_params`` (a parameter file, or a map in the form of
@@ -45,10 +42,11 @@ import numpy as np
 from gymnasium import spaces
 
 from control_protocol.schema import DEFAULT_ACTION_JOINTS
+from control_protocol.types import ConnectInfo, StepResult, WorkerState
 from gym_bridge.config import RobotConfig
-from gym_bridge.driver import Calls
 from gym_bridge.rewards import RewardConfig, compute_reward
 from gym_bridge.state import has_fallen, reward_inputs, team_heading_rad
+from gym_bridge.task import Calls, ResetReturn, StepReturn
 from nao.model import CYCLE_S, nao_model
 from walk_engine import WalkParams, load_params
 from walk_engine.params import PARAM_SPECS
@@ -74,8 +72,7 @@ class WalkControlConfig(RobotConfig):
     action_scale_deg: float = 10.0
     #: 20 ms cycles per env step.
     cycles_per_step: int = 1
-    #: Time limit in env steps (truncated after it): 500 = 10 s at one cycle per step.
-    #: ``gymnasium.make(id, max_episode_steps=N)`` does NOT reach this (see the module docstring).
+    #: The env's time limit in env steps (truncated after it): 500 = 10 s at one cycle per step.
     max_episode_steps: int = 500
     #: The velocity command v_c of the state and of eq. 20, m/s, along the start heading.
     command_speed_mps: float = 0.4
@@ -179,19 +176,23 @@ class WalkControlTask:
         self._heading = 0.0
         self.last_reward: dict[str, Any] = {}
 
+    @property
+    def max_episode_steps(self) -> int:
+        return self.config.max_episode_steps
+
     def connect_params(self) -> dict[str, Any]:
         return {"robot_type": self.config.robot_type}
 
-    def on_connect(self, info: dict[str, Any]) -> None:
-        self.side = info.get("side")
+    def on_connect(self, info: ConnectInfo) -> None:
+        self.side = info["side"]
 
-    def phase(self, state: dict[str, Any]) -> float:
+    def phase(self, state: WorkerState) -> float:
         """Gait-cycle fraction in [0, 1) for eq. 11-12 and the phase vector."""
         if self._clock_phase:
-            return (int(state["cycle"]) * CYCLE_S / self._period_s) % 1.0
+            return (state["cycle"] * CYCLE_S / self._period_s) % 1.0
         return float(state["phase"])
 
-    def observe(self, state: dict[str, Any]) -> np.ndarray:
+    def observe(self, state: WorkerState) -> np.ndarray:
         """The (30,) float32 observation of a worker state (see the module docstring)."""
         cfg = self.config
         q = np.radians(np.asarray(state["joint_deg"], float)[self._joint_index])
@@ -213,14 +214,14 @@ class WalkControlTask:
     def _frp_names(self) -> list[str]:
         return list(nao_model(self.config.robot_type).frp_bodies)
 
-    def reset_calls(self, rng: np.random.Generator, options: dict[str, Any] | None) -> Calls[tuple[np.ndarray, dict]]:
+    def reset_calls(self, rng: np.random.Generator, options: dict[str, Any] | None) -> Calls[ResetReturn]:
         cfg = self.config
         reset: dict[str, Any] = {"beam": list(cfg.beam), "base": cfg.base, "action_joints": list(self._joints),
                                  "command": list(cfg.walk_command) if cfg.base == "walk" else [0.0, 0.0, 0.0],
                                  "settle_cycles": cfg.settle_cycles, "reset_mode": cfg.reset_mode}
         if self._walk_params is not None:
             reset["walk_params"] = dict(self._walk_params)
-        state = yield ("Reset", reset)
+        state: WorkerState = yield ("Reset", reset)
         if cfg.reset_noise_deg > 0.0 and cfg.reset_noise_cycles > 0:
             noise = rng.normal(0.0, cfg.reset_noise_deg, 8)
             state = yield ("Step", {"cycles": cfg.reset_noise_cycles, "offsets_deg": noise})
@@ -230,13 +231,13 @@ class WalkControlTask:
         self.last_reward = {}
         return self.observe(state), {"episode_s": 0.0}
 
-    def step_calls(self, action: np.ndarray) -> Calls[tuple[np.ndarray, float, bool, bool, dict]]:
+    def step_calls(self, action: np.ndarray) -> Calls[StepReturn]:
         cfg = self.config
         a = np.clip(np.asarray(action, dtype=float).reshape(-1), -1.0, 1.0)
         if a.shape != (8,):
             raise ValueError(f"action must have shape (8,), got {np.shape(action)}")
-        state = yield ("Step", {"cycles": cfg.cycles_per_step, "offsets_deg": a * cfg.action_scale_deg,
-                                "stop_below_torso_z_m": cfg.fall_torso_z_m})
+        state: StepResult = yield ("Step", {"cycles": cfg.cycles_per_step, "offsets_deg": a * cfg.action_scale_deg,
+                                            "stop_below_torso_z_m": cfg.fall_torso_z_m})
         self._steps += 1
         inputs = reward_inputs(state, robot_type=cfg.robot_type, phase=self.phase(state), cfg=cfg.reward,
                                target_heading_rad=self._heading, command_speed_mps=cfg.command_speed_mps)
@@ -244,8 +245,8 @@ class WalkControlTask:
         if not math.isfinite(reward):
             raise RuntimeError("reward is not finite: does the server send ground truth (--ground-truth)?")
         fell = has_fallen(state, cfg.fall_torso_z_m, cfg.fall_tilt_deg)
-        truncated = not fell and self._steps >= cfg.max_episode_steps
-        info = {**terms, "fell": fell, "episode_s": int(state["cycle"]) * CYCLE_S, "step": self._steps}
+        truncated = not fell and self._steps >= self.max_episode_steps
+        info = {**terms, "fell": fell, "episode_s": state["cycle"] * CYCLE_S, "step": self._steps}
         self.last_reward = {"reward": reward, **terms}
         return self.observe(state), float(reward), fell, truncated, info
 

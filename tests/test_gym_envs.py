@@ -11,6 +11,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from helpers_gym import check_next_step_autoreset, check_same_step_autoreset
 
 import gym_bridge
 from control_protocol import ControlError, WorkerDied
@@ -87,17 +88,7 @@ def test_gait_params_walk_is_deterministic_and_paper_names_work() -> None:
 def test_vector_env_steps_robots_and_autoresets() -> None:
     venv = gym_bridge.make_vector_env(gym_bridge.WALK_CONTROL_ID, 2, settle_s=0.3, max_episode_steps=3)
     try:
-        assert venv.num_envs == 2 and venv.observation_space.shape == (2, 30)
-        obs, _ = venv.reset(seed=1)
-        assert obs.shape == (2, 30) and obs.dtype == np.float32
-        zeros = np.zeros((2, 8), np.float32)
-        for _k in range(3):
-            obs, rew, term, trunc, info = venv.step(zeros)
-        assert trunc.all() and not term.any() and info["_R1"].all()
-        obs, rew, term, trunc, info = venv.step(zeros)  # NEXT_STEP: this step resets both
-        assert (rew == 0).all() and not (term | trunc).any() and "R1" not in info
-        obs, rew, term, trunc, info = venv.step(zeros)
-        assert info["step"].tolist() == [1, 1]
+        check_next_step_autoreset(venv)
     finally:
         venv.close()
 
@@ -106,10 +97,7 @@ def test_vector_env_same_step_autoreset_keeps_the_final_observation() -> None:
     venv = gym_bridge.make_vector_env(gym_bridge.WALK_CONTROL_ID, 1, settle_s=0.2, max_episode_steps=2,
                                       autoreset_mode="SameStep")
     try:
-        venv.reset(seed=0)
-        venv.step(np.zeros((1, 8), np.float32))
-        obs, rew, term, trunc, info = venv.step(np.zeros((1, 8), np.float32))
-        assert trunc[0] and info["final_obs"][0].shape == (30,) and info["final_info"]["step"][0] == 2
+        check_same_step_autoreset(venv)
     finally:
         venv.close()
 
@@ -219,7 +207,7 @@ def test_hung_worker_times_out_and_dead_server_is_a_sim_error() -> None:
             assert time.monotonic() - start < 5.0
         finally:
             os.kill(worker_pid, signal.SIGCONT)
-        env.client.timeout_s = 30.0  # a loaded machine may need longer than 1 s from here on
+        env.world.timeout_s = 30.0  # a loaded machine may need longer than 1 s from here on
         env.step(np.zeros(8, np.float32))  # the client's fresh socket works once the worker is back
         stack.servers[0].stop()
         with pytest.raises(RemoteError) as info:
