@@ -10,12 +10,14 @@ the common pool.
 Arrays: ``obs``/``next_obs`` float32 ``(n, obs_dim)``, ``action`` float32 ``(n, act_dim)``
 (normalized to [-1, 1]), ``reward`` float32 ``(n,)``, ``terminated`` float32 ``(n,)`` (1.0 when
 the episode really ended, so the target does not bootstrap; truncation is not termination).
+
+:class:`Replay` is the interface the DDPG-family learners use; both buffers have it.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import torch
@@ -35,6 +37,46 @@ class Batch:
     next_obs: np.ndarray
     terminated: np.ndarray
     source: str  # "uniform", "common" or "excellent"
+
+
+class Replay(Protocol):
+    """What a DDPG-family learner needs of its replay (``UniformReplay``, ``HeterogeneousReplay``)."""
+
+    def __len__(self) -> int:
+        """Transitions that can be sampled."""
+        ...
+
+    def add(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        next_obs: np.ndarray,
+        terminated: np.ndarray,
+        env_indices: np.ndarray | None = None,
+    ) -> None:
+        """Store one transition per row (leading dim ``n``); ``env_indices`` (n,): the robot of each row."""
+        ...
+
+    def end_episode(self, env_index: int) -> bool:
+        """Robot ``env_index``'s episode ended; True when it was kept as excellent."""
+        ...
+
+    def discard_open_episodes(self) -> None:
+        """Forget episodes still running (the env was reset, e.g. on resume)."""
+        ...
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
+        """``batch_size`` transitions drawn with ``rng``."""
+        ...
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to resume, as tensors and plain values (for ``torch.save``)."""
+        ...
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`'s contents into a buffer built with the same sizes."""
+        ...
 
 
 class UniformReplay:
