@@ -24,6 +24,16 @@ from typing import Protocol
 import numpy as np
 
 from agent_client.perception import Perception
+from nao.spatial import (
+    HEADING_OF_ZERO_YAW_RAD,
+    lean_matrix,
+    matrix_heading_rad,
+    matrix_tilt_deg,
+    quat_xyzw_to_matrix,
+    rot_z,
+    to_team_frame,
+    to_team_heading_deg,
+)
 from walk_engine.tilt import TiltEstimator
 
 
@@ -49,20 +59,12 @@ class PositionSource(Protocol):
         ...
 
 
-def quat_to_matrix(q_xyzw: np.ndarray) -> np.ndarray:
-    """Rotation matrix (3, 3) of a unit quaternion (x, y, z, w)."""
-    x, y, z, w = (float(v) for v in q_xyzw / np.linalg.norm(q_xyzw))
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+# The old name, for algorithms/evaluate.py until it imports nao.spatial (issue 17); not a second copy.
+quat_to_matrix = quat_xyzw_to_matrix
 
 
 def _pose_from_rotation(pos_m: np.ndarray, rot: np.ndarray) -> TorsoPose:
-    tilt_deg = math.degrees(math.acos(max(-1.0, min(1.0, float(rot[2, 2])))))
-    forward = rot[:, 1]  # the robot's +y axis in the field frame
-    return TorsoPose(pos_m.copy(), tilt_deg, math.degrees(math.atan2(forward[1], forward[0])))
+    return TorsoPose(pos_m.copy(), matrix_tilt_deg(rot), math.degrees(matrix_heading_rad(rot)))
 
 
 class GroundTruthSource:
@@ -85,12 +87,9 @@ class GroundTruthSource:
             return None
         if not (np.all(np.isfinite(gt.torso_pos_m)) and np.all(np.isfinite(gt.torso_quat_xyzw))):
             return None
-        pose = _pose_from_rotation(gt.torso_pos_m, quat_to_matrix(gt.torso_quat_xyzw))
-        if self.side == "right":  # team frame = field frame turned by 180 deg
-            pos = pose.pos_m * np.array([-1.0, -1.0, 1.0])
-            heading = (pose.heading_deg + 360.0) % 360.0 - 180.0
-            return TorsoPose(pos, pose.tilt_deg, heading)
-        return pose
+        pose = _pose_from_rotation(gt.torso_pos_m, quat_xyzw_to_matrix(gt.torso_quat_xyzw))
+        return TorsoPose(to_team_frame(pose.pos_m, self.side), pose.tilt_deg,
+                         to_team_heading_deg(pose.heading_deg, self.side))
 
 
 class VisionTruthSource:
@@ -111,7 +110,7 @@ class VisionTruthSource:
         v = perception.vision
         if v is None or v.mypos_m is None or not np.all(np.isfinite(v.mypos_m)):
             return None
-        tilt_deg = math.degrees(math.acos(math.cos(pitch_rad) * math.cos(roll_rad)))
+        tilt_deg = matrix_tilt_deg(lean_matrix(pitch_rad, roll_rad))
         pos = v.mypos_m - np.array([0.0, 0.0, self.camera_height_m * math.cos(math.radians(tilt_deg))])
         heading = v.myorien_deg if v.myorien_deg is not None else math.nan
         return TorsoPose(pos, tilt_deg, heading)
@@ -145,17 +144,12 @@ class LegOdometrySource:
         self._yaw_rad = self._start_heading
         self._support: str | None = None
         self._support_world_m = np.zeros(3)
+        self._support_rel = np.zeros(3)  # the support sole, torso-relative, field-aligned
         self._joint_deg: dict[str, float] = {}
 
     def _torso_rotation(self, pitch_rad: float, roll_rad: float) -> np.ndarray:
         """Torso frame -> team frame: yaw (robot +y at heading), then forward pitch and right roll."""
-        cy, sy = math.cos(self._yaw_rad - math.pi / 2), math.sin(self._yaw_rad - math.pi / 2)
-        yaw = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-        cp, sp = math.cos(-pitch_rad), math.sin(-pitch_rad)  # forward lean is -x rotation
-        pitch = np.array([[1.0, 0.0, 0.0], [0.0, cp, -sp], [0.0, sp, cp]])
-        cr, sr = math.cos(roll_rad), math.sin(roll_rad)
-        roll = np.array([[cr, 0.0, sr], [0.0, 1.0, 0.0], [-sr, 0.0, cr]])
-        return yaw @ pitch @ roll
+        return rot_z(self._yaw_rad - HEADING_OF_ZERO_YAW_RAD) @ lean_matrix(pitch_rad, roll_rad)
 
     def update(self, perception: Perception) -> TorsoPose | None:
         for name, angle in perception.joint_deg.items():
@@ -181,7 +175,4 @@ class LegOdometrySource:
         self._support = side
         self._support_rel = sole_rel
         torso = self._support_world_m - sole_rel
-        up = rot[:, 2]
-        forward = rot[:, 1]
-        return TorsoPose(torso, math.degrees(math.acos(max(-1.0, min(1.0, float(up[2]))))),
-                         math.degrees(math.atan2(forward[1], forward[0])))
+        return TorsoPose(torso, matrix_tilt_deg(rot), math.degrees(matrix_heading_rad(rot)))

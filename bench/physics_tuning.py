@@ -21,18 +21,12 @@ import time
 from dataclasses import fields
 
 import numpy as np
-import pybullet as pb
 
 from nao.model import BEAM_TORSO_HEIGHT_M, ROBOT_TYPES, nao_model
+from nao.spatial import tilt_deg
 from server.world import PhysicsSettings, World
 
 CYCLES_PER_S = 50
-
-
-def _tilt_deg(orn) -> float:
-    """Angle between the torso z axis and world z, degrees."""
-    r = np.asarray(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
-    return math.degrees(math.acos(min(1.0, r[2, 2])))
 
 
 def standing(settings: PhysicsSettings, robot_type: int, seconds: float) -> None:
@@ -58,7 +52,7 @@ def standing(settings: PhysicsSettings, robot_type: int, seconds: float) -> None
         joints = np.abs(list(s.joint_deg.values())).max()
         creep_mm = 1000 * np.linalg.norm(pos[:2] - start_xy)
         half = nao_model(robot_type).total_mass_kg * settings.gravity_mps2 / 2
-        print(f"type {robot_type} standing {seconds:.0f} s: tilt {_tilt_deg(orn):.2f} deg, max |joint| {joints:.2f} deg, "
+        print(f"type {robot_type} standing {seconds:.0f} s: tilt {tilt_deg(orn):.2f} deg, max |joint| {joints:.2f} deg, "
               f"torso z {pos[2]:.4f} m, creep {creep_mm:.2f} mm over the last half")
         print(f"    FRP z rf/lf mean {fz_a[:, 0].mean():.2f} / {fz_a[:, 1].mean():.2f} N (half weight {half:.2f}), "
               f"std {fz_a[:, 0].std():.2f} / {fz_a[:, 1].std():.2f}; FRP x mean {fx_a[:, 0].mean():.2f} / "
@@ -84,11 +78,11 @@ def squat(settings: PhysicsSettings, cycles: int = 150) -> None:
             w.step()
             s = w.sense(rid)
             peak_f = max([peak_f] + [f[2] for _, f in s.frp.values()])
-            min_tilt = max(min_tilt, _tilt_deg(w.torso_pose(rid)[1]))
+            min_tilt = max(min_tilt, tilt_deg(w.torso_pose(rid)[1]))
             if k % 25 == 0:
                 com = w.center_of_mass(rid)
                 feet = (w.body_pose(rid, "rfoot")[0] + w.body_pose(rid, "lfoot")[0]) / 2
-                print(f"    cycle {k}: knee {s.joint_deg['rlj4']:.1f} deg, tilt {_tilt_deg(w.torso_pose(rid)[1]):.2f} deg, "
+                print(f"    cycle {k}: knee {s.joint_deg['rlj4']:.1f} deg, tilt {tilt_deg(w.torso_pose(rid)[1]):.2f} deg, "
                       f"COM - feet centre (x, y) {np.round(1000 * (com - feet)[:2], 1)} mm")
         s = w.sense(rid)
         print(f"squat {cycles} cycles: max tilt {min_tilt:.2f} deg, peak foot force {peak_f:.1f} N, "
@@ -122,7 +116,7 @@ def one_leg(settings: PhysicsSettings, hold_cycles: int = 250) -> None:
         creep_mm = 1000 * np.linalg.norm(w.body_pose(rid, "rfoot")[0] - foot0)
         frp = {k: np.round(f, 2).tolist() for k, (_, f) in s.frp.items()}
         print(f"one leg {hold_cycles} cycles: FRP {frp} (weight {nao_model(0).total_mass_kg * 9.81:.2f} N), "
-              f"tilt {_tilt_deg(w.torso_pose(rid)[1]):.2f} deg, stance foot moved {creep_mm:.3f} mm, "
+              f"tilt {tilt_deg(w.torso_pose(rid)[1]):.2f} deg, stance foot moved {creep_mm:.3f} mm, "
               f"lifted foot z {w.body_pose(rid, 'lfoot')[0][2]:.3f} m")
 
 

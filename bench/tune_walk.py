@@ -37,13 +37,14 @@ from pathlib import Path
 import numpy as np
 
 from nao.model import BEAM_TORSO_HEIGHT_M
+from nao.spatial import heading_rad, tilt_deg
 from server.world import PhysicsSettings, World
 from walk_engine import SensorInput, TiltEstimator, WalkCommand, WalkEngine, WalkParams, load_params, servo_velocities
 from walk_engine.params import param_bounds, save_params
 
-#: The torso counts as fallen below this height, m, or when its up axis tilts more than ~60 deg.
+#: The torso counts as fallen below this height, m, or when its up axis tilts more than this, deg.
 FALL_HEIGHT_M = 0.25
-FALL_UP_Z = 0.5
+FALL_TILT_DEG = 60.0
 
 
 @dataclass
@@ -56,15 +57,6 @@ class TrialResult:
     fell: bool
     distance_m: float
     walked_s: float
-
-
-def _yaw_and_up(quat_xyzw: np.ndarray) -> tuple[float, float]:
-    """(robot heading in the world, rad, 0 = facing +x; z of the torso's up axis)."""
-    x, y, z, w = quat_xyzw
-    # torso forward axis (model +y) and up axis (model +z) in the world
-    fwd = np.array([2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)])
-    up_z = 1 - 2 * (x * x + y * y)
-    return math.atan2(fwd[1], fwd[0]), float(up_z)
 
 
 def run_trial(params: WalkParams, robot_type: int = 0, distance_m: float = 15.0, max_time_s: float = 60.0,
@@ -99,8 +91,8 @@ def run_trial(params: WalkParams, robot_type: int = 0, distance_m: float = 15.0,
             w.step()
             sense = w.sense(rid)
             pos, quat = w.torso_pose(rid)
-            yaw, up_z = _yaw_and_up(quat)
-            if pos[2] < FALL_HEIGHT_M or up_z < FALL_UP_Z:
+            yaw = heading_rad(quat)
+            if pos[2] < FALL_HEIGHT_M or tilt_deg(quat) > FALL_TILT_DEG:
                 fell = True
                 break
             roll, pitch = tilt.update(sense.gyro_dps, sense.acc_mps2)

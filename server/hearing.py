@@ -24,7 +24,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from server.spatial import to_team_frame
+from nao.spatial import to_team_frame
 from simwire.sexp import fmt_fixed
 from simwire.text import atom_error
 

@@ -33,8 +33,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from nao.spatial import normalize_deg, quat_xyzw_to_matrix, to_team_frame
 from server import field as fld
-from server.spatial import normalize_deg, quat_xyzw_to_matrix, to_team_frame
 from simwire.sexp import fmt_fixed
 
 Vec3 = tuple[float, float, float]

@@ -34,6 +34,7 @@ import numpy as np
 import pybullet as pb
 
 from nao.model import BODY_DRAG, MAX_MOTOR_TORQUE_NM, NaoModel, nao_model
+from nao.spatial import yaw_quat_xyzw
 from server.physics_settings import PhysicsSettings
 from server.robot_builder import TORSO_LINK, BuiltRobot, build_robot
 
@@ -88,12 +89,6 @@ def _quiet_stdout() -> Iterator[None]:
                 os.dup2(saved, fd)
     finally:
         os.close(saved)
-
-
-def _yaw_quat(yaw_deg: float) -> tuple[float, float, float, float]:
-    """Quaternion xyzw of a pure rotation about world z by ``yaw_deg`` degrees."""
-    half = math.radians(yaw_deg) / 2
-    return (0.0, 0.0, math.sin(half), math.cos(half))
 
 
 def _vec3(value: Iterable[float], what: str) -> tuple[float, float, float]:
@@ -236,7 +231,7 @@ class World:
         pos = _vec3(torso_pos_m, "torso_pos_m")
         yaw = _finite(model_yaw_deg, "model_yaw_deg")
         self._check_open()
-        built = build_robot(self._cid, model, pos, _yaw_quat(yaw), self.settings, self._shapes)
+        built = build_robot(self._cid, model, pos, yaw_quat_xyzw(yaw), self.settings, self._shapes)
         robot_id = self._next_id
         self._next_id += 1
         self._robots[robot_id] = _Robot(built, self.settings)
@@ -290,7 +285,7 @@ class World:
         robot = self._robot(robot_id)
         pos = _vec3(torso_pos_m, "torso_pos_m")
         yaw = _finite(model_yaw_deg, "model_yaw_deg")
-        self._place(robot, pos, _yaw_quat(yaw), self._joint_rad(robot))
+        self._place(robot, pos, yaw_quat_xyzw(yaw), self._joint_rad(robot))
 
     def translate(self, robot_id: int, torso_pos_m: Sequence[float]) -> None:
         """Trainer ``(agent (pos ..))``: torso to ``torso_pos_m``, orientation and joints kept, velocities 0."""
@@ -319,7 +314,7 @@ class World:
                 if name not in names:
                     raise KeyError(f"unknown joint {name!r} for robot type {model.robot_type}")
                 q[names[name]] = math.radians(_finite(deg, f"joint_deg[{name!r}]"))
-        orn = _yaw_quat(yaw)
+        orn = yaw_quat_xyzw(yaw)
         fresh = _Robot(build_robot(self._cid, model, pos, orn, self.settings, self._shapes), self.settings)
         pb.removeBody(robot.built.body_id, physicsClientId=self._cid)
         self._robots[robot_id] = fresh
@@ -381,7 +376,7 @@ class World:
             target_rps = np.clip(robot.cmd_rps, (b.stop_min_rad - q) / dt, (b.stop_max_rad - q) / dt)
             over_rad = np.where(b.far_stop_is_max, q - b.stop_max_rad, b.stop_min_rad - q)
             past_far = over_rad > 0
-            forces_nm = robot.max_torques_nm
+            forces_nm: list[float] | np.ndarray = robot.max_torques_nm
             if past_far.any():
                 # Back into the range at least this fast (a command inward that is faster stays).
                 back_rps = s.joint_stop_erp * over_rad / dt

@@ -10,6 +10,7 @@ import pytest
 from helpers_monitor import MonitorModel
 
 from nao.model import nao_model
+from nao.spatial import pose_matrix4, yaw_quat_xyzw
 from server.game_state import GameState
 from server.monitor import (
     MonitorClientView,
@@ -20,7 +21,6 @@ from server.monitor import (
     fmt_g,
 )
 from server.monitor_port import MonitorPort
-from server.spatial import pose_matrix4, yaw_quat_xyzw
 from server.trainer import (
     AgentCommand,
     BallCommand,

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from nao.model import nao_model
+from nao.spatial import yaw_quat_xyzw
 from server.config import ConfigError, load_settings
 from server.senses import AgentSenses, vision_config
-from server.spatial import yaw_quat_xyzw
 
 
 class StandingWorld:

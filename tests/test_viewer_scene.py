@@ -11,24 +11,19 @@ import numpy as np
 import pytest
 
 from nao.model import nao_model
+from nao.spatial import rot_z, yaw_quat_xyzw
 from server.monitor import MonitorClientView, MonitorGameState, MonitorRobot, MonitorSnapshot
 from viewer.looks import look_for
 from viewer.scene import SceneError, SceneState, iter_game_log
-
-
-def _yaw_quat(yaw_rad: float) -> np.ndarray:
-    return np.array([0.0, 0.0, math.sin(yaw_rad / 2), math.cos(yaw_rad / 2)])
 
 
 def _robot(key: int, robot_type: int, side: str, unum: int, torso_xy: tuple[float, float],
            yaw_rad: float) -> MonitorRobot:
     """A robot in its build pose, turned by ``yaw_rad`` and moved to ``torso_xy`` at 0.4 m."""
     model = nao_model(robot_type)
-    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
-    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     rel = np.array([b.pos_m for b in model.bodies])
-    pos = rel @ rot.T + np.array([torso_xy[0], torso_xy[1], 0.4])
-    quat = np.tile(_yaw_quat(yaw_rad), (len(model.bodies), 1))
+    pos = rel @ rot_z(yaw_rad).T + np.array([torso_xy[0], torso_xy[1], 0.4])
+    quat = np.tile(yaw_quat_xyzw(math.degrees(yaw_rad)), (len(model.bodies), 1))
     return MonitorRobot(key, robot_type, side, unum, pos, quat)
 
 

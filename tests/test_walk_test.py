@@ -15,8 +15,9 @@ import pytest
 
 from agent_client.local_server import LocalServer
 from agent_client.perception import parse_perception
-from agent_client.position import GroundTruthSource, LegOdometrySource, quat_to_matrix
+from agent_client.position import GroundTruthSource, LegOdometrySource
 from agent_client.walk_test import TrialResult, WalkTestConfig, format_table, summarize
+from nao.spatial import quat_xyzw_to_matrix
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -141,7 +142,7 @@ def test_ground_truth_pose_heading_and_tilt():
     assert abs(right.heading_deg) == pytest.approx(180.0, abs=1e-3)
     # lying on its face: rotated 90 deg about x
     q = np.array([math.sin(math.pi / 4), 0.0, 0.0, math.cos(math.pi / 4)])
-    assert np.allclose(quat_to_matrix(q) @ [0, 0, 1], [0, -1, 0], atol=1e-9)
+    assert np.allclose(quat_xyzw_to_matrix(q) @ [0, 0, 1], [0, -1, 0], atol=1e-9)
     lying = GroundTruthSource().update(parse_perception(f"(GT (pos 0 0 0.05) (rot {q[0]} 0 0 {q[3]}))"))
     assert lying.tilt_deg == pytest.approx(90.0)
 

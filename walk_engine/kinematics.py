@@ -27,6 +27,7 @@ from typing import Literal
 import numpy as np
 
 from nao.model import NaoModel, nao_model
+from nao.spatial import rot_x, rot_y
 
 Side = Literal["left", "right"]
 
@@ -45,24 +46,6 @@ def rotation_matrix(axis: np.ndarray, angle_rad: float) -> np.ndarray:
             [z * x * cc - y * s, z * y * cc + x * s, c + z * z * cc],
         ]
     )
-
-
-def rot_x(angle_rad: float) -> np.ndarray:
-    """Rotation about the torso x axis (robot's right), (3, 3)."""
-    c, s = math.cos(angle_rad), math.sin(angle_rad)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def rot_y(angle_rad: float) -> np.ndarray:
-    """Rotation about the torso y axis (forward), (3, 3)."""
-    c, s = math.cos(angle_rad), math.sin(angle_rad)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def rot_z(angle_rad: float) -> np.ndarray:
-    """Rotation about the torso z axis (up), (3, 3)."""
-    c, s = math.cos(angle_rad), math.sin(angle_rad)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _unit(v: tuple[float, float, float]) -> np.ndarray:

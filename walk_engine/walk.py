@@ -26,8 +26,9 @@ from typing import Literal
 import numpy as np
 
 from nao.model import CYCLE_S
+from nao.spatial import lean_matrix, rot_x, rot_z
 from walk_engine.gait import FootTarget, StepSize, cycle_phase, foot_targets, lipm_k, next_phase_start, stand_targets
-from walk_engine.kinematics import kinematics, leg_ik, rot_x, rot_y, rot_z
+from walk_engine.kinematics import kinematics, leg_ik
 from walk_engine.params import WalkParams, load_params
 from walk_engine.servo import servo_velocities
 
@@ -82,11 +83,6 @@ class SensorInput:
     torso_pitch_rad: float = 0.0
     left_force_n: float = 0.0
     right_force_n: float = 0.0
-
-
-def lean_matrix(pitch_rad: float, roll_rad: float) -> np.ndarray:
-    """Torso orientation relative to level (3, 3): maps torso-frame vectors to a yaw-aligned level frame."""
-    return rot_x(-pitch_rad) @ rot_y(roll_rad)
 
 
 def _to_torso_m(x_mm: float, y_mm: float, z_mm: float, hip_centre_m: np.ndarray) -> np.ndarray:
