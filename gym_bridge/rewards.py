@@ -11,9 +11,9 @@ and velocities are in the field frame (x toward the right goal, z up), m and m/s
   penalised in swing, speed penalised in stance). ``F_i`` is the foot's vertical contact force
   divided by ``force_scale_n`` (default: the robot's weight), ``S_i`` the foot speed in m/s.
 - R2, stability (eq. 17): ``a2 * |ZMP - support centre|`` (xy, m) for the one cycle of a step.
-  The ZMP is approximated by the centre of pressure of the feet in contact (force-weighted mean
-  of the FRP contact points, feet assumed flat and turned like the torso), the support-polygon
-  centre by the mean of the centres of the feet in contact. With no foot in contact it is 0.
+  The ZMP is the centre of pressure of the feet in contact (:mod:`nao.cop`: force-weighted mean
+  of the FRP contact points, toes included, feet assumed flat and turned like the torso), the
+  support-polygon centre the mean of the centres of the feet in contact. With no foot in contact it is 0.
 - R3, body shaking (eq. 18): 0 while ``p_shake`` (xy distance of the CoM from the midpoint of
   the two foot centres, m) is below ``c1``, else the constant ``c``.
 - R4, speed tracking (eq. 19-21): ``0.65 exp(-p_v) + 0.25 exp(-p_o)``,
@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from nao.cop import CONTACT_FORCE_N, centre_of_pressure_m
 from walk_engine import WalkParams
 from walk_engine.foot_height import imitation_reward, sine_reference_height
 
@@ -63,7 +64,7 @@ class RewardConfig:
     #: Eq. 17 weight a2 per m of ZMP distance (< 0: a penalty).
     zmp_weight_per_m: float = -1.0
     #: A foot counts as in contact above this vertical force, N.
-    contact_force_n: float = 1.0
+    contact_force_n: float = CONTACT_FORCE_N
     #: Eq. 18 threshold c1 (m) and penalty c.
     shake_threshold_m: float = 0.05
     shake_penalty: float = -0.5
@@ -126,20 +127,14 @@ def periodic_imitation(inp: RewardInputs, cfg: RewardConfig) -> tuple[float, dic
     return imitation + r_gro + r_spe, {"imitation": imitation, "r_gro": r_gro, "r_spe": r_spe}
 
 
-def _rot_z(angle_rad: float) -> np.ndarray:
-    c, s = math.cos(angle_rad), math.sin(angle_rad)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def zmp_distance_m(inp: RewardInputs, cfg: RewardConfig) -> float:
-    """xy distance of the centre of pressure from the support-polygon centre, m (0 in the air)."""
+    """xy distance of the centre of pressure (:func:`nao.cop.centre_of_pressure_m`) from the
+    support-polygon centre, m (0 in the air)."""
     contact = np.asarray(inp.foot_force_n, float) > cfg.contact_force_n
-    if not contact.any():
+    zmp = centre_of_pressure_m(inp.foot_pos_m, inp.foot_cop_local_m, inp.foot_force_n, inp.model_yaw_rad,
+                               cfg.contact_force_n)
+    if zmp is None:
         return 0.0
-    rot = _rot_z(inp.model_yaw_rad)
-    cop = np.asarray(inp.foot_pos_m, float) + np.asarray(inp.foot_cop_local_m, float) @ rot.T
-    f = np.where(contact, np.asarray(inp.foot_force_n, float), 0.0)
-    zmp = (f[:, None] * cop).sum(axis=0) / f.sum()
     centre = np.asarray(inp.foot_pos_m, float)[contact].mean(axis=0)
     return float(np.hypot(*(zmp[:2] - centre[:2])))
 

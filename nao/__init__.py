@@ -4,6 +4,10 @@ The server's model builder, the agent, the walk engine and the gym tasks all rea
 here, so a number such as the 20 ms cycle or a joint limit is written once::
 
     from nao import CYCLE_S, nao_model
+
+- :mod:`nao.model`: the bodies, joints and perceptors of types 0-4, and the robot's constants.
+- :mod:`nao.spatial`: frames, rotations, quaternions, heading, tilt and team frames.
+- :mod:`nao.cop`: the feet's centre of pressure (the ZMP) from the FRP foot-force readings.
 """
 
 from nao.model import (

@@ -17,8 +17,9 @@ from gym_bridge.rewards import (
     speed_tracking,
     stability,
 )
-from gym_bridge.state import foot_rows, has_fallen, heading_rad, reward_inputs, tilt_deg
+from gym_bridge.state import foot_rows, has_fallen, reward_inputs
 from nao.model import nao_model
+from nao.spatial import heading_rad, tilt_deg
 
 CFG = RewardConfig(force_scale_n=20.0)
 
