@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from agent_client.agent import AgentConfig, HandshakeError, NaoAgent
 from agent_client.connection import AgentConnectionError, ServerDisconnected
 from agent_client.effectors import validate_team_name
+from simwire.address import port_arg
 
 EXIT_OK = 0
 EXIT_ERROR = 1
@@ -59,16 +60,6 @@ def _team(text: str) -> str:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def _port(text: str) -> int:
-    try:
-        port = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"port must be an integer, got {text!r}") from None
-    if not 0 < port < 65536:
-        raise argparse.ArgumentTypeError(f"port must be in 1..65535, got {port}")
-    return port
-
-
 def _nonneg_int(text: str) -> int:
     try:
         value = int(text)
@@ -85,7 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="A Nao agent for a SimSpark-compatible server (gaitforge's or rcssserver3d).",
     )
     ap.add_argument("--host", default="127.0.0.1", help="server host (default %(default)s)")
-    ap.add_argument("--port", type=_port, default=3100, help="server agent port (default %(default)s)")
+    ap.add_argument("--port", type=port_arg, default=3100, help="server agent port (default %(default)s)")
     ap.add_argument("--team", type=_team, default="gaitforge", help="team name (default %(default)s)")
     ap.add_argument("--unum", type=_nonneg_int, default=None,
                     help="uniform number; 0 lets the server choose (default 0; with --count: 1..N)")
@@ -113,7 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
     # Trainer control (issue #5, agent_client/worker.py): serve Connect/Reset/Step/... instead of walking.
     ap.add_argument("--control", metavar="ADDR", default=None,
                     help="serve the control protocol on a zmq address, e.g. tcp://127.0.0.1:0 (0: a free port)")
-    ap.add_argument("--monitor-port", type=_port, default=None, metavar="PORT",
+    ap.add_argument("--monitor-port", type=port_arg, default=None, metavar="PORT",
                     help="with --control: the server's monitor port, for one-cycle gfReset resets")
     ap.add_argument("--reset-mode", choices=("auto", "trainer", "reconnect"), default="auto",
                     help="with --control: how Reset puts the robot back (default %(default)s)")

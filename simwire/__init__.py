@@ -2,6 +2,7 @@
 
 - :mod:`simwire.framing`: 4-byte big-endian length prefix framing.
 - :mod:`simwire.sexp`: ASCII S-expression parsing and SimSpark-style generation.
+- :mod:`simwire.address`: ports and ``HOST:PORT`` endpoints as the command lines read them.
 
 This package imports nothing else of gaitforge.
 """

@@ -19,33 +19,12 @@ import sys
 import time
 from collections.abc import Sequence
 
+from simwire.address import host_port_arg, listen_port_arg
+
 EXIT_OK, EXIT_USAGE, EXIT_MISSING = 0, 2, 3
 DEFAULT_HTTP_PORT = 8080
 
 log = logging.getLogger("viewer")
-
-
-def _host_port(text: str) -> tuple[str, int]:
-    host, sep, port_text = text.rpartition(":")
-    if not sep or not host:
-        raise argparse.ArgumentTypeError(f"expected HOST:PORT (e.g. 127.0.0.1:3200), got {text!r}")
-    try:
-        port = int(port_text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"port must be an integer, got {port_text!r}") from None
-    if not 0 < port < 65536:
-        raise argparse.ArgumentTypeError(f"port must be in 1..65535, got {port}")
-    return host.strip("[]"), port
-
-
-def _http_port(text: str) -> int:
-    try:
-        port = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"port must be an integer, got {text!r}") from None
-    if not 0 <= port < 65536:
-        raise argparse.ArgumentTypeError(f"port must be in 0..65535 (0: any free port), got {port}")
-    return port
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -53,11 +32,11 @@ def build_parser() -> argparse.ArgumentParser:
                                  description="Watch a gaitforge game in a browser, live or from a game log.",
                                  epilog=__doc__.split("\n\n", 1)[1], formatter_class=argparse.RawDescriptionHelpFormatter)
     src = ap.add_mutually_exclusive_group(required=True)
-    src.add_argument("--server", type=_host_port, metavar="HOST:PORT",
+    src.add_argument("--server", type=host_port_arg, metavar="HOST:PORT",
                      help="live: a server's monitor port, e.g. 127.0.0.1:3200")
     src.add_argument("--log", metavar="FILE", help="replay a game log (.gz / .bz2 too)")
     ap.add_argument("--bind", default="127.0.0.1", help="address to serve the page on (default %(default)s)")
-    ap.add_argument("--http-port", type=_http_port, default=DEFAULT_HTTP_PORT, metavar="PORT",
+    ap.add_argument("--http-port", type=listen_port_arg, default=DEFAULT_HTTP_PORT, metavar="PORT",
                     help="port of the page and its websocket (default %(default)s; 0 = any free port)")
     ap.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     return ap
