@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nao.spatial import normalize_deg, quat_xyzw_to_matrix, to_team_frame
+from nao.spatial import matrix_heading_rad, normalize_deg, quat_xyzw_to_matrix, to_team_frame, to_team_heading_deg
 from server import field as fld
 from simwire.sexp import fmt_fixed
 
@@ -317,8 +317,7 @@ class VisionPerceptor:
         if cfg.sense_my_pos:
             out.my_pos_m = _vec3(to_team_frame(head, team_side))
         if cfg.sense_my_orien:
-            fwd = to_team_frame(rot[:, 1], team_side)
-            out.my_orien_deg = math.degrees(math.atan2(fwd[1], fwd[0]))
+            out.my_orien_deg = to_team_heading_deg(math.degrees(matrix_heading_rad(rot)), team_side)
         if cfg.sense_ball_pos:
             out.ball_pos_m = _vec3(to_team_frame(ball, team_side))
 
