@@ -1,12 +1,12 @@
-"""The soccer field as data: dimensions, vision landmarks, field lines and goal solids.
+"""The soccer field as data: dimensions, vision landmarks, field lines and border walls.
 
 Values are SimSpark's (rcssserver3d 0.7.3 ``naosoccersim.rb``, ``soccer.rsg``,
 ``goal.rsg``). Frame: the field frame, origin at the centre spot, z up, x along
 the length toward the goal the left team attacks (right goal at x = +15), y
 across (left touch line at y = +10). Everything here is in metres.
 
-Used by vision (landmarks and lines), the monitor (scene description) and the
-physics (goal and border solids, if a world wants them). Pure data; numpy-free.
+Used by vision (landmarks and lines), the monitor scene (goals, lines, border walls),
+the game state, the referee, the trainer commands and the viewer. Pure data; numpy-free.
 """
 
 from __future__ import annotations
@@ -132,35 +132,6 @@ FIELD_LINES: tuple[FieldLine, ...] = (
     _line(-_PX, -_PW, -_L, -_PW),
 ) + _center_circle_chords(CENTER_CIRCLE_RADIUS_M, CENTER_CIRCLE_SEGMENTS)
 
-
-def _goal_solids(side: str) -> tuple[BoxSolid, ...]:
-    """The solid parts of one goal (goal.rsg): two side walls, back wall, top bar."""
-    sign = -1.0 if side == "left" else 1.0
-    center_x = sign * (HALF_LENGTH_M + GOAL_DEPTH_M / 2.0)  # +-15.3
-    bar = GOAL_BAR_DIAMETER_M
-    half_h = GOAL_HEIGHT_M / 2.0
-    back_x = center_x + sign * (GOAL_DEPTH_M / 2.0 - bar / 2.0)  # +-15.58
-    return (
-        BoxSolid(f"{side}_goal_post_pos_y", (center_x, _GW2 + bar / 2.0, half_h), (GOAL_DEPTH_M, bar, GOAL_HEIGHT_M)),
-        BoxSolid(f"{side}_goal_post_neg_y", (center_x, -_GW2 - bar / 2.0, half_h), (GOAL_DEPTH_M, bar, GOAL_HEIGHT_M)),
-        BoxSolid(f"{side}_goal_back", (back_x, 0.0, half_h), (bar, GOAL_WIDTH_M, GOAL_HEIGHT_M)),
-        BoxSolid(f"{side}_goal_top", (center_x, 0.0, GOAL_HEIGHT_M + bar / 2.0),
-                 (GOAL_DEPTH_M, GOAL_WIDTH_M + 2 * bar, bar)),
-    )
-
-
-#: Solid goal frames (ODE colliders in SimSpark). Physics may add them; gait training can skip them.
-GOAL_SOLIDS: tuple[BoxSolid, ...] = _goal_solids("left") + _goal_solids("right")
-
-#: Goal detection boxes (sensors, not solid): depth and width shrunk by the ball diameter.
-GOAL_BOXES: tuple[BoxSolid, ...] = tuple(
-    BoxSolid(
-        f"{side}_goal_box",
-        (sign * (HALF_LENGTH_M + GOAL_DEPTH_M / 2.0), 0.0, GOAL_HEIGHT_M / 2.0),
-        (GOAL_DEPTH_M - 2 * BALL_RADIUS_M, GOAL_WIDTH_M - 2 * BALL_RADIUS_M, GOAL_HEIGHT_M),
-    )
-    for side, sign in (("left", -1.0), ("right", 1.0))
-)
 
 #: soccer.rsg border geometry: walls 1 m thick, a third of the length / three quarters of the width out.
 _BORDER_LENGTH_M = FIELD_LENGTH_M * 0.333

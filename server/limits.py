@@ -67,8 +67,6 @@ class InputBudget:
     parse_s_left: float = field(init=False)
     #: Monotonic time the window began.
     window_start: float = field(init=False)
-    #: The byte budget ran out in this window (reading pauses; the handling-time budget only pauses too).
-    exhausted: bool = field(init=False, default=False)
     #: Consecutive windows in which at least half the byte budget was read.
     strikes: int = field(init=False, default=0)
     #: Windows still to skip before this connection is read again.
@@ -81,8 +79,6 @@ class InputBudget:
 
     def spend_bytes(self, n: int) -> None:
         self.bytes_left -= n
-        if self.bytes_left <= 0:
-            self.exhausted = True
 
     def spend_time(self, seconds: float) -> None:
         self.parse_s_left -= seconds
@@ -109,7 +105,6 @@ class InputBudget:
             self.rest = min(2 ** (self.strikes - 1) - 1, MAX_REST_WINDOWS)
         elif read > 0:
             self.strikes = 0
-        self.exhausted = False
         self.bytes_left = self.bytes_per_window
         self.parse_s_left = self.parse_s_per_window
         self.window_start = now

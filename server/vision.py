@@ -161,10 +161,6 @@ def polar_of(rel: np.ndarray) -> Polar:
     return Polar(d, h, v)
 
 
-def in_cone(pol: Polar, half_h_deg: float, half_v_deg: float) -> bool:
-    return abs(pol.h_deg) <= half_h_deg and abs(pol.v_deg) <= half_v_deg
-
-
 # Slack on the cone test of clipped points, which lie on the border up to rounding.
 _BORDER_EPS_DEG = 1e-6
 
