@@ -58,10 +58,10 @@ from server.limits import (
     InputBudget,
 )
 from server.log_limit import LogLimiter
-from server.monitor import MONITOR_INTERVAL_CYCLES
 from server.monitor_port import MonitorPort
 from server.perception import GroundTruth, PerceptionFormatter, format_ground_truth, format_gs, format_time
 from server.referee import BasicReferee
+from server.scene_encoder import MONITOR_INTERVAL_CYCLES
 from server.senses import AgentSenses, vision_config
 from server.world_health import WorldHealth
 from simwire import FrameTooLarge, encode_frame, parse_sexp_tolerant

@@ -8,7 +8,7 @@ state again whenever the set of robots changes, as on the monitor port). A line
 is written every MONITOR_INTERVAL_CYCLES cycles (25 Hz of simulated time),
 whether or not a monitor is connected. RoboViz's log mode and ``viewer`` read it.
 
-The encoder is the monitor port's own (:class:`server.monitor.MonitorClientView`,
+The encoder is the monitor port's own (:class:`server.scene_encoder.MonitorClientView`,
 one per file), fed with :meth:`server.monitor_port.MonitorPort.snapshot`.
 
 Files and durability:
@@ -44,7 +44,7 @@ import os
 import re
 from pathlib import Path
 
-from server.monitor import MonitorClientView, MonitorSnapshot
+from server.scene_encoder import MonitorClientView, MonitorSnapshot
 
 log = logging.getLogger("server.game_log")
 

@@ -3,12 +3,12 @@
 - Every connected monitor gets a full state (``RSG``) when it connects, on any
   structural change (a robot added, removed or given a team) and on
   ``(reqfullstate)`` (answered at once), then partial updates (``RDS``) every
-  2nd cycle. Each monitor has its own diff baseline (server/monitor.py).
+  2nd cycle. Each monitor has its own diff baseline (server/scene_encoder.py).
 - A monitor that has not taken the previous message yet (bytes still queued)
   skips updates until it has: a slow monitor never stalls the simulation nor
   piles up memory, and because its baseline is its own, it misses nothing once
   it reads again. A dead one is dropped by the server loop.
-- Trainer commands (server/trainer.py) from any monitor are applied at once, to
+- Trainer commands (server/trainer_commands.py) from any monitor are applied at once, to
   whichever world the addressed robot lives in; ``ball`` commands go to every
   world (``--world per-agent`` gives each robot its own ball).
 
@@ -33,8 +33,8 @@ from server import field as fld
 from server.effectors import Problem
 from server.game_log import GameLog, GameLogError
 from server.game_state import TEAM_YAW_OFFSET_DEG
-from server.monitor import MonitorClientView, MonitorGameState, MonitorRobot, MonitorSnapshot
-from server.trainer import (
+from server.scene_encoder import MonitorClientView, MonitorGameState, MonitorRobot, MonitorSnapshot
+from server.trainer_commands import (
     TRAINER_COMMAND_NAMES,
     AgentCommand,
     BallCommand,

@@ -1,6 +1,6 @@
 """A minimal raw monitor client model for tests: parses SimSpark monitor messages.
 
-Independent of server/monitor.py on purpose: it reads the wire text the way a
+Independent of server/scene_encoder.py on purpose: it reads the wire text the way a
 monitor such as RoboViz does (full ``RSG`` state builds a node tree, ``RDS``
 partial updates are matched to it by position).
 """

@@ -32,7 +32,7 @@ from server.effectors import (
     parse_agent_message,
 )
 from server.limits import AGENT_MAX_TOKENS
-from server.trainer import (
+from server.trainer_commands import (
     AgentCommand,
     BallCommand,
     ResetRobotCommand,

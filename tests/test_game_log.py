@@ -19,7 +19,7 @@ import pytest
 from helpers_monitor import MonitorClient, MonitorModel
 
 from server.game_log import FLUSH_LINES, GameLog, check_label, split_name
-from server.monitor import MONITOR_INTERVAL_CYCLES, MonitorGameState, MonitorSnapshot
+from server.scene_encoder import MONITOR_INTERVAL_CYCLES, MonitorGameState, MonitorSnapshot
 from simwire.sexp import parse_sexp
 
 SERVER_ARGS = ("--sync", "--no-real-time", "--no-beam-noise")
@@ -339,7 +339,7 @@ def test_writer_cut_names(tmp_path: Path) -> None:
     ("(gfLogCut (name x))", "unknown gfLogCut option"),
 ])
 def test_log_cut_command_parse_errors(text: str, reason: str) -> None:
-    from server.trainer import LogCutCommand, parse_trainer_commands
+    from server.trainer_commands import LogCutCommand, parse_trainer_commands
 
     cmds, errors = parse_trainer_commands(text)
     assert cmds == [] and len(errors) == 1 and reason in errors[0], errors

@@ -1,4 +1,4 @@
-"""Monitor scene description (server/monitor.py) and trainer commands (server/trainer.py)."""
+"""Monitor scene description (server/scene_encoder.py) and trainer commands (server/trainer_commands.py)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,8 @@ from helpers_monitor import MonitorModel
 from nao.model import nao_model
 from nao.spatial import pose_matrix4, yaw_quat_xyzw
 from server.game_state import GameState
-from server.monitor import (
+from server.monitor_port import MonitorPort
+from server.scene_encoder import (
     MonitorClientView,
     MonitorGameState,
     MonitorRobot,
@@ -20,8 +21,7 @@ from server.monitor import (
     body_matrices,
     fmt_g,
 )
-from server.monitor_port import MonitorPort
-from server.trainer import (
+from server.trainer_commands import (
     AgentCommand,
     BallCommand,
     DropBallCommand,

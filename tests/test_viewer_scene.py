@@ -1,4 +1,4 @@
-"""viewer.scene reads what server/monitor.py writes, and viewer.looks sizes robot parts like the physics."""
+"""viewer.scene reads what server/scene_encoder.py writes, and viewer.looks sizes robot parts like the physics."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import pytest
 
 from nao.model import nao_model
 from nao.spatial import rot_z, yaw_quat_xyzw
-from server.monitor import MonitorClientView, MonitorGameState, MonitorRobot, MonitorSnapshot
+from server.scene_encoder import MonitorClientView, MonitorGameState, MonitorRobot, MonitorSnapshot
 from viewer.looks import look_for
 from viewer.scene import SceneError, SceneState, iter_game_log
 

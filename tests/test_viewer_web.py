@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from test_viewer_scene import _robot, _snapshot
 
-from server.monitor import MonitorClientView
+from server.scene_encoder import MonitorClientView
 from viewer.looks import look_for
 from viewer.scene import SceneState
 from viewer.web import (

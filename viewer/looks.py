@@ -75,7 +75,7 @@ _MESH_NAME = re.compile(r"models/(?:[rl](?=upperarm|lowerarm|thigh|shank|foot))?
 
 
 def _nominal_scale(body_name: str, robot_type: int) -> float:
-    """The uniform ``sSc`` SimSpark's RSG files give this body's mesh (server/monitor.py writes the same)."""
+    """The uniform ``sSc`` SimSpark's RSG files give this body's mesh (server/scene_encoder.py writes the same)."""
     if body_name in ("torso", "head"):
         return 0.1
     return nao_model(robot_type).body(body_name).size_m[0]

@@ -1,7 +1,7 @@
 """The scene a SimSpark monitor stream describes, kept up to date message by message.
 
 This is gaitforge's one reader of the monitor stream (the encoder is
-``server/monitor.py``; the format is in protocol.md): the browser viewer, the
+``server/scene_encoder.py``; the format is in protocol.md): the browser viewer, the
 video renderer and the tests all read monitor messages and game logs through
 :class:`SceneState`. It reads what any SimSpark-style server sends
 (rcssserver3d as well as gaitforge), so it assumes no more than the format:
