@@ -13,12 +13,15 @@ consume only Gymnasium interfaces. Importing this package registers every algori
     algo.save("run/checkpoint.pt")
     algo = cls.load("run/checkpoint.pt", env)      # resumes counters, replay, RNG streams
     action = algo.predict(obs)                      # (obs_dim,) -> (act_dim,), env units
+    algo.progress()                                 # Progress(budget_used, num_timesteps, ..., best_score)
 
-A3C takes ``env_fn(i) -> gym.Env`` (one robot per learner; ``A3C.wants_env_fn``).
+``cls.progress_unit`` says what the budget counts: env steps, or episodes for CMA-ES (one
+evaluation = one one-step episode). A3C takes ``env_fn(i) -> gym.Env`` (one robot per learner;
+``A3C.wants_env_fn``). The runner around them (configs, run folders, CLIs) is ``experiments/``.
 """
 
 from algorithms.a3c import A3C, A3CConfig
-from algorithms.base import Algorithm
+from algorithms.base import Algorithm, Progress, ProgressUnit
 from algorithms.cmaes import CMAES, CMAESConfig
 from algorithms.ddpg import DDPG, DDPGConfig
 from algorithms.parallel_ddpg import ParallelDDPG, ParallelDDPGConfig, median_q_vote
@@ -37,6 +40,8 @@ __all__ = [
     "ParallelDDPGConfig",
     "PPO",
     "PPOConfig",
+    "Progress",
+    "ProgressUnit",
     "get",
     "median_q_vote",
     "names",

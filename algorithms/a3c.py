@@ -29,8 +29,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import threading
-from collections.abc import Callable, Sequence
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -39,6 +38,7 @@ import torch
 from algorithms.base import (
     Algorithm,
     Callback,
+    EnvArg,
     GaussianPolicyMixin,
     Stopwatch,
     algo_rng,
@@ -50,8 +50,6 @@ from algorithms.base import (
 )
 from algorithms.networks import GaussianActorCritic, ObsNormalizer
 from algorithms.registry import register
-
-EnvArg = gym.Env | gym.vector.VectorEnv | Callable[[int], gym.Env] | Sequence[gym.Env]
 
 
 @dataclasses.dataclass
@@ -115,6 +113,12 @@ class Learner:
         self.ep_return = 0.0
         self.ep_len = 0
 
+    def current_obs(self) -> np.ndarray:
+        """``obs`` ``(obs_dim,)``, what the robot acts on next; a clear error before the first ``reset``."""
+        if self.obs is None:
+            raise RuntimeError(f"A3C learner {self.index}: no observation before reset")
+        return self.obs
+
 
 @register
 class A3C(GaussianPolicyMixin, Algorithm):
@@ -122,7 +126,7 @@ class A3C(GaussianPolicyMixin, Algorithm):
 
     name = "a3c"
     Config = A3CConfig
-    wants_env_fn: ClassVar[bool] = True  # the runner passes env_fn(i) -> gym.Env, one robot each
+    wants_env_fn = True  # the runner passes env_fn(i) -> gym.Env, one robot each
 
     def __init__(self, env: EnvArg, config: A3CConfig | None = None, seed: int = 0) -> None:
         config = config if config is not None else self.Config()
@@ -140,8 +144,6 @@ class A3C(GaussianPolicyMixin, Algorithm):
         self._lock = threading.RLock()  # re-entrant: a callback may save() under it
         self._stop = threading.Event()
         self._error: BaseException | None = None
-        self.steps = 0
-        self.episodes = 0
         self.updates = 0
         self.stopwatch = Stopwatch()
         self._best: dict[str, Any] = empty_best()
@@ -155,12 +157,14 @@ class A3C(GaussianPolicyMixin, Algorithm):
         with self._lock:
             learner.local.load_state_dict(self.model.state_dict())
         local = learner.local
-        obs_list, raw_list, act_list, rew_list = [], [], [], []
-        bootstrap_obs: np.ndarray | None = None
+        obs_list: list[np.ndarray] = []
+        raw_list: list[np.ndarray] = []
+        act_list: list[np.ndarray] = []
+        rew_list: list[float] = []
         cut = "none"  # how the segment's last step ended: none / terminated / truncated
         finished: list[tuple[float, int]] = []
         for _ in range(c.n_steps):
-            raw_obs = learner.obs
+            raw_obs = learner.current_obs()
             obs = self.obs_norm.normalize(raw_obs)  # shared statistics, folded in under the lock
             with torch.no_grad():
                 mu = local.mu(torch.as_tensor(obs).unsqueeze(0))[0].numpy()
@@ -178,11 +182,8 @@ class A3C(GaussianPolicyMixin, Algorithm):
             if terminated or truncated:
                 finished.append((learner.ep_return, learner.ep_len))
                 cut = "terminated" if terminated else "truncated"
-                bootstrap_obs = next_obs
                 learner.reset(seed=None)
                 break
-        if cut == "none":
-            bootstrap_obs = learner.obs
 
         obs_t = torch.as_tensor(np.stack(obs_list))
         act_t = torch.as_tensor(np.stack(act_list))
@@ -190,7 +191,8 @@ class A3C(GaussianPolicyMixin, Algorithm):
             if cut == "terminated":
                 bootstrap = 0.0
             else:
-                bootstrap = float(local.v(torch.as_tensor(self.obs_norm.normalize(bootstrap_obs)).unsqueeze(0))[0])
+                # V of the segment's last successor state (n_steps >= 1: the loop ran)
+                bootstrap = float(local.v(torch.as_tensor(self.obs_norm.normalize(next_obs)).unsqueeze(0))[0])
         returns = np.zeros(len(rew_list))
         running = bootstrap
         for t in reversed(range(len(rew_list))):
@@ -213,12 +215,12 @@ class A3C(GaussianPolicyMixin, Algorithm):
             self.optimizer.step()
             self.obs_norm.update(np.stack(raw_list))
             self.updates += 1
-            self.steps += len(rew_list)
+            self.num_timesteps += len(rew_list)
             self._last_losses = {"policy_loss": float(policy_loss.detach()), "value_loss": float(value_loss.detach())}
             for ep_return, ep_len in finished:
                 if not self._finish_episode(learner.index, ep_return, ep_len, callback):
                     self._stop.set()
-            if self.steps >= budget:
+            if self.num_timesteps >= budget:
                 self._stop.set()
 
     def _finish_episode(self, robot: int, ep_return: float, ep_len: int, callback: Callback | None) -> bool:
@@ -230,11 +232,11 @@ class A3C(GaussianPolicyMixin, Algorithm):
     def learn(self, budget: int, callback: Callback | None = None) -> None:
         self._stop.clear()
         self._error = None
-        if self.steps >= budget:
+        if self.num_timesteps >= budget:
             return
         for learner in self.learners:  # first start / resume: every robot at an episode start
             if learner.obs is None:
-                learner.reset(seed=learner.seed + 1_000_003 * self.episodes)
+                learner.reset(seed=learner.seed + 1_000_003 * self.num_episodes)
         self.stopwatch.start()
         try:
             if self.config.deterministic:
@@ -282,7 +284,7 @@ class A3C(GaussianPolicyMixin, Algorithm):
             return {
                 **self._learner_state(),
                 "learner_rngs": [rng_state(lr.rng) for lr in self.learners],
-                "counters": {"steps": self.steps, "episodes": self.episodes, "updates": self.updates},
+                "counters": {"steps": self.num_timesteps, "episodes": self.num_episodes, "updates": self.updates},
                 "elapsed_s": self.stopwatch.elapsed_s,
                 "best": self._best,
             }
@@ -295,8 +297,8 @@ class A3C(GaussianPolicyMixin, Algorithm):
             set_rng_state(lr.rng, s)
             lr.obs = None  # each robot restarts at an episode boundary
         counters = state["counters"]
-        self.steps = int(counters["steps"])
-        self.episodes = int(counters["episodes"])
+        self.num_timesteps = int(counters["steps"])
+        self.num_episodes = int(counters["episodes"])
         self.updates = int(counters["updates"])
         self.stopwatch = Stopwatch(state["elapsed_s"])
         self._best = dict(state["best"])

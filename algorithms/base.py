@@ -5,8 +5,10 @@ Every algorithm in this package sees only Gymnasium interfaces: a single ``gym.E
 
 Shared pieces kept here so each algorithm file shows only its own math:
 
-- ``Algorithm``: the abstract interface (learn / predict / best / save / load) the runner uses,
-  with the per-episode best-tracking and metrics report the policy algorithms share.
+- ``Algorithm``: the abstract interface (learn / predict / progress / best / save / load) the
+  runner uses, with the per-episode best-tracking and metrics report the policy algorithms share.
+- ``Progress``: a learner's counters and results as the runner reads them; ``ProgressUnit``
+  names what ``learn``'s budget counts (env steps, or episodes for CMA-ES).
 - ``GaussianPolicyMixin``: predict / policy_state / load_policy_state of PPO and A3C.
 - ``VecStepper``: drives a single or vector env with one uniform contract whatever the vector
   env's autoreset mode (NEXT_STEP, SAME_STEP or DISABLED): every call returns, per robot, the
@@ -21,44 +23,84 @@ from __future__ import annotations
 import abc
 import copy
 import dataclasses
+import math
 import os
 import time
-from collections.abc import Callable
-from typing import Any, ClassVar
+from collections.abc import Callable, Sequence
+from typing import Any, ClassVar, Literal
 
 import gymnasium as gym
 import numpy as np
 import torch
 
+from algorithms.networks import GaussianActorCritic, ObsNormalizer
+
 Callback = Callable[[dict[str, Any]], bool | None]
+
+#: What a learner is built on: one env or a vector env of N robots; a learner with ``wants_env_fn``
+#: (A3C) also takes a factory ``env_fn(index) -> gym.Env`` or a list of envs, one per actor-learner.
+EnvArg = gym.Env | gym.vector.VectorEnv | Callable[[int], gym.Env] | Sequence[gym.Env]
 
 CHECKPOINT_FORMAT = 1
 
+#: What ``learn(budget)`` counts: env steps (the RL learners), or episodes (CMA-ES, whose every
+#: candidate evaluation is one one-step episode).
+ProgressUnit = Literal["env_steps", "episodes"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Progress:
+    """Where a learner stands (:meth:`Algorithm.progress`): what the runner checkpoints, plots and prints.
+
+    ``budget_used`` is in the learner's ``progress_unit``: the counter ``learn(budget)`` runs up to.
+    """
+
+    budget_used: int
+    num_timesteps: int  # env steps taken, all robots
+    num_episodes: int  # episodes finished, all robots
+    #: The latest reported result: an episode's return (CMA-ES: its latest generation's best reward).
+    #: NaN until this object reports one (it is not checkpointed).
+    last_reward: float
+    best_score: float  # the score of ``best()``; -inf before the first result
+
 
 class Algorithm(abc.ABC):
-    """Interface shared by every algorithm (the runner engineer's contract).
+    """Interface shared by every algorithm (the runner's contract).
 
     Subclasses set ``name`` (the registry key) and ``Config`` (a dataclass whose fields all have
-    defaults), implement the abstract methods and keep their best-so-far record in ``_best``.
+    defaults), implement the abstract methods, count ``num_timesteps`` and ``num_episodes``, keep
+    their best-so-far record in ``_best`` (with a float ``"score"``) and report each result through
+    :meth:`_report`. The runner reads them only through :meth:`progress` and :meth:`best`.
     """
 
     name: ClassVar[str]
     Config: ClassVar[type]
+    #: The unit of ``learn``'s budget and of the metrics' ``step`` (see :data:`ProgressUnit`).
+    progress_unit: ClassVar[ProgressUnit] = "env_steps"
+    #: True: the learner takes an env factory ``env_fn(index) -> gym.Env``, one robot per
+    #: actor-learner (A3C), instead of one env; the runner builds ``num_workers`` robots then.
+    wants_env_fn: ClassVar[bool] = False
 
-    def __init__(self, env: gym.Env | gym.vector.VectorEnv, config: Any, seed: int) -> None:
+    def __init__(self, env: EnvArg, config: Any, seed: int) -> None:
         self.env = env
         self.config = config
         self.seed = int(seed)
+        #: Env steps taken so far, all robots (SB3's ``num_timesteps``); checkpointed.
+        self.num_timesteps = 0
+        #: Episodes finished so far, all robots; checkpointed.
+        self.num_episodes = 0
+        self._best: dict[str, Any] = {"score": -np.inf}
+        self._last_reward = math.nan
 
     @abc.abstractmethod
     def learn(self, budget: int, callback: Callback | None = None) -> None:
-        """Train until the algorithm's own step counter reaches ``budget`` env steps.
+        """Train until the budget counter (``progress().budget_used``) reaches ``budget``.
 
         ``callback(metrics)`` runs after each episode (CMA-ES: each generation) with at least
-        ``step``, ``episodes``, ``reward`` and ``time_s``; returning ``False`` stops early, after the
-        current (vector) step: the other robots' episodes that ended in that same step are still
-        reported. ``learn`` may be called again to continue (a loaded checkpoint resumes its
-        counters; the env restarts at an episode boundary).
+        ``step`` (the budget counter), ``episodes``, ``reward`` and ``time_s``; returning ``False``
+        stops early, after the current (vector) step: the other robots' episodes that ended in that
+        same step are still reported. ``learn`` may be called again to continue (a loaded
+        checkpoint resumes its counters; the env restarts at an episode boundary).
         """
 
     @abc.abstractmethod
@@ -68,9 +110,26 @@ class Algorithm(abc.ABC):
         A batch ``(n, obs_dim)`` gives ``(n, act_dim)``.
         """
 
+    def progress(self) -> Progress:
+        """The counters and results so far (see :class:`Progress`)."""
+        used = self.num_timesteps if self.progress_unit == "env_steps" else self.num_episodes
+        return Progress(used, self.num_timesteps, self.num_episodes, self._last_reward, float(self._best["score"]))
+
     def best(self) -> dict[str, Any]:
-        """The best policy / parameter vector found so far and its score (a copy of ``_best``)."""
+        """The best policy / parameter vector found so far and its ``"score"`` (a copy of ``_best``).
+
+        ``"kind"`` says what it holds: ``"policy"`` (``"policy"``: weights for
+        :meth:`load_policy_state`) or ``"params"`` (``"params"``: the action vector, env units).
+        """
         return dict(self._best)
+
+    def policy_state(self) -> dict[str, Any]:
+        """The weights ``predict`` needs, deep-copied (what ``best()["policy"]`` holds)."""
+        raise NotImplementedError(f"{type(self).__name__} keeps no policy weights (its best() is a parameter vector)")
+
+    def load_policy_state(self, policy: dict[str, Any]) -> None:
+        """Put back weights from :meth:`policy_state` / ``best()["policy"]`` (for evaluation)."""
+        raise NotImplementedError(f"{type(self).__name__} keeps no policy weights (its best() is a parameter vector)")
 
     @abc.abstractmethod
     def state_dict(self) -> dict[str, Any]:
@@ -80,7 +139,7 @@ class Algorithm(abc.ABC):
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore what ``state_dict`` returned."""
 
-    def save(self, path: str | os.PathLike) -> None:
+    def save(self, path: str | os.PathLike[str]) -> None:
         """Write a checkpoint (``torch.save`` of tensors, arrays-as-tensors and plain values)."""
         payload = {
             "format": CHECKPOINT_FORMAT,
@@ -93,16 +152,21 @@ class Algorithm(abc.ABC):
         torch.save(payload, tmp_path)
         os.replace(tmp_path, path)  # atomic: a crash mid-save keeps the previous checkpoint
 
-    def _init_spaces_and_seed(self, obs_space: gym.Space, act_space: gym.Space) -> None:
+    def _init_spaces_and_seed(self, obs_space: gym.Space[Any], act_space: gym.Space[Any]) -> None:
         """Check the observation Box; set ``obs_dim``, ``act_dim``, ``scaler``; seed torch and set ``rng``.
 
         Call it before building networks: their initialization draws from the seeded torch RNG.
         """
-        box_bounds(obs_space, "observation space")
-        self.obs_dim = int(obs_space.shape[0])
-        self.act_dim = int(act_space.shape[0])
+        obs_low, _ = box_bounds(obs_space, "observation space")
         self.scaler = ActionScaler(act_space)
+        self.obs_dim = int(obs_low.shape[0])
+        self.act_dim = int(self.scaler.low.shape[0])
         self.rng = seed_everything(self.seed)
+
+    def _report(self, metrics: dict[str, Any], callback: Callback | None) -> bool:
+        """Note ``metrics["reward"]`` as the latest result and pass ``metrics`` on; False when the callback says stop."""
+        self._last_reward = float(metrics["reward"])
+        return not (callback is not None and callback(metrics) is False)
 
     def _record_episode(
         self,
@@ -114,32 +178,31 @@ class Algorithm(abc.ABC):
     ) -> bool:
         """Count a finished episode, keep the policy if it is the best, report it.
 
-        For algorithms with ``steps``, ``episodes``, ``_best`` (see :func:`empty_best`) and
-        ``policy_state()``. The metrics are the common ones then ``extra`` (in its order).
-        Returns False when the callback says stop.
+        For policy algorithms (``_best`` from :func:`empty_best`, :meth:`policy_state`). The metrics
+        are the common ones then ``extra`` (in its order). Returns False when the callback says stop.
         """
-        self.episodes += 1
+        self.num_episodes += 1
         if ep_return > self._best["score"]:
             self._best = {
-                "score": ep_return, "step": self.steps, "episode": self.episodes, "kind": "policy",
+                "score": ep_return, "step": self.num_timesteps, "episode": self.num_episodes, "kind": "policy",
                 "policy": self.policy_state(),
             }
         metrics = {
-            "step": self.steps,
-            "episodes": self.episodes,
+            "step": self.num_timesteps,
+            "episodes": self.num_episodes,
             "reward": ep_return,
             "episode_length": ep_len,
             "reward_per_step": ep_return / max(ep_len, 1),
             "robot": robot,
             **extra,
         }
-        return not (callback is not None and callback(metrics) is False)
+        return self._report(metrics, callback)
 
     @classmethod
     def load(
         cls,
-        path: str | os.PathLike,
-        env: gym.Env | gym.vector.VectorEnv | Any,
+        path: str | os.PathLike[str],
+        env: EnvArg,
         config: Any | None = None,
     ) -> Algorithm:
         """Rebuild an algorithm from ``save``'s checkpoint; ``config=None`` uses the saved one."""
@@ -273,9 +336,13 @@ class VecStepper:
     def __init__(self, env: gym.Env | gym.vector.VectorEnv) -> None:
         self.env = env
         self.is_vector = isinstance(env, gym.vector.VectorEnv)
-        self.num_envs = int(env.num_envs) if self.is_vector else 1
-        mode = env.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP) if self.is_vector else None
-        self.autoreset_mode = gym.vector.AutoresetMode(mode) if mode is not None else None
+        self.num_envs = 1
+        self.autoreset_mode: gym.vector.AutoresetMode | None = None
+        if isinstance(env, gym.vector.VectorEnv):
+            self.num_envs = int(env.num_envs)
+            mode = env.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP)
+            self.autoreset_mode = gym.vector.AutoresetMode(mode)
+        #: ``(num_envs, obs_dim)``: what each robot acts on next; None before the first ``reset``.
         self.obs: np.ndarray | None = None
         # NEXT_STEP: robots whose next step() call is a reset, not a transition
         self._pending_reset = np.zeros(self.num_envs, dtype=bool)
@@ -286,13 +353,17 @@ class VecStepper:
         self._pending_reset[:] = False
         return self.obs
 
+    def current_obs(self) -> np.ndarray:
+        """``obs`` ``(num_envs, obs_dim)``; a clear error before the first ``reset``."""
+        if self.obs is None:
+            raise RuntimeError("VecStepper: no observation before reset")
+        return self.obs
+
     def step(self, action: np.ndarray) -> StepResult:
         """Apply ``action`` ``(num_envs, act_dim)`` in env units."""
-        if self.obs is None:
-            raise RuntimeError("VecStepper.step before reset")
+        obs_before = self.current_obs().copy()
         if not np.all(np.isfinite(action)):
             raise FloatingPointError(f"non-finite action {action!r}: the policy has diverged")
-        obs_before = self.obs.copy()
         n = self.num_envs
         if not self.is_vector:
             o, r, term, trunc, _ = self.env.step(action[0])
@@ -324,7 +395,7 @@ class VecStepper:
             self.obs = obs_after
         elif mode == gym.vector.AutoresetMode.SAME_STEP:
             if done.any():
-                final_obs = info.get("final_obs")
+                final_obs = info["final_obs"]
                 for i in np.flatnonzero(done):
                     next_obs[i] = np.asarray(final_obs[i], dtype=np.float32).reshape(-1)
             self.obs = obs_after
@@ -359,7 +430,7 @@ def seed_everything(seed: int) -> np.random.Generator:
 
 
 def rng_state(rng: np.random.Generator) -> dict[str, Any]:
-    return rng.bit_generator.state
+    return dict(rng.bit_generator.state)
 
 
 def set_rng_state(rng: np.random.Generator, state: dict[str, Any]) -> None:
@@ -417,6 +488,14 @@ class GaussianPolicyMixin:
     (``ActionScaler``), ``rng`` (the main numpy Generator) and ``torch_gen`` (a ``torch.Generator``
     for sampled actions), i.e. PPO and A3C.
     """
+
+    model: GaussianActorCritic
+    optimizer: torch.optim.Optimizer
+    obs_norm: ObsNormalizer
+    obs_dim: int
+    scaler: ActionScaler
+    rng: np.random.Generator
+    torch_gen: torch.Generator
 
     def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float32)

@@ -71,8 +71,10 @@ class CMAESConfig:
 class CMAES(Algorithm):
     """CMA-ES over the action vector of a one-step episodic env (single or vector).
 
-    ``learn(budget)``: evaluations (env steps); runs whole generations while the counter is
-    below the budget (the last one may overshoot by up to ``popsize * eval_repeats - 1``).
+    ``learn(budget)``: evaluations (``progress_unit = "episodes"``: each evaluation is one
+    one-step episode, so ``num_episodes == num_timesteps == evaluations``, the padding of a partial
+    batch not counted); runs whole generations while the counter is below the budget (the last one
+    may overshoot by up to ``popsize * eval_repeats - 1``).
     Metrics after each generation: ``reward`` = the generation's best, plus ``mean_reward``,
     ``best_reward`` (ever), ``sigma``, ``generation``. ``best()`` gives
     ``{"score", "params" (env units, list), "params_norm", "kind": "params", "step", "generation"}``.
@@ -80,13 +82,16 @@ class CMAES(Algorithm):
 
     name = "cmaes"
     Config = CMAESConfig
+    progress_unit = "episodes"
+    env: gym.Env | gym.vector.VectorEnv
+    config: CMAESConfig
 
     def __init__(self, env: gym.Env | gym.vector.VectorEnv, config: CMAESConfig | None = None, seed: int = 0) -> None:
         config = config if config is not None else self.Config()
         super().__init__(env, config, seed)
         _, act_space, self.num_envs = env_spaces(env)
         self.scaler = ActionScaler(act_space)
-        self.dim = int(act_space.shape[0])
+        self.dim = int(self.scaler.low.shape[0])
         if self.dim < 2:
             raise ValueError("CMA-ES needs at least 2 parameters (the cma package rejects 1-D problems)")
         if config.x0:
@@ -98,7 +103,6 @@ class CMAES(Algorithm):
         self.is_vector = isinstance(env, gym.vector.VectorEnv)
         self.es: cma.CMAEvolutionStrategy | None = None  # built at the first learn (needs x0)
         self.popsize = int(config.popsize) if config.popsize else 4 + int(3 * np.log(self.dim))  # cma's default
-        self.evaluations = 0
         self.generations = 0
         self.stopwatch = Stopwatch()
         self._history_x: list[np.ndarray] = []  # per generation (popsize, dim), normalized
@@ -171,7 +175,8 @@ class CMAES(Algorithm):
             else:
                 _, r, _, _, _ = self.env.step(self.scaler.to_env(chunk[0]))
                 rewards[start] = float(r)
-            self.evaluations += k
+            self.num_episodes += k
+            self.num_timesteps += k
         if not np.all(np.isfinite(rewards)):
             raise FloatingPointError(f"env returned non-finite rewards {rewards!r}")
         return rewards
@@ -184,20 +189,20 @@ class CMAES(Algorithm):
             return
         self.stopwatch.start()
         try:
-            self._ensure_es()
+            es = self._ensure_es()
             while self.evaluations < budget:
-                x = np.asarray(self.es.ask(), dtype=np.float64)  # (popsize, dim), normalized
+                x = np.asarray(es.ask(), dtype=np.float64)  # (popsize, dim), normalized
                 evaluations_before = self.evaluations
                 try:
                     rewards = self.evaluate(np.repeat(x, reps, axis=0)).reshape(self.popsize, reps).mean(axis=1)
                 except BaseException:
                     # an env failure or Ctrl-C mid-generation: the generation is not told, so it
                     # is not counted either (a checkpoint saved now stays consistent)
-                    self.evaluations = evaluations_before
+                    self.num_episodes = self.num_timesteps = evaluations_before
                     self._rewind_ask()
                     raise
                 fitness = -rewards
-                self.es.tell(list(x), fitness.tolist())
+                es.tell(list(x), fitness.tolist())
                 self._history_x.append(x)
                 self._history_f.append(fitness)
                 self.generations += 1
@@ -218,22 +223,28 @@ class CMAES(Algorithm):
                     "mean_reward": float(rewards.mean()),
                     "best_reward": float(self._best["score"]),
                     "generation": self.generations,
-                    "sigma": float(self.es.sigma),
+                    "sigma": float(es.sigma),
                     "time_s": self.stopwatch.elapsed_s,
                 }
-                if callback is not None and callback(metrics) is False:
+                if not self._report(metrics, callback):
                     break
         finally:
             self.stopwatch.stop()
 
     def _rewind_ask(self) -> None:
         """Undo an untold ``ask``: rebuild the strategy from the history (exact, no evaluations)."""
-        self.es = self._new_es()
+        es = self._new_es()
         for x, f in zip(self._history_x, self._history_f):
-            self.es.ask()
-            self.es.tell(list(x), f.tolist())
+            es.ask()
+            es.tell(list(x), f.tolist())
+        self.es = es
 
     # ------------------------------------------------------------------ inference + checkpoints
+
+    @property
+    def evaluations(self) -> int:
+        """Candidate evaluations counted so far: ``num_episodes`` (one one-step episode each)."""
+        return self.num_episodes
 
     def mean_norm(self) -> np.ndarray:
         """The distribution mean mapped into the bounds (cma's ``xfavorite``), normalized ``(dim,)``."""
@@ -277,15 +288,20 @@ class CMAES(Algorithm):
                 f"checkpoint generations have shape {xs.shape[1:]}, config gives {(self.popsize, self.dim)}"
             )
         self.x0_norm = None if state["x0_norm"] is None else tensor_to_array(state["x0_norm"])
-        self.es = None if self.x0_norm is None else self._new_es()
-        for g in range(xs.shape[0]):  # replay: rebuilds cma's state exactly, no re-evaluation
-            x = np.asarray(self.es.ask(), dtype=np.float64)
-            if not np.allclose(x, xs[g], rtol=0.0, atol=1e-12):
-                raise ValueError(f"checkpoint replay diverged at generation {g} (different seed, x0 or sigma0?)")
-            self.es.tell(list(xs[g]), fs[g].tolist())
+        self.es = None
+        if self.x0_norm is not None:  # else no generation ran yet: the strategy is built at the first learn
+            es = self._new_es()
+            for g in range(xs.shape[0]):  # replay: rebuilds cma's state exactly, no re-evaluation
+                x = np.asarray(es.ask(), dtype=np.float64)
+                if not np.allclose(x, xs[g], rtol=0.0, atol=1e-12):
+                    raise ValueError(f"checkpoint replay diverged at generation {g} (different seed, x0 or sigma0?)")
+                es.tell(list(xs[g]), fs[g].tolist())
+            self.es = es
+        elif xs.shape[0]:
+            raise ValueError("checkpoint has generations but no start point")
         self._history_x = list(xs)
         self._history_f = list(fs)
-        self.evaluations = int(state["counters"]["evaluations"])
+        self.num_episodes = self.num_timesteps = int(state["counters"]["evaluations"])
         self.generations = int(state["counters"]["generations"])
         self.stopwatch = Stopwatch(state["elapsed_s"])
         self._best = dict(state["best"])

@@ -130,9 +130,7 @@ class DDPG(Algorithm):
         self.replay = self._make_replay()
         self.obs_norm = ObsNormalizer(self.obs_dim, config.normalize_obs)
         self.stepper = VecStepper(env)
-        self.steps = 0  # env transitions collected, all robots
         self.vec_steps = 0
-        self.episodes = 0
         self.updates = 0
         self._updates_due = 0  # update rounds owed (paid at once with update_at="episode_end")
         self.stopwatch = Stopwatch()
@@ -202,7 +200,7 @@ class DDPG(Algorithm):
 
     def _start_episodes(self) -> None:
         """Reset the env: the first time with the run's seed, after a resume with a derived one."""
-        self.stepper.reset(seed=self.seed + 1_000_003 * self.episodes)
+        self.stepper.reset(seed=self.seed + 1_000_003 * self.num_episodes)
         self.replay.discard_open_episodes()
         self._ep_return[:] = 0.0
         self._ep_len[:] = 0
@@ -214,9 +212,9 @@ class DDPG(Algorithm):
             self._start_episodes()
         self.stopwatch.start()
         try:
-            while self.steps < budget:
-                obs = self.stepper.obs
-                if self.steps < c.learning_starts:
+            while self.num_timesteps < budget:
+                obs = self.stepper.current_obs()
+                if self.num_timesteps < c.learning_starts:
                     action_norm = self.rng.uniform(-1.0, 1.0, (self.num_envs, self.act_dim))
                 else:
                     action_norm = np.clip(self._propose(obs) + self._noise(), -1.0, 1.0)
@@ -228,12 +226,12 @@ class DDPG(Algorithm):
                     res.obs[rows], action_norm[rows], res.reward[rows], res.next_obs[rows],
                     res.terminated[rows], env_indices=rows,
                 )
-                self.steps += int(rows.size)
+                self.num_timesteps += int(rows.size)
                 self.vec_steps += 1
                 self._ep_return[rows] += res.reward[rows]
                 self._ep_len[rows] += 1
 
-                if self.steps >= c.learning_starts and self.vec_steps % c.train_every == 0:
+                if self.num_timesteps >= c.learning_starts and self.vec_steps % c.train_every == 0:
                     self._updates_due += c.gradient_steps
                 if self._updates_due and (c.update_at == "step" or res.done.any()):
                     # "episode_end" is Algorithm 1's schedule (update after each round); the
@@ -306,7 +304,7 @@ class DDPG(Algorithm):
             "rng": rng_state(self.rng),
             "predict_rng": rng_state(self._predict_rng),
             "counters": {
-                "steps": self.steps, "vec_steps": self.vec_steps, "episodes": self.episodes,
+                "steps": self.num_timesteps, "vec_steps": self.vec_steps, "episodes": self.num_episodes,
                 "updates": self.updates, "updates_due": self._updates_due,
             },
             "elapsed_s": self.stopwatch.elapsed_s,
@@ -323,9 +321,9 @@ class DDPG(Algorithm):
         set_rng_state(self.rng, state["rng"])
         set_rng_state(self._predict_rng, state["predict_rng"])
         counters = state["counters"]
-        self.steps = int(counters["steps"])
+        self.num_timesteps = int(counters["steps"])
         self.vec_steps = int(counters["vec_steps"])
-        self.episodes = int(counters["episodes"])
+        self.num_episodes = int(counters["episodes"])
         self.updates = int(counters["updates"])
         self._updates_due = int(counters["updates_due"])
         self.stopwatch = Stopwatch(state["elapsed_s"])

@@ -26,16 +26,28 @@ def mlp(in_dim: int, out_dim: int, hidden_sizes: Sequence[int], activation: type
     return nn.Sequential(*layers)
 
 
+def output_layer(net: nn.Sequential) -> nn.Linear:
+    """The last (linear) layer of an :func:`mlp`, for its own initialization."""
+    last = net[-1]
+    if not isinstance(last, nn.Linear):
+        raise TypeError(f"the last layer is a {type(last).__name__}, not nn.Linear")
+    return last
+
+
+def init_small_output(net: nn.Sequential, bound: float = 3e-3) -> None:
+    """Output weights and bias uniform in [-bound, bound] (DDPG paper, Lillicrap et al.): start near zero."""
+    last = output_layer(net)
+    nn.init.uniform_(last.weight, -bound, bound)
+    nn.init.uniform_(last.bias, -bound, bound)
+
+
 class DeterministicActor(nn.Module):
     """mu(s): ``(B, obs_dim)`` -> ``(B, act_dim)`` in [-1, 1] (tanh output)."""
 
     def __init__(self, obs_dim: int, act_dim: int, hidden_sizes: Sequence[int]) -> None:
         super().__init__()
         self.net = mlp(obs_dim, act_dim, hidden_sizes)
-        # small last layer (DDPG paper, Lillicrap et al.): start near the action-space centre
-        last = self.net[-1]
-        nn.init.uniform_(last.weight, -3e-3, 3e-3)
-        nn.init.uniform_(last.bias, -3e-3, 3e-3)
+        init_small_output(self.net)  # start near the action-space centre
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return torch.tanh(self.net(obs))
@@ -47,9 +59,7 @@ class QCritic(nn.Module):
     def __init__(self, obs_dim: int, act_dim: int, hidden_sizes: Sequence[int]) -> None:
         super().__init__()
         self.net = mlp(obs_dim + act_dim, 1, hidden_sizes)
-        last = self.net[-1]
-        nn.init.uniform_(last.weight, -3e-3, 3e-3)
-        nn.init.uniform_(last.bias, -3e-3, 3e-3)
+        init_small_output(self.net)
 
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return self.net(torch.cat([obs, action], dim=-1)).squeeze(-1)
@@ -67,10 +77,10 @@ class GaussianActorCritic(nn.Module):
         self.mu = mlp(obs_dim, act_dim, hidden_sizes, activation=nn.Tanh)
         self.value = mlp(obs_dim, 1, hidden_sizes, activation=nn.Tanh)
         self.log_std = nn.Parameter(torch.full((act_dim,), float(init_log_std)))
-        nn.init.orthogonal_(self.mu[-1].weight, gain=0.01)
-        nn.init.zeros_(self.mu[-1].bias)
-        nn.init.orthogonal_(self.value[-1].weight, gain=1.0)
-        nn.init.zeros_(self.value[-1].bias)
+        for net, gain in ((self.mu, 0.01), (self.value, 1.0)):  # CleanRL's: a near-zero initial mean action
+            last = output_layer(net)
+            nn.init.orthogonal_(last.weight, gain=gain)
+            nn.init.zeros_(last.bias)
 
     def dist(self, obs: torch.Tensor) -> torch.distributions.Normal:
         """Action distribution for ``(B, obs_dim)``: a Normal with batch shape ``(B, act_dim)``."""

@@ -81,6 +81,8 @@ class ParallelDDPG(DDPG):
 
     name = "parallel_ddpg"
     Config = ParallelDDPGConfig
+    config: ParallelDDPGConfig
+    replay: HeterogeneousReplay
 
     def num_members(self) -> int:
         return int(self.config.num_members)

@@ -120,8 +120,6 @@ class PPO(GaussianPolicyMixin, Algorithm):
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=config.learning_rate, eps=1e-5)
         self.obs_norm = ObsNormalizer(self.obs_dim, config.normalize_obs)
         self.stepper = VecStepper(env)
-        self.steps = 0
-        self.episodes = 0
         self.iterations = 0
         self.stopwatch = Stopwatch()
         self._best: dict[str, Any] = empty_best()
@@ -133,12 +131,12 @@ class PPO(GaussianPolicyMixin, Algorithm):
 
     def learn(self, budget: int, callback: Callback | None = None) -> None:
         if self.stepper.obs is None:
-            self.stepper.reset(seed=self.seed + 1_000_003 * self.episodes)
+            self.stepper.reset(seed=self.seed + 1_000_003 * self.num_episodes)
             self._ep_return[:] = 0.0
             self._ep_len[:] = 0
         self.stopwatch.start()
         try:
-            while self.steps < budget:
+            while self.num_timesteps < budget:
                 keep_going = self._iteration(budget, callback)
                 if not keep_going:
                     break
@@ -159,7 +157,7 @@ class PPO(GaussianPolicyMixin, Algorithm):
         keep_going = True
         t_used = 0
         for t in range(T):
-            raw_obs = self.stepper.obs
+            raw_obs = self.stepper.current_obs()
             self.obs_norm.update(raw_obs)  # the rollout stores normalized observations
             obs = self.obs_norm.normalize(raw_obs)
             with torch.no_grad():
@@ -178,16 +176,16 @@ class PPO(GaussianPolicyMixin, Algorithm):
             rew_buf[t], done_buf[t], valid_buf[t] = reward, res.done, res.valid
             t_used = t + 1
             rows = np.flatnonzero(res.valid)
-            self.steps += int(rows.size)
+            self.num_timesteps += int(rows.size)
             self._ep_return[rows] += res.reward[rows]
             self._ep_len[rows] += 1
             for i in np.flatnonzero(res.done):
                 keep_going &= self._finish_episode(int(i), callback)
-            if not keep_going or self.steps >= budget:
+            if not keep_going or self.num_timesteps >= budget:
                 break
 
         with torch.no_grad():
-            last_values = self.model.v(torch.as_tensor(self.obs_norm.normalize(self.stepper.obs))).numpy()
+            last_values = self.model.v(torch.as_tensor(self.obs_norm.normalize(self.stepper.current_obs()))).numpy()
         adv, ret = gae_advantages(
             rew_buf[:t_used], val_buf[:t_used], done_buf[:t_used], valid_buf[:t_used],
             last_values, c.gamma, c.gae_lambda,
@@ -254,7 +252,7 @@ class PPO(GaussianPolicyMixin, Algorithm):
     def state_dict(self) -> dict[str, Any]:
         return {
             **self._learner_state(),
-            "counters": {"steps": self.steps, "episodes": self.episodes, "iterations": self.iterations},
+            "counters": {"steps": self.num_timesteps, "episodes": self.num_episodes, "iterations": self.iterations},
             "elapsed_s": self.stopwatch.elapsed_s,
             "best": self._best,
         }
@@ -262,8 +260,8 @@ class PPO(GaussianPolicyMixin, Algorithm):
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self._load_learner_state(state)
         counters = state["counters"]
-        self.steps = int(counters["steps"])
-        self.episodes = int(counters["episodes"])
+        self.num_timesteps = int(counters["steps"])
+        self.num_episodes = int(counters["episodes"])
         self.iterations = int(counters["iterations"])
         self.stopwatch = Stopwatch(state["elapsed_s"])
         self._best = dict(state["best"])

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from typing import TypeVar
 
-_REGISTRY: dict[str, type] = {}
+from algorithms.base import Algorithm
 
-T = TypeVar("T", bound=type)
+_REGISTRY: dict[str, type[Algorithm]] = {}
+
+T = TypeVar("T", bound=type[Algorithm])
 
 
 def register(cls: T) -> T:
@@ -21,7 +23,7 @@ def register(cls: T) -> T:
     return cls
 
 
-def get(name: str) -> type:
+def get(name: str) -> type[Algorithm]:
     """The algorithm class registered as ``name``; a clear error lists the known names."""
     import algorithms  # noqa: F401  (importing the package registers every algorithm)
 

@@ -1,6 +1,7 @@
 """``python -m experiments.compare RUN [RUN ...] [--out DIR]``: several runs side by side.
 
-* ``learning_curves.png``: every run's reward over env steps on one plot (paper Fig. 5). With
+* ``learning_curves.png``: every run's reward over its budget counter (env steps; episodes for
+  CMA-ES, see ``Algorithm.progress_unit``) on one plot (paper Fig. 5). With
   ``--bin STEPS`` (default 300, the paper's) each point is the mean reward of the episodes that
   ended in that many steps; ``--bin 0`` plots every episode with a moving average instead.
 * The Table 2 rows of every run that ``experiments.evaluate`` has evaluated (``RUN/eval/table.json``),
@@ -20,8 +21,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from experiments.cli import EXIT_OK, run_command, setup_logging
+from experiments.config import ConfigError
 from experiments.evaluate import Table2Row, format_table2
 from experiments.run_folder import RunFolder, RunFolderError, plot_curves
+from experiments.train import PROGRESS_AXIS, algorithm_class
 
 
 def binned_means(steps: Sequence[float], rewards: Sequence[float], bin_steps: int) -> tuple[list[float], list[float]]:
@@ -60,13 +64,15 @@ def compare(run_paths: Sequence[str | Path], out_dir: str | Path, *, bin_steps: 
     curves = []
     rows: list[Table2Row] = []
     env_ids = set()
-    x_label = "env steps"
+    axes = set()
     for p in run_paths:
         run = RunFolder(p).require()
         doc = run.read_config_doc()
         env_ids.add(doc.get("env", {}).get("id"))
-        if doc.get("algorithm") == "cmaes":
-            x_label = "env steps (CMA-ES: evaluations)"
+        try:
+            axes.add(PROGRESS_AXIS[algorithm_class(str(doc.get("algorithm"))).progress_unit])
+        except ConfigError as exc:
+            raise RunFolderError(f"{run.path}: {exc}") from None
         metrics = run.read_metrics()
         steps = [m.get("step", math.nan) for m in metrics]
         rewards = [m.get("reward", math.nan) for m in metrics]
@@ -80,6 +86,7 @@ def compare(run_paths: Sequence[str | Path], out_dir: str | Path, *, bin_steps: 
     if len(env_ids) > 1:
         print(f"warning: the runs use different envs ({', '.join(sorted(map(str, env_ids)))}); their rewards "
               "are not comparable", file=sys.stderr)
+    x_label = " or ".join(sorted(axes)) + (" (each run's budget counter)" if len(axes) > 1 else "")
     y_label = f"mean reward per {bin_steps} steps" if bin_steps > 0 else "episode reward"
     plot = plot_curves(curves, out / "learning_curves.png", x_label=x_label, y_label=y_label,
                        title=title or "learning curves (cf. paper Fig. 5)", window=1 if bin_steps > 0 else 10)
@@ -89,7 +96,7 @@ def compare(run_paths: Sequence[str | Path], out_dir: str | Path, *, bin_steps: 
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m experiments.compare", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m experiments.compare", description=(__doc__ or "").split("\n\n")[0])
     ap.add_argument("runs", nargs="+", metavar="RUN", help="run folders")
     ap.add_argument("--out", metavar="DIR", default="runs/compare", help="output folder (default %(default)s)")
     ap.add_argument("--bin", type=int, default=300, metavar="STEPS",
@@ -98,17 +105,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.bin < 0:
         ap.error("--bin must be >= 0")
-    try:
+    setup_logging()
+
+    def work() -> int:
         plot, rows = compare(args.runs, args.out, bin_steps=args.bin, title=args.title)
-    except RunFolderError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    if rows:
-        print(format_table2(rows))
-    else:
-        print("(no run has been evaluated yet: python -m experiments.evaluate RUN)")
-    print(f"wrote {plot}", file=sys.stderr)
-    return 0
+        if rows:
+            print(format_table2(rows))
+        else:
+            print("(no run has been evaluated yet: python -m experiments.evaluate RUN)")
+        print(f"wrote {plot}", file=sys.stderr)
+        return EXIT_OK
+
+    return run_command(work, usage_errors=(RunFolderError,), interrupted="compare interrupted",
+                       failed="compare failed")
 
 
 if __name__ == "__main__":

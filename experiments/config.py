@@ -405,7 +405,7 @@ def _value(v: Any) -> str:
 def resolved_document(cfg: RunConfig, algo_config: Any | None = None) -> dict[str, Any]:
     """The config as the run folder stores it: the raw document, with every hyperparameter spelled out."""
     doc = _deep_copy(cfg.raw)
-    if algo_config is not None and dataclasses.is_dataclass(algo_config):
+    if dataclasses.is_dataclass(algo_config) and not isinstance(algo_config, type):  # an instance, not the class
         doc["algo"] = {k: (list(v) if isinstance(v, tuple) else v)
                        for k, v in dataclasses.asdict(algo_config).items() if v is not None}
     return doc

@@ -36,7 +36,6 @@ import json
 import logging
 import math
 import re
-import signal
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
@@ -45,11 +44,11 @@ from typing import Any
 
 import numpy as np
 
+from experiments.cli import EXIT_OK, add_verbose_flag, run_command, setup_logging, usage_error
 from experiments.run_folder import RunFolder, RunFolderError
+from nao.model import CYCLE_S
 
 log = logging.getLogger("experiments.evaluate")
-
-CYCLE_S = 0.02
 #: Hip pitch perceptors (right, left): lj3 of each leg (lj1 yaw-pitch, lj2 roll, lj3 pitch).
 HIP_PITCH = ("rlj3", "llj3")
 
@@ -179,11 +178,12 @@ def make_sample(time_s: float, joint_deg: Mapping[str, float], com_m: Any, left_
     """
     from agent_client.position import quat_to_matrix
 
-    arrays = [np.asarray(v, dtype=float) if v is not None else None
-              for v in (com_m, left_foot_m, right_foot_m, torso_quat_xyzw)]
-    if any(v is None or not np.all(np.isfinite(v)) for v in arrays):
+    com, lf, rf, quat = (np.asarray(v, dtype=float) if v is not None else None
+                         for v in (com_m, left_foot_m, right_foot_m, torso_quat_xyzw))
+    if com is None or lf is None or rf is None or quat is None:
         return None
-    com, lf, rf, quat = arrays
+    if not all(np.all(np.isfinite(v)) for v in (com, lf, rf, quat)):
+        return None
     forward = quat_to_matrix(quat)[:, 1]  # the robot's +y axis
     heading_rad = math.atan2(forward[1], forward[0])
     # Foot frame (x right, y forward) -> field: built facing +y, so turn by heading - 90 deg.
@@ -292,7 +292,7 @@ def com_sway_m(samples: Sequence[TraceSample]) -> tuple[np.ndarray, np.ndarray]:
     return np.array(lateral), np.array(forward)
 
 
-def plot_traces(traces: dict[str, Sequence[TraceSample]], out_dir: Path, *, window_s: float = 4.0,
+def plot_traces(traces: Mapping[str, Sequence[TraceSample]], out_dir: Path, *, window_s: float = 4.0,
                 robot_type: int = 0) -> list[Path]:
     """hip_angle.png, com_sway.png, zmp.png for one or more labelled traces (first ``window_s`` s of walking)."""
     import matplotlib
@@ -304,7 +304,13 @@ def plot_traces(traces: dict[str, Sequence[TraceSample]], out_dir: Path, *, wind
     from nao.model import nao_model
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = []
+    paths: list[Path] = []
+
+    def save(fig: Any, name: str) -> None:
+        fig.tight_layout()
+        paths.append(out_dir / name)
+        fig.savefig(paths[-1])
+        plt.close(fig)
     cut = {k: [s for s in v if s.time_s <= window_s] for k, v in traces.items()}
 
     fig, ax = plt.subplots(figsize=(7.5, 4), dpi=110)
@@ -315,10 +321,7 @@ def plot_traces(traces: dict[str, Sequence[TraceSample]], out_dir: Path, *, wind
     ax.set(xlabel="time walking (s)", ylabel="hip pitch angle (deg)", title="Hip joint angle (cf. paper Fig. 8)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    paths.append(out_dir / "hip_angle.png")
-    fig.savefig(paths[-1])
-    plt.close(fig)
+    save(fig, "hip_angle.png")
 
     fig, axes = plt.subplots(2, 1, figsize=(7.5, 5), dpi=110, sharex=True)
     for k, (label, samples) in enumerate(cut.items()):
@@ -332,10 +335,7 @@ def plot_traces(traces: dict[str, Sequence[TraceSample]], out_dir: Path, *, wind
     for a in axes:
         a.grid(alpha=0.3)
         a.legend(fontsize=7)
-    fig.tight_layout()
-    paths.append(out_dir / "com_sway.png")
-    fig.savefig(paths[-1])
-    plt.close(fig)
+    save(fig, "com_sway.png")
 
     foot = next(b for b in nao_model(robot_type).bodies if b.name == "lfoot")
     half_w, half_l = foot.size_m[0] / 2, foot.size_m[1] / 2
@@ -367,10 +367,7 @@ def plot_traces(traces: dict[str, Sequence[TraceSample]], out_dir: Path, *, wind
         ax.set(xlabel="field x (m)", ylabel="field y (m)", title=f"{label}: ZMP in the support polygons (cf. Fig. 12)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="upper left")
-    fig.tight_layout()
-    paths.append(out_dir / "zmp.png")
-    fig.savefig(paths[-1])
-    plt.close(fig)
+    save(fig, "zmp.png")
     return paths
 
 
@@ -413,7 +410,7 @@ def evaluate_policy_run(run: RunFolder, *, distance_m: float, trials: int, seed:
     env = build_env(cfg, robots=1)
     try:
         best = torch.load(run.best_path, weights_only=True) if run.best_path.is_file() else {}
-        if which == "best" and best.get("policy") is not None and hasattr(cls, "load_policy_state"):
+        if which == "best" and best.get("policy") is not None:
             # A fresh algorithm for this one robot: the checkpoint's replay pools are per training robot.
             algo = cls(env, build_algo_config(cls.Config, cfg.algo, cfg.source, cfg.algorithm), cfg.train.seed)
             algo.load_policy_state(best["policy"])
@@ -555,7 +552,7 @@ def rows_to_json(rows: Sequence[Table2Row]) -> list[dict[str, Any]]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m experiments.evaluate", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m experiments.evaluate", description=(__doc__ or "").split("\n\n")[0])
     ap.add_argument("run", metavar="RUN", help="run folder written by experiments.train")
     ap.add_argument("--distance", type=float, default=15.0, help="metres to walk (default %(default)s)")
     ap.add_argument("--trials", type=int, default=100, help="trials per row (default %(default)s)")
@@ -570,22 +567,21 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--video", metavar="FILE",
                     help="also record one walk of the best and one of the default parameters (gait-parameter runs) "
                          "and render them side by side to FILE (.mp4 or .gif; experiments/walk_video.py)")
-    ap.add_argument("-v", "--verbose", action="store_true")
+    add_verbose_flag(ap)
     return ap
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.trials < 1 or not (math.isfinite(args.distance) and args.distance > 0):
-        print("error: --trials must be >= 1 and --distance a positive number of metres", file=sys.stderr)
-        return 2
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
-                        format="%(asctime)s %(name)s %(levelname)s %(message)s", stream=sys.stderr)
+        return usage_error("--trials must be >= 1 and --distance a positive number of metres")
+    setup_logging(args.verbose)
+    return run_command(lambda: _evaluate(args), usage_errors=(RunFolderError,),
+                       interrupted="evaluation interrupted (servers stopped)", failed="evaluation failed")
 
-    def on_term(_signum: int, _frame: object) -> None:
-        raise KeyboardInterrupt
 
-    signal.signal(signal.SIGTERM, on_term)
+def _evaluate(args: argparse.Namespace) -> int:
+    """The CLI's work: the table (and video), printed and written (see the module doc)."""
     if args.video:  # refuse before the long evaluation, not after
         from experiments.walk_video import check_video_path, run_walk_entries
         from viewer.video import VideoError
@@ -593,26 +589,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             run_walk_entries(RunFolder(args.run).require())
             check_video_path(args.video)
-        except (RunFolderError, VideoError) as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-    try:
-        rows, files = evaluate_run(args.run, distance_m=args.distance, trials=args.trials, seed=args.seed,
-                                   baseline=args.baseline, traces=not args.no_traces, timeout_s=args.timeout_s,
-                                   which=args.policy)
-        if args.video:
-            from experiments.walk_video import video_of_run
+        except VideoError as exc:
+            return usage_error(exc)
+    rows, files = evaluate_run(args.run, distance_m=args.distance, trials=args.trials, seed=args.seed,
+                               baseline=args.baseline, traces=not args.no_traces, timeout_s=args.timeout_s,
+                               which=args.policy)
+    if args.video:
+        from experiments.walk_video import video_of_run
 
-            walks, stats = video_of_run(args.run, args.video, distance_m=args.distance, seed=args.seed,
-                                        timeout_s=args.timeout_s)
-            files += [stats.path, *(w.log_path for w in walks)]
-            print(stats.summary(), file=sys.stderr)
-    except RunFolderError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("evaluation interrupted (servers stopped)", file=sys.stderr)
-        return 130
+        walks, stats = video_of_run(args.run, args.video, distance_m=args.distance, seed=args.seed,
+                                    timeout_s=args.timeout_s)
+        files += [stats.path, *(w.log_path for w in walks)]
+        print(stats.summary(), file=sys.stderr)
     print(format_table2(rows))
     notes = format_walk_notes(rows)
     if notes:
@@ -624,7 +612,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for p in files:
         print(f"wrote {p}", file=sys.stderr)
     print(f"wrote {out}", file=sys.stderr)
-    return 0
+    return EXIT_OK
 
 
 if __name__ == "__main__":

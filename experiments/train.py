@@ -20,10 +20,15 @@ returns False when one is due, the trainer saves and calls ``learn`` again
 checkpoint and continues the same chunked loop, so an interrupted and resumed
 run follows the uninterrupted one.
 
+The trainer reads the learner only through the ``algorithms.Algorithm``
+contract: ``progress()`` (the budget counter in the class's ``progress_unit``,
+episodes, latest and best score), ``best()``, ``save``/``load`` and the class
+attributes ``progress_unit`` and ``wants_env_fn``.
+
 Ctrl-C (or SIGTERM) stops at the next episode/iteration end, saves a checkpoint
 and exits with 130; a second Ctrl-C stops at once without saving (the last
-checkpoint stays). Exit codes: 0 done, 1 training failed, 2 bad config or
-arguments, 130 interrupted.
+checkpoint stays). Exit codes (:mod:`experiments.cli`): 0 done, 1 training
+failed, 2 bad config or arguments, 130 interrupted.
 """
 
 from __future__ import annotations
@@ -34,9 +39,7 @@ import importlib
 import json
 import logging
 import math
-import signal
 import sys
-import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -45,6 +48,17 @@ from typing import Any
 
 import numpy as np
 
+from algorithms import Algorithm, ProgressUnit
+from experiments.cli import (
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    StopRequest,
+    add_verbose_flag,
+    log_to_file,
+    run_command,
+    setup_logging,
+    usage_error,
+)
 from experiments.config import (
     ConfigError,
     RunConfig,
@@ -58,23 +72,23 @@ from experiments.run_folder import RunFolder, RunFolderError, default_run_dir, p
 
 log = logging.getLogger("experiments.train")
 
-EXIT_OK = 0
-EXIT_FAILED = 1
-EXIT_USAGE = 2
-EXIT_INTERRUPTED = 130
+#: The x axis of a learning curve for each ``Algorithm.progress_unit``.
+PROGRESS_AXIS: dict[ProgressUnit, str] = {"env_steps": "env steps", "episodes": "episodes"}
 
 
 # --- algorithm and env --------------------------------------------------------------------------
 
 
-def algorithm_class(name: str) -> type:
-    """The algorithm class for a registry ``name`` or a ``package.module:ClassName`` path."""
+def algorithm_class(name: str) -> type[Algorithm]:
+    """The algorithm class for a registry ``name`` or a ``package.module:ClassName`` path (an ``Algorithm``)."""
     if ":" in name:
         module_name, _, attr = name.partition(":")
         try:
             cls = getattr(importlib.import_module(module_name), attr)
         except (ImportError, AttributeError) as exc:
             raise ConfigError(f"algorithm {name!r}: cannot import it ({exc})") from None
+        if not (isinstance(cls, type) and issubclass(cls, Algorithm)):
+            raise ConfigError(f"algorithm {name!r}: not a subclass of algorithms.Algorithm")
         return cls
     from algorithms import registry
 
@@ -86,11 +100,6 @@ def algorithm_class(name: str) -> type:
 
 def is_gaitforge_env(env_id: str) -> bool:
     return env_id.startswith("gaitforge/")
-
-
-def wants_env_factory(cls: type) -> bool:
-    """Algorithms (A3C) that build one env per actor-learner take a factory ``env_fn(index) -> gym.Env``."""
-    return bool(getattr(cls, "wants_env_fn", False) or getattr(cls, "env_factory", False))
 
 
 class EnvFactory:
@@ -166,7 +175,7 @@ def gym_bridge_env(cfg: RunConfig, robots: int, settings: dict[str, Any], *, fac
         # its own TimeLimit wrapper instead of handing it to the task.
         _task_cls, config_cls = gym_bridge.TASKS[cfg.env.id]
         try:
-            task_config = gym_bridge.with_overrides(None, config_cls, {**settings, **extra})
+            task_config: Any = gym_bridge.with_overrides(None, config_cls, {**settings, **extra})
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"{cfg.source}: env.settings: {exc}") from None
         return gym.make(cfg.env.id, config=task_config)
@@ -175,10 +184,7 @@ def gym_bridge_env(cfg: RunConfig, robots: int, settings: dict[str, Any], *, fac
         return EnvFactory(one)
     if robots == 1:
         return one(0)
-    make_vec = getattr(gym_bridge, "make_vector_env", None)
-    if make_vec is not None:
-        return make_vec(cfg.env.id, num_envs=robots, worker_addresses=workers or None, **settings)
-    return gym.vector.SyncVectorEnv([lambda i=i: one(i) for i in range(robots)])
+    return gym_bridge.make_vector_env(cfg.env.id, num_envs=robots, worker_addresses=workers or None, **settings)
 
 
 def expand_worker_addresses(addresses: Sequence[str]) -> list[str]:
@@ -201,8 +207,8 @@ def expand_worker_addresses(addresses: Sequence[str]) -> list[str]:
             infos = socket.getaddrinfo(host, int(port), socket.AF_INET, socket.SOCK_STREAM)
         except OSError as exc:
             raise ConfigError(f"env.workers: cannot resolve {host!r}: {exc}") from None
-        out += [f"tcp://{ip}:{port}" for ip in sorted({info[4][0] for info in infos},
-                                                       key=lambda a: tuple(int(x) for x in a.split(".")))]
+        ips = {str(info[4][0]) for info in infos}  # AF_INET: (ip, port) pairs
+        out += [f"tcp://{ip}:{port}" for ip in sorted(ips, key=lambda a: tuple(int(x) for x in a.split(".")))]
     return out
 
 
@@ -218,14 +224,14 @@ def gait_params_from_action(cfg: RunConfig, action: np.ndarray) -> Any:
     return load_params().replace(**values)
 
 
-def make_algorithm(cfg: RunConfig) -> tuple[type, Any, Any]:
+def make_algorithm(cfg: RunConfig) -> tuple[type[Algorithm], Any, Any]:
     """The algorithm class, its validated ``Config`` instance and its env (see :func:`build_env`).
 
     Algorithms that want one env per learner (A3C) get an :class:`EnvFactory`, and
     ``num_workers`` = ``env.robots`` unless ``[algo]`` sets it.
     """
     cls = algorithm_class(cfg.algorithm)
-    factory = wants_env_factory(cls)
+    factory = cls.wants_env_fn
     overrides = dict(cfg.algo)
     field_names = {f.name for f in dataclasses.fields(cls.Config)}
     if factory and "num_workers" in field_names and "num_workers" not in overrides:
@@ -262,39 +268,14 @@ def close_env(env: Any) -> None:
 
 @dataclass
 class TrainResult:
-    """What :func:`train` did. ``step`` is the algorithm's step counter at the end."""
+    """What :func:`train` did: the learner's ``progress()`` at the end (``step``: its budget counter)."""
 
     run_dir: Path
     step: int
     episodes: int
     interrupted: bool
-    best_score: float | None
+    best_score: float | None  # None: no chunk of training finished
     wall_s: float
-
-
-class _Interrupt:
-    """SIGINT/SIGTERM: the first asks the loop to stop at the next callback; the second raises."""
-
-    def __init__(self) -> None:
-        self.requested = False
-        self._old: dict[int, Any] = {}
-
-    def __enter__(self) -> _Interrupt:
-        if threading.current_thread() is threading.main_thread():  # signals only reach the main thread
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                self._old[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def _handle(self, signum: int, _frame: object) -> None:
-        if self.requested:
-            raise KeyboardInterrupt
-        self.requested = True
-        log.warning("%s: stopping at the next episode end and saving a checkpoint (again: stop now)",
-                    signal.Signals(signum).name)
-
-    def __exit__(self, *exc: object) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
 
 
 def best_summary(best: dict[str, Any]) -> dict[str, Any]:
@@ -320,21 +301,11 @@ def _as_array(v: Any) -> np.ndarray | None:
     return arr if arr.dtype.kind in "fiu" else None
 
 
-def best_score(best: dict[str, Any]) -> float | None:
-    for key in ("score", "reward", "return", "fitness"):
-        v = best.get(key)
-        if isinstance(v, (int, float)) and not isinstance(v, bool):
-            return float(v)
-    return None
-
-
-def save_best(run: RunFolder, algo: Any, cfg: RunConfig, step: int) -> float | None:
+def save_best(run: RunFolder, algo: Algorithm, cfg: RunConfig, step: int) -> float:
     """Write best.pt / best.json (and best_params.toml on the gait-parameter task); returns its score."""
     import torch
 
     best = algo.best()
-    if not best:
-        return None
     torch.save(best, run.best_path)
     summary = best_summary(best)
     summary["step"] = step
@@ -342,7 +313,7 @@ def save_best(run: RunFolder, algo: Any, cfg: RunConfig, step: int) -> float | N
     params_file = write_best_params(run, cfg, best)
     if params_file is not None:
         log.info("best parameter set -> %s", params_file)
-    return best_score(best)
+    return float(best["score"])
 
 
 def write_best_params(run: RunFolder, cfg: RunConfig, best: dict[str, Any]) -> Path | None:
@@ -355,7 +326,7 @@ def write_best_params(run: RunFolder, cfg: RunConfig, best: dict[str, Any]) -> P
     from walk_engine import save_params
 
     params = gait_params_from_action(cfg, vector).replace(
-        name=f"{cfg.algorithm} best (score {best_score(best)}, step {best.get('step')})")
+        name=f"{cfg.algorithm} best (score {float(best['score'])}, step {best.get('step')})")
     save_params(params, run.best_params_path)
     return run.best_params_path
 
@@ -375,7 +346,6 @@ def train(cfg: RunConfig, run_dir: str | Path, *, resume: bool = False,
             algo = cls.load(run.checkpoint_path, env, algo_config)
             kept = run.truncate_metrics(info["step"])
             log.info("resumed %s from step %d (%d metrics rows kept)", run.path, info["step"], kept)
-            step, episodes = int(info["step"]), int(info.get("episodes", 0))
             wall_before_s = float(info.get("wall_s", 0.0))
         else:
             if resume:
@@ -383,15 +353,15 @@ def train(cfg: RunConfig, run_dir: str | Path, *, resume: bool = False,
             if run.metrics_path.exists():
                 run.metrics_path.unlink()
             algo = cls(env, algo_config, cfg.train.seed)
-            step, episodes, wall_before_s = 0, 0, 0.0
+            wall_before_s = 0.0
         run.write_config(resolved_document(cfg, algo_config))
         if is_gaitforge_env(cfg.env.id) and not run.default_params_path.exists():
             snapshot_default_params(run)
-        result = _learn_loop(cfg, run, algo, env, step, episodes, wall_before_s, start_wall,
+        result = _learn_loop(cfg, run, algo, wall_before_s, start_wall,
                              cfg.train.progress if progress is None else progress)
     finally:
         close_env(env)
-    write_curve(run, cfg)
+    write_curve(run, cfg, cls.progress_unit)
     return result
 
 
@@ -403,90 +373,90 @@ def snapshot_default_params(run: RunFolder) -> None:
     shutil.copyfile(str(resources.files("walk_engine") / "params" / "default.toml"), run.default_params_path)
 
 
-def _learn_loop(cfg: RunConfig, run: RunFolder, algo: Any, env: Any, step: int, episodes: int,
-                wall_before_s: float, start_wall: float, progress: bool) -> TrainResult:
+@dataclass
+class _LoopState:
+    """The training loop's view of the learner between callbacks."""
+
+    step: int  # the budget counter (Progress.budget_used)
+    episodes: int
+    reward: float = math.nan
+    why: str | None = None  # why learn() returned: "checkpoint", "interrupt" or None (budget reached)
+
+
+def _learn_loop(cfg: RunConfig, run: RunFolder, algo: Algorithm, wall_before_s: float, start_wall: float,
+                progress: bool) -> TrainResult:
     from tqdm import tqdm
 
     budget, every = cfg.train.budget, cfg.train.checkpoint_every
-    state = {"step": step, "episodes": episodes, "reward": math.nan, "why": None}
-    bar = tqdm(total=budget, initial=min(step, budget), unit="step", disable=not progress, dynamic_ncols=True,
+    at_start = algo.progress()
+    state = _LoopState(at_start.budget_used, at_start.num_episodes)
+    unit = PROGRESS_AXIS[algo.progress_unit].removesuffix("s")
+    bar = tqdm(total=budget, initial=min(state.step, budget), unit=unit, disable=not progress, dynamic_ncols=True,
                desc=f"{cfg.algorithm} {cfg.env.id}", file=sys.stderr)
     best: float | None = None
 
-    with _Interrupt() as interrupt:
+    with StopRequest() as stop:
         def callback(metrics: dict[str, Any]) -> bool:
-            new_step = int(metrics.get("step", state["step"]))
-            state["episodes"] = int(metrics.get("episodes", state["episodes"]))
-            state["reward"] = float(metrics.get("reward", math.nan))
+            now = algo.progress()
+            state.episodes, state.reward = now.num_episodes, now.last_reward
             row = dict(metrics)
             row["wall_s"] = wall_before_s + time.monotonic() - start_wall
             run.append_metrics(row)
-            bar.update(max(0, min(new_step, budget) - bar.n))
-            bar.set_postfix(reward=f"{state['reward']:.3g}", ep=state["episodes"])
-            previous, state["step"] = state["step"], new_step
-            if interrupt.requested:
-                state["why"] = "interrupt"
+            bar.update(max(0, min(now.budget_used, budget) - bar.n))
+            bar.set_postfix(reward=f"{state.reward:.3g}", ep=state.episodes)
+            previous, state.step = state.step, now.budget_used
+            if stop.requested:
+                state.why = "interrupt"
                 return False
-            if every > 0 and new_step < budget and new_step // every > previous // every:
-                state["why"] = "checkpoint"
+            if every > 0 and now.budget_used < budget and now.budget_used // every > previous // every:
+                state.why = "checkpoint"
                 return False
             return True
 
         try:
             while True:
-                state["why"] = None
-                before = state["step"]
+                state.why = None
+                before = state.step
                 try:
                     algo.learn(budget, callback)
                 except Exception:
-                    if not interrupt.requested:
+                    if not stop.requested:
                         raise
                     # A terminal Ctrl-C reaches the servers/workers too; the env then fails mid-step.
                     # That state is not a consistent checkpoint: keep the last one.
                     log.warning("the env failed after the interrupt; the last checkpoint (step %d) stays",
                                 (run.checkpoint_info() or {}).get("step", 0))
-                    state["why"] = "interrupt"
+                    state.why = "interrupt"
                     raise KeyboardInterrupt from None
-                state["step"] = algorithm_step(algo, state["step"])
+                # The counter can be ahead of the last callback (steps after the last episode end).
+                now = algo.progress()
+                state.step, state.episodes = now.budget_used, now.num_episodes
                 checkpoint(run, algo, state, wall_before_s + time.monotonic() - start_wall)
-                best = save_best(run, algo, cfg, state["step"])
-                write_curve(run, cfg)
-                if state["why"] != "checkpoint" or state["step"] == before:
+                best = save_best(run, algo, cfg, state.step)
+                write_curve(run, cfg, algo.progress_unit)
+                if state.why != "checkpoint" or state.step == before:
                     break
         finally:
             bar.close()
-    interrupted = state["why"] == "interrupt"
-    return TrainResult(run.path, state["step"], state["episodes"], interrupted, best,
+    return TrainResult(run.path, state.step, state.episodes, state.why == "interrupt", best,
                        wall_before_s + time.monotonic() - start_wall)
 
 
-def algorithm_step(algo: Any, fallback: int) -> int:
-    """The algorithm's own step counter (steps or evaluations) when it exposes one, else ``fallback``.
-
-    The last callback can be older than the counter (steps after the last episode end).
-    """
-    for name in ("steps", "evaluations", "num_steps"):
-        v = getattr(algo, name, None)
-        if isinstance(v, int) and not isinstance(v, bool):
-            return v
-    return fallback
-
-
-def checkpoint(run: RunFolder, algo: Any, state: dict[str, Any], wall_s: float) -> None:
-    info = {"step": state["step"], "episodes": state["episodes"], "wall_s": wall_s,
+def checkpoint(run: RunFolder, algo: Algorithm, state: _LoopState, wall_s: float) -> None:
+    info = {"step": state.step, "episodes": state.episodes, "wall_s": wall_s,
             "saved_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     run.save_checkpoint(algo.save, info)
-    log.info("checkpoint at step %d -> %s", state["step"], run.checkpoint_path)
+    log.info("checkpoint at step %d -> %s", state.step, run.checkpoint_path)
 
 
-def write_curve(run: RunFolder, cfg: RunConfig) -> Path | None:
+def write_curve(run: RunFolder, cfg: RunConfig, unit: ProgressUnit) -> Path | None:
+    """learning_curve.png: the metrics' reward over their ``step`` (in the learner's ``unit``)."""
     rows = run.read_metrics()
     if not rows:
         return None
     steps = [r.get("step", math.nan) for r in rows]
     rewards = [r.get("reward", math.nan) for r in rows]
-    x_label = "evaluations" if cfg.algorithm == "cmaes" else "env steps"
-    return plot_curves([(cfg.algorithm, steps, rewards)], run.curve_path, x_label=x_label,
+    return plot_curves([(cfg.algorithm, steps, rewards)], run.curve_path, x_label=PROGRESS_AXIS[unit],
                        title=f"{cfg.algorithm} on {cfg.env.id} (seed {cfg.train.seed})")
 
 
@@ -494,7 +464,7 @@ def write_curve(run: RunFolder, cfg: RunConfig) -> Path | None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m experiments.train", description=__doc__.split("\n\n")[0],
+    ap = argparse.ArgumentParser(prog="python -m experiments.train", description=(__doc__ or "").split("\n\n")[0],
                                  epilog="Exit codes: 0 done, 1 failed, 2 bad config, 130 interrupted.")
     ap.add_argument("--config", metavar="TOML", help="run config (configs/*.toml); with --resume: the run's own")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -502,7 +472,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", metavar="DIR", help="run folder (default runs/<config>-<UTC time>)")
     ap.add_argument("--resume", action="store_true", help="continue the run folder --out from its checkpoint")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
-    ap.add_argument("-v", "--verbose", action="store_true")
+    add_verbose_flag(ap)
     return ap
 
 
@@ -524,10 +494,8 @@ def resolve_cli_config(args: argparse.Namespace) -> tuple[RunConfig, Path]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = build_parser()
-    args = ap.parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
-                        format="%(asctime)s %(name)s %(levelname)s %(message)s", stream=sys.stderr)
+    args = build_parser().parse_args(argv)
+    setup_logging(args.verbose)
     try:
         cfg, run_dir = resolve_cli_config(args)
         if (run_dir / "config.toml").exists() and not args.resume:
@@ -535,38 +503,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         # Fail on a bad algorithm or [algo] key before anything is started or written.
         build_algo_config(algorithm_class(cfg.algorithm).Config, cfg.algo, cfg.source, cfg.algorithm)
     except (ConfigError, RunFolderError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return usage_error(exc)
     run_dir.mkdir(parents=True, exist_ok=True)
-    handler = logging.FileHandler(run_dir / "train.log")
-    handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
-    logging.getLogger().addHandler(handler)
-    log.info("run folder %s: %s on %s, %d robot(s), budget %d, seed %d", run_dir, cfg.algorithm, cfg.env.id,
-             cfg.env.robots, cfg.train.budget, cfg.train.seed)
-    try:
+    resume_hint = f"python -m experiments.train --out {run_dir} --resume"
+
+    def work() -> int:
+        log.info("run folder %s: %s on %s, %d robot(s), budget %d, seed %d", run_dir, cfg.algorithm, cfg.env.id,
+                 cfg.env.robots, cfg.train.budget, cfg.train.seed)
         result = train(cfg, run_dir, resume=args.resume, progress=False if args.no_progress else None)
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except KeyboardInterrupt:
-        print(f"stopped; resume from the last checkpoint with: python -m experiments.train --out {run_dir} "
-              "--resume", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    except Exception as exc:
-        log.exception("training failed")
-        print(f"training failed: {exc}\n(run folder {run_dir}; resume with --resume once fixed)", file=sys.stderr)
-        return EXIT_FAILED
-    finally:
-        logging.getLogger().removeHandler(handler)
-        handler.close()
-    summary = {"run": str(result.run_dir), "step": result.step, "episodes": result.episodes,
-               "best_score": result.best_score, "wall_s": round(result.wall_s, 1), "interrupted": result.interrupted}
-    print(json.dumps(summary))
-    if result.interrupted:
-        print(f"interrupted at step {result.step}; continue with: python -m experiments.train --out {run_dir} "
-              "--resume", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    return EXIT_OK
+        summary = {"run": str(result.run_dir), "step": result.step, "episodes": result.episodes,
+                   "best_score": result.best_score, "wall_s": round(result.wall_s, 1),
+                   "interrupted": result.interrupted}
+        print(json.dumps(summary))
+        if result.interrupted:
+            print(f"interrupted at step {result.step}; continue with: {resume_hint}", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        return EXIT_OK
+
+    with log_to_file(run_dir / "train.log"):
+        return run_command(work, usage_errors=(ConfigError,),
+                           interrupted=f"stopped; resume from the last checkpoint with: {resume_hint}",
+                           failed="training failed", hint=f"(run folder {run_dir}; resume with --resume once fixed)")
 
 
 if __name__ == "__main__":

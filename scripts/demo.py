@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -32,7 +31,16 @@ if str(REPO) not in sys.path:  # run as a script from a checkout
     sys.path.insert(0, str(REPO))
 
 from agent_client.local_server import on_server_start  # noqa: E402
-from experiments.config import ConfigError, load_config  # noqa: E402
+from experiments.cli import (  # noqa: E402
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    log_to_file,
+    setup_logging,
+    sigterm_as_interrupt,
+    usage_error,
+)
+from experiments.config import ConfigError, RunConfig, load_config  # noqa: E402
 from experiments.evaluate import evaluate_run, format_table2, rows_to_json  # noqa: E402
 from experiments.run_folder import default_run_dir  # noqa: E402
 from experiments.train import train  # noqa: E402
@@ -49,7 +57,7 @@ DEFAULT_ROBOTS = 2
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python scripts/demo.py", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python scripts/demo.py", description=(__doc__ or "").split("\n\n")[0])
     ap.add_argument("--config", default=str(REPO / "configs" / "cmaes.toml"), help="run config (default CMA-ES)")
     ap.add_argument("--budget", type=int, default=DEFAULT_BUDGET, help="evaluations (default %(default)s)")
     ap.add_argument("--robots", type=int, default=DEFAULT_ROBOTS, help="robots evaluating in parallel "
@@ -90,31 +98,25 @@ def start_viewer(http_port: int) -> ViewerThread | None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s",
-                        stream=sys.stderr)
+    setup_logging()
     for noisy in ("agent_client", "agent_client.walk_test", "websockets"):
         logging.getLogger(noisy).setLevel(logging.WARNING)
     if args.budget < 1 or args.trials < 1 or args.robots < 1:
-        print("error: --budget, --trials and --robots must be >= 1", file=sys.stderr)
-        return 2
+        return usage_error("--budget, --trials and --robots must be >= 1")
     overrides = [f"train.budget={args.budget}", f"train.seed={args.seed}", f"env.robots={args.robots}",
                  *args.overrides]
     try:
         cfg = load_config(args.config, overrides)
     except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return usage_error(exc)
     run_dir = Path(args.out) if args.out else default_run_dir("demo", REPO / "runs")
-
-    def on_term(_signum: int, _frame: object) -> None:
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, on_term)
     run_dir.mkdir(parents=True, exist_ok=True)
-    handler = logging.FileHandler(run_dir / "train.log")
-    handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
-    handler.setLevel(logging.DEBUG)
-    logging.getLogger().addHandler(handler)
+    with sigterm_as_interrupt(), log_to_file(run_dir / "train.log", logging.DEBUG) as handler:
+        return _demo(args, cfg, run_dir, handler)
+
+
+def _demo(args: argparse.Namespace, cfg: RunConfig, run_dir: Path, handler: logging.Handler) -> int:
+    """Train, evaluate, print the table (see the module doc); ``handler`` writes RUN/train.log."""
     started = time.monotonic()
     viewer = start_viewer(args.viewer_port)
     print(f"gaitforge demo: {cfg.algorithm} on {cfg.env.id}, {cfg.env.robots} robots, {cfg.train.budget} "
@@ -124,7 +126,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if result.interrupted:
             print(f"interrupted after {result.step} evaluations; run folder {run_dir} kept "
                   f"(continue: python -m experiments.train --out {run_dir} --resume)", file=sys.stderr)
-            return 130
+            return EXIT_INTERRUPTED
         train_s = time.monotonic() - started
         print(f"training done in {train_s / 60:.1f} min: best 10 s walk {result.best_score:.2f} m; now "
               f"{args.trials} x {args.distance:g} m for the best and the default parameters", file=sys.stderr)
@@ -132,7 +134,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                    baseline=True)
     except KeyboardInterrupt:
         print(f"interrupted; every server and worker stopped; run folder {run_dir} kept", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except Exception as exc:
         trace_log = logging.getLogger("demo.failure")  # the traceback goes to RUN/train.log only
         trace_log.propagate = False
@@ -140,7 +142,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         trace_log.error("demo failed", exc_info=True)
         print(f"demo failed: {type(exc).__name__}: {exc}\n(every server and worker was stopped; details in "
               f"{run_dir / 'train.log'})", file=sys.stderr)
-        return 1
+        return EXIT_FAILED
     finally:
         if viewer is not None:
             viewer.stop()
@@ -152,7 +154,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print()
     print(f"plots: {run_dir / 'learning_curve.png'}, " + ", ".join(str(p) for p in files if p.suffix == ".png"))
     print(f"best parameters: {run_dir / 'best_params.toml'}   (total {(time.monotonic() - started) / 60:.1f} min)")
-    return 0
+    return EXIT_OK
 
 
 if __name__ == "__main__":

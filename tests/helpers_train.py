@@ -1,7 +1,7 @@
 """A toy algorithm for the runner tests: hill climbing on a linear policy (numpy only, fast, deterministic).
 
-It implements the shared ``algorithms.base.Algorithm`` interface exactly like the real ones
-(its own step counter, callback after each episode, exact save/load), so the train/evaluate CLIs
+It implements the shared ``algorithms.base.Algorithm`` contract exactly like the real ones
+(``num_timesteps`` / ``num_episodes``, ``_best``, a report after each episode, exact save/load), so the train/evaluate CLIs
 can be tested on a stock Gymnasium env in seconds. Referenced from configs as
 ``algorithm = "helpers_train:HillClimb"`` (tests/ on PYTHONPATH).
 """
@@ -32,11 +32,7 @@ class HillClimb(Algorithm):
         obs_space, act_space, self.num_envs = env_spaces(env)
         self.scaler = ActionScaler(act_space)
         self.rng = np.random.default_rng(seed)
-        self.weights = np.zeros((act_space.shape[0], obs_space.shape[0]))
-        self.best_weights = self.weights.copy()
-        self.best_return = -np.inf
-        self.steps = 0
-        self.episodes = 0
+        self.best_weights = np.zeros((act_space.shape[0], obs_space.shape[0]))
         self.time_s = 0.0
 
     def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
@@ -45,36 +41,36 @@ class HillClimb(Algorithm):
     def learn(self, budget: int, callback=None) -> None:
         stepper = VecStepper(self.env)
         stepper.reset(seed=int(self.rng.integers(2**31)))
-        while self.steps < budget:
-            candidate = self.best_weights + self.config.noise_std * self.rng.standard_normal(self.weights.shape)
+        while self.num_timesteps < budget:
+            candidate = self.best_weights + self.config.noise_std * self.rng.standard_normal(self.best_weights.shape)
             total, n = 0.0, 0
-            while n < self.config.max_episode_steps and self.steps < budget:
-                act = self.scaler.to_env(np.tanh(stepper.obs @ candidate.T))
+            while n < self.config.max_episode_steps and self.num_timesteps < budget:
+                act = self.scaler.to_env(np.tanh(stepper.current_obs() @ candidate.T))
                 res = stepper.step(act)
                 total += float(res.reward[0])
                 n += 1
-                self.steps += self.num_envs
+                self.num_timesteps += self.num_envs
                 if res.done[0]:
                     break
-            self.episodes += 1
+            self.num_episodes += 1
             self.time_s += 0.001 * n
-            if total > self.best_return:
-                self.best_return, self.best_weights = total, candidate
-            if callback is not None and callback({"step": self.steps, "episodes": self.episodes,
-                                                  "reward": total, "time_s": self.time_s}) is False:
+            if total > self._best["score"]:
+                self.best_weights = candidate
+                self._best = {"score": total, "weights": torch.from_numpy(candidate.copy())}
+            metrics = {"step": self.num_timesteps, "episodes": self.num_episodes, "reward": total, "time_s": self.time_s}
+            if not self._report(metrics, callback):
                 return
 
-    def best(self) -> dict[str, Any]:
-        return {"score": float(self.best_return), "weights": torch.from_numpy(self.best_weights.copy())}
-
     def state_dict(self) -> dict[str, Any]:
-        return {"weights": torch.from_numpy(self.best_weights.copy()), "best_return": float(self.best_return),
-                "steps": self.steps, "episodes": self.episodes, "time_s": self.time_s, "rng": rng_state(self.rng)}
+        return {"weights": torch.from_numpy(self.best_weights.copy()), "best_return": float(self._best["score"]),
+                "steps": self.num_timesteps, "episodes": self.num_episodes, "time_s": self.time_s,
+                "rng": rng_state(self.rng)}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.best_weights = state["weights"].numpy().copy()
-        self.best_return = float(state["best_return"])
-        self.steps, self.episodes, self.time_s = int(state["steps"]), int(state["episodes"]), float(state["time_s"])
+        self._best = {"score": float(state["best_return"]), "weights": state["weights"].clone()}
+        self.num_timesteps, self.num_episodes = int(state["steps"]), int(state["episodes"])
+        self.time_s = float(state["time_s"])
         set_rng_state(self.rng, state["rng"])
 
 

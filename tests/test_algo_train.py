@@ -7,6 +7,8 @@ CMA-ES on a one-step episodic "parameter" task (a noisy quadratic), as on the ga
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -120,7 +122,8 @@ def run(algo: Any, budget: int) -> list[dict[str, Any]]:
 
 
 def counter(algo: Any) -> int:
-    return algo.evaluations if algo.name == "cmaes" else algo.steps
+    """The budget counter, through the runner's contract (CMA-ES: evaluations; the others: env steps)."""
+    return algo.progress().budget_used
 
 
 def fingerprint(algo: Any) -> list[float]:
@@ -176,6 +179,29 @@ def test_trains_end_to_end(name: str, built: Callable[..., Any]) -> None:
     n = counter(algo)
     algo.learn(BUDGET[name])
     assert counter(algo) == n
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_progress_reports_the_counters_and_results_the_runner_reads(name: str, built: Callable[..., Any],
+                                                                    tmp_path) -> None:
+    algo = built(name)
+    fresh = algo.progress()
+    assert (fresh.budget_used, fresh.num_timesteps, fresh.num_episodes) == (0, 0, 0)
+    assert math.isnan(fresh.last_reward) and fresh.best_score == -math.inf
+    log = run(algo, BUDGET[name])
+    p = algo.progress()
+    assert algo.progress_unit == ("episodes" if name == "cmaes" else "env_steps")
+    assert p.budget_used == (p.num_episodes if name == "cmaes" else p.num_timesteps) >= BUDGET[name]
+    assert p.num_episodes == log[-1]["episodes"] and p.last_reward == log[-1]["reward"]
+    assert p.best_score == algo.best()["score"] == max(m["reward"] for m in log)
+    if name == "cmaes":
+        assert p.num_timesteps == algo.evaluations == p.num_episodes  # one env step per evaluation
+    else:
+        assert p.num_timesteps >= log[-1]["step"] and p.num_episodes == len(log)  # a report per episode
+    path = tmp_path / "p.pt"
+    algo.save(path)
+    loaded = built(name, path=path).progress()
+    assert dataclasses.replace(loaded, last_reward=p.last_reward) == p  # the latest reward is not checkpointed
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -343,7 +369,7 @@ def test_parallel_ddpg_fills_the_excellent_pool(built: Callable[..., Any]) -> No
 def test_a3c_threads_train_every_learner(built: Callable[..., Any]) -> None:
     algo = built("a3c", config=small_config("a3c", deterministic=False, num_workers=3))
     log = run(algo, 1300)
-    assert algo.steps >= 1300
+    assert algo.num_timesteps >= 1300
     assert {m["robot"] for m in log} == {0, 1, 2}  # each learner finished episodes on its own robot
     assert algo.updates >= 1300 // algo.config.n_steps
 
@@ -440,7 +466,7 @@ def test_non_finite_env_output_is_a_clear_error_and_nothing_is_stored(name: str)
     algo = registry.get(name)(env, small_config(name), seed=0)
     with pytest.raises(FloatingPointError, match="non-finite reward"):
         algo.learn(100)
-    assert algo.steps == 3
+    assert algo.num_timesteps == 3
     if name != "ppo":
         pool = algo.replay.common if name == "parallel_ddpg" else algo.replay
         assert len(pool) == 3 and np.all(np.isfinite(pool.reward[:3]))
