@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: test lint typecheck install clean bench server demo
+.PHONY: test test-fast lint typecheck install clean bench server demo
 
 # Create the virtual environment when missing and (re)install the project when
 # pyproject.toml changed since the last install.
@@ -18,6 +18,10 @@ install: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+# The tests marked `fast` (pyproject.toml markers): no server or worker process, under a minute.
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m fast
 
 # ruff (rules in pyproject.toml [tool.ruff]) over the whole tree: packages, tests, bench, scripts.
 lint: $(STAMP)

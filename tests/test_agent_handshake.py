@@ -20,6 +20,8 @@ from agent_client.connection import ServerDisconnected
 from nao.model import nao_model
 from simwire import encode_frame, parse_sexp, read_frame
 
+pytestmark = pytest.mark.fast
+
 
 class ScriptedServer:
     """Accepts one agent; replies to every message with one perception until ``cycles`` are done."""

@@ -8,6 +8,8 @@ import pytest
 from agent_client.perception import parse_perception
 from nao.model import nao_model
 
+pytestmark = pytest.mark.fast
+
 # simspark-protocol.md section 3.8, joined into one line as it is on the wire.
 EXAMPLE_3_8 = (
     "(time (now 104.36))(GS (unum 1) (team left) (sl 0) (sr 0) (t 0.00) (pm BeforeKickOff))"

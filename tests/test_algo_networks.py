@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from algorithms.networks import DeterministicActor, GaussianActorCritic, ObsNormalizer, QCritic, soft_update
+
+pytestmark = pytest.mark.fast
 
 
 def test_shapes_and_action_range() -> None:

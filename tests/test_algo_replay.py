@@ -7,6 +7,8 @@ import pytest
 
 from algorithms.replay import ExcellenceCriterion, HeterogeneousReplay, UniformReplay
 
+pytestmark = pytest.mark.fast
+
 OBS_DIM, ACT_DIM = 3, 2
 
 

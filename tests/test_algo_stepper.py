@@ -9,6 +9,8 @@ import pytest
 from algorithms.base import ActionScaler, VecStepper, config_from_dict
 from algorithms.ddpg import DDPGConfig
 
+pytestmark = pytest.mark.fast
+
 EPISODE_LEN = 3
 
 

@@ -9,6 +9,8 @@ import torch
 
 from algorithms.parallel_ddpg import ParallelDDPG, ParallelDDPGConfig, median_q_vote
 
+pytestmark = pytest.mark.fast
+
 
 def test_median_of_three_per_robot() -> None:
     q = np.array([[1.0, 5.0, -3.0],

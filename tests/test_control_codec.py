@@ -11,6 +11,8 @@ import pytest
 from control_protocol.codec import ALLOWED_DTYPES, NDARRAY_EXT, CodecError, decode, encode
 from control_protocol.schema import ErrorKind, RequestError, make_request, parse_request
 
+pytestmark = pytest.mark.fast
+
 
 @pytest.mark.parametrize("dtype", sorted(ALLOWED_DTYPES))
 def test_arrays_round_trip_with_dtype_and_shape(dtype: str) -> None:

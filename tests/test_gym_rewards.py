@@ -21,6 +21,8 @@ from gym_bridge.state import foot_rows, has_fallen, reward_inputs
 from nao.model import nao_model
 from nao.spatial import heading_rad, tilt_deg
 
+pytestmark = pytest.mark.fast
+
 CFG = RewardConfig(force_scale_n=20.0)
 
 

@@ -6,6 +6,8 @@ import pytest
 
 from server.hearing import HearingHub, say_message_error
 
+pytestmark = pytest.mark.fast
+
 
 def hub_with(*robots: tuple[int, str]) -> HearingHub:
     hub = HearingHub()

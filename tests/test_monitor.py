@@ -40,6 +40,8 @@ from server.trainer_commands import (
     parse_trainer_commands,
 )
 
+pytestmark = pytest.mark.fast
+
 
 def robot(key: object, torso: tuple[float, float, float], yaw_deg: float = 0.0, robot_type: int = 0,
           side: str = "left", unum: int = 1, selected: bool = False) -> MonitorRobot:

@@ -14,6 +14,8 @@ from nao.model import BEAM_TORSO_HEIGHT_M, nao_model
 from nao.spatial import model_yaw_rad, rot_z
 from server.world import PhysicsSettings, World
 
+pytestmark = pytest.mark.fast
+
 
 def test_frp_offsets_are_the_model_bodies() -> None:
     np.testing.assert_allclose(frp_offset_in_foot_m("lf"), 0.0)

@@ -6,6 +6,8 @@ import pytest
 
 from nao.model import ROBOT_TYPES, nao_model
 
+pytestmark = pytest.mark.fast
+
 
 @pytest.mark.parametrize("robot_type", ROBOT_TYPES)
 def test_total_mass_and_joint_count(robot_type):

@@ -29,6 +29,8 @@ from nao.spatial import (
     yaw_quat_xyzw,
 )
 
+pytestmark = pytest.mark.fast
+
 _quat = st.tuples(*[st.floats(-1.0, 1.0) for _ in range(4)]).filter(lambda q: sum(v * v for v in q) > 1e-3)
 
 

@@ -5,9 +5,12 @@ from __future__ import annotations
 import random
 
 import numpy as np
+import pytest
 
 from server.game_state import GameState
 from server.referee import DROP_BALL_S, GOAL_PAUSE_S, BasicReferee, goal_scored_by
+
+pytestmark = pytest.mark.fast
 
 DT = 0.02
 

@@ -13,6 +13,8 @@ from nao.spatial import yaw_quat_xyzw
 from server.config import ConfigError, load_settings
 from server.senses import AgentSenses, vision_config
 
+pytestmark = pytest.mark.fast
+
 
 class StandingWorld:
     """Robots standing in the build pose at given torso positions, facing +x."""

@@ -18,6 +18,8 @@ from nao.model import nao_model
 from server.app import SimServer
 from server.config import load_settings
 
+pytestmark = pytest.mark.fast
+
 
 class FakeWorld:
     """World API stand-in: angle += velocity * 20 ms per step, both feet always in contact."""

@@ -21,6 +21,8 @@ from server.game_state import BeamRejected, GameState, InitRejected
 from server.perception import GroundTruth, PerceptionFormatter, format_ground_truth, format_gs, format_time
 from simwire import fmt2
 
+pytestmark = pytest.mark.fast
+
 # -- effectors -------------------------------------------------------------------------------------
 
 

@@ -5,6 +5,8 @@ import pytest
 from simwire import FrameDecoder, FrameTooLarge, encode_frame, fmt2, format_sexp, parse_sexp, parse_sexp_tolerant
 from simwire.sexp import SExpError
 
+pytestmark = pytest.mark.fast
+
 
 def test_frame_prefix_is_big_endian_payload_length():
     assert encode_frame("(syn)") == b"\x00\x00\x00\x05(syn)"

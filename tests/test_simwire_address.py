@@ -8,6 +8,8 @@ import pytest
 
 from simwire.address import host_port_arg, listen_port_arg, port_arg
 
+pytestmark = pytest.mark.fast
+
 
 def test_ports() -> None:
     assert port_arg("3100") == 3100

@@ -19,6 +19,8 @@ from experiments.config import (
     validate,
 )
 
+pytestmark = pytest.mark.fast
+
 REPO = Path(__file__).resolve().parent.parent
 CONFIGS = sorted((REPO / "configs").glob("*.toml"))
 

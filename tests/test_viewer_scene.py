@@ -16,6 +16,8 @@ from server.scene_encoder import MonitorClientView, MonitorGameState, MonitorRob
 from viewer.looks import look_for
 from viewer.scene import SceneError, SceneState, iter_game_log
 
+pytestmark = pytest.mark.fast
+
 
 def _robot(key: int, robot_type: int, side: str, unum: int, torso_xy: tuple[float, float],
            yaw_rad: float) -> MonitorRobot:

@@ -31,6 +31,8 @@ from viewer.web import (
 )
 from viewer.web_protocol import Command, CommandError, encode_state, parse_command
 
+pytestmark = pytest.mark.fast
+
 TWO_ROBOTS = lambda x=0.0: (_robot(1, 0, "left", 3, (-2.0 + x, 1.0), 0.5),
                             _robot(2, 4, "right", 7, (3.0 - x, -1.0), math.pi))
 

@@ -20,6 +20,8 @@ from server.vision import (
 )
 from simwire import parse_sexp
 
+pytestmark = pytest.mark.fast
+
 NO_NOISE = VisionConfig(add_noise=False)
 
 

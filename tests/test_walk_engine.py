@@ -10,6 +10,8 @@ from walk_engine import SensorInput, WalkCommand, WalkEngine, WalkParams
 from walk_engine.gait import StepSize, foot_targets, lipm_k, next_phase_start, shift_fraction
 from walk_engine.kinematics import leg_ik
 
+pytestmark = pytest.mark.fast
+
 UT_DEFAULT = WalkParams()  # UT's hand-tuned engine defaults: fg >= 0 and fg + fa <= 1
 SINE = WalkParams(swing_profile="sine", sine_h_mm=40.0, sine_dh_mm=-5.0, fraction_moving=0.4)
 STEPS = [StepSize(40.0, 0.0, 0.0), StepSize(30.0, 25.0, 0.3), StepSize(-20.0, -30.0, -0.5), StepSize()]

@@ -8,6 +8,8 @@ import pytest
 from nao.model import ROBOT_TYPES, nao_model
 from walk_engine.kinematics import kinematics, leg_ik, rotation_matrix
 
+pytestmark = pytest.mark.fast
+
 SIDES = ("left", "right")
 
 

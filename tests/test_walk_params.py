@@ -7,6 +7,8 @@ import pytest
 
 from walk_engine.params import PARAM_SPECS, WalkParams, load_params, param_bounds, params_from_toml, save_params
 
+pytestmark = pytest.mark.fast
+
 # CI checks shared/ out at ../shared relative to the repository root.
 REF_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "reference" / "ut-walk-params"
 

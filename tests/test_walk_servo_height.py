@@ -16,6 +16,8 @@ from walk_engine.foot_height import (
     sine_reference_heights,
 )
 
+pytestmark = pytest.mark.fast
+
 
 def test_servo_is_p_on_the_degree_error_keyed_by_effector():
     v = servo_velocities({"rlj3": 12.0, "hj1": -4.0}, {"rlj3": 10.0, "hj1": 0.0})
