@@ -1,4 +1,4 @@
-"""From a worker's raw state (see :mod:`agent_client.worker`) to task quantities.
+"""From a worker's state (:class:`control_protocol.types.WorkerState`) to task quantities.
 
 Pure functions: fall test, foot heights/forces and the :class:`~gym_bridge.rewards.RewardInputs`
 of one cycle. Robot facts come from :mod:`nao` (headings and tilts from :mod:`nao.spatial`, the
@@ -8,10 +8,10 @@ feet's centres of pressure from :mod:`nao.cop`); nothing here talks to a worker.
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 
+from control_protocol.types import WorkerState
 from gym_bridge.rewards import RewardConfig, RewardInputs, reference_heights_m
 from nao.cop import foot_pressure
 from nao.model import nao_model
@@ -20,7 +20,7 @@ from nao.spatial import HEADING_OF_ZERO_YAW_RAD, heading_rad, tilt_deg
 #: Standard gravity used for the robot weight, m/s^2.
 GRAVITY_MPS2 = 9.81
 
-State = dict[str, Any]
+State = WorkerState
 
 
 def team_heading_rad(side: str | None, beam_rot_deg: float) -> float:

@@ -567,7 +567,7 @@ class PanelRenderer:
             num = np.array([eye[axis] * r[2] - eye[2] * r[axis] for r in (ray_x, ray_y, ray_0)])
             coef.append((num - tex.x0_m * den) * scale if axis == 0 else (tex.y1_m * den - num) * scale)
         data = (*(coef[0] / den[2]), *(coef[1] / den[2]), den[0] / den[2], den[1] / den[2])
-        band = tex.levels[k].transform((self.width, rows), Image.PERSPECTIVE, data, resample=Image.BILINEAR,
+        band = tex.levels[k].transform((self.width, rows), Image.Transform.PERSPECTIVE, data, resample=Image.Resampling.BILINEAR,
                                        fillcolor=_SURROUND)
         return np.asarray(band)
 
@@ -615,7 +615,7 @@ class PanelRenderer:
             np.maximum(dark, np.exp(-q * q), out=dark)
         dark[~hit] = 0.0
         if step > 1:
-            dark = np.asarray(Image.fromarray(dark, mode="F").resize((c1 - c0, r1 - r0), Image.BILINEAR))
+            dark = np.asarray(Image.fromarray(dark, mode="F").resize((c1 - c0, r1 - r0), Image.Resampling.BILINEAR))
         rr, cc = np.nonzero(dark > 0.01)
         shade = 1.0 - _SHADOW_DARKNESS * dark[rr, cc]
         rr += r0

@@ -194,9 +194,11 @@ class PageSender:
             while self._queue or self._frame is not None:
                 if self._queue:
                     message = self._queue.pop(0)
-                else:
+                elif self._frame is not None:
                     message, self._frame = self._frame, None
                     self.frames_sent += 1
+                else:
+                    break
                 await self.ws.send(message)  # waits while the page's socket buffer is full
 
 
