@@ -128,11 +128,11 @@ class SimServer:
         self._formatters: dict[int, PerceptionFormatter] = {}
         self._next_cycle_at: float | None = None
         self._cpu_start_s = time.process_time()
-        #: Vision and hearing (issue #3): one vision perceptor per robot, one hearing hub per world.
+        #: Vision and hearing (server/senses.py): one vision perceptor per robot, one hearing hub per world.
         self.senses = AgentSenses(vision_config(settings.vision_noise, settings.view_cone_deg,
                                                  settings.ground_truth or settings.training_fields),
                                   settings.seed, settings.decimals)
-        #: Monitor views and trainer commands (issue #3).
+        #: Monitor views, trainer commands and the game log (server/monitor_port.py).
         self.monitor_service = MonitorPort(self, self._send, self._drop, seed=settings.seed)
         #: Goals and kick-offs in the shared world (no full referee).
         self.referee = BasicReferee()
@@ -263,7 +263,10 @@ class SimServer:
 
     @property
     def _worlds_step_alone(self) -> bool:
-        """``--world per-agent --sync``: each world steps when its own agent is ready."""
+        """``--world per-agent --sync``: each world steps when its own agent is ready.
+
+        Each world keeps its own clock then; the game clock and the monitor cycle count the server's cycles.
+        """
         return self.settings.sync and self.settings.world_mode == "per-agent"
 
     def _start_cycle(self) -> list[AgentSession]:
@@ -296,15 +299,17 @@ class SimServer:
         waited for. One shared clock: the cycle runs for all agents when none is held and one
         has work. Worlds stepping alone: it runs for each agent not held that has work.
         """
-        def has_work(a: AgentSession) -> bool:
-            return bool(a.queued) or (a.robot is not None and (a.sync.synced_once or a.sync.unanswered > 0))
-
         agents = list(self.agents.values())
         if self._worlds_step_alone:
-            return [a for a in agents if not a.closed and not a.sync.owes_syn and has_work(a)]
-        if any(a.sync.owes_syn for a in agents) or not any(has_work(a) for a in agents):
+            return [a for a in agents if not a.closed and not a.sync.owes_syn and self._has_sync_work(a)]
+        if any(a.sync.owes_syn for a in agents) or not any(self._has_sync_work(a) for a in agents):
             return []
         return agents
+
+    @staticmethod
+    def _has_sync_work(a: AgentSession) -> bool:
+        """A queued scene/init/beam, or a robot and a (syn) or unanswered message (see _sync_ready_agents)."""
+        return bool(a.queued) or (a.robot is not None and (a.sync.synced_once or a.sync.unanswered > 0))
 
     def _sync_wait_s(self) -> float:
         timeout = self.settings.sync_timeout_s

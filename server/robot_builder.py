@@ -169,9 +169,7 @@ def build_robot(client: int, model: NaoModel, torso_pos_m: Vec3, torso_orn_xyzw:
     for b in model.bodies:
         link = link_of_body[b.name]
         # pybullet derives inertia from the collision shape; SimSpark uses the body's uniform solid.
-        inertia = b.inertia_diag_kgm2()
-        floor = settings.min_inertia_kgm2
-        inertia = tuple(max(i, floor) for i in inertia)
+        inertia = tuple(max(i, settings.min_inertia_kgm2) for i in b.inertia_diag_kgm2())
         pb.changeDynamics(body_id, link, localInertiaDiagonal=inertia,
                           lateralFriction=settings.robot_lateral_friction,
                           spinningFriction=settings.robot_spinning_friction,

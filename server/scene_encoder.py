@@ -39,7 +39,7 @@ for all); the ball has no rotation (the physics reports no ball orientation).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from functools import cache, lru_cache
 
@@ -63,7 +63,7 @@ def fmt_g(value: float) -> str:
     return f"{value:g}"
 
 
-def _fmt_matrix(m16: Sequence[float]) -> str:
+def _fmt_matrix(m16: Iterable[float]) -> str:
     return "(SLT " + " ".join(fmt_g(float(v)) for v in m16) + ")"
 
 

@@ -401,7 +401,7 @@ def _parse_log_cut(args: list[SExp]) -> LogCutCommand:
     return LogCutCommand(keep, "discard" in opts)
 
 
-def _simple(name: str, cls: type) -> Callable[[list[SExp]], TrainerCommand]:
+def _simple(name: str, cls: Callable[[], TrainerCommand]) -> Callable[[list[SExp]], TrainerCommand]:
     """The parser of a command without arguments."""
 
     def parse(args: list[SExp]) -> TrainerCommand:
@@ -415,7 +415,7 @@ def _simple(name: str, cls: type) -> Callable[[list[SExp]], TrainerCommand]:
 RESET_COMMAND = "gfReset"
 LOG_CUT_COMMAND = "gfLogCut"
 
-_PARSERS = {
+_PARSERS: dict[str, Callable[[list[SExp]], TrainerCommand]] = {
     "agent": _parse_agent,
     "ball": _parse_ball,
     "playMode": _parse_play_mode,
