@@ -40,7 +40,6 @@ from algorithms.base import (
     Callback,
     EnvArg,
     GaussianPolicyMixin,
-    Stopwatch,
     algo_rng,
     empty_best,
     limit_torch_threads,
@@ -145,7 +144,6 @@ class A3C(GaussianPolicyMixin, Algorithm):
         self._stop = threading.Event()
         self._error: BaseException | None = None
         self.updates = 0
-        self.stopwatch = Stopwatch()
         self._best: dict[str, Any] = empty_best()
         self._last_losses = {"policy_loss": float("nan"), "value_loss": float("nan")}
 
@@ -284,9 +282,7 @@ class A3C(GaussianPolicyMixin, Algorithm):
             return {
                 **self._learner_state(),
                 "learner_rngs": [rng_state(lr.rng) for lr in self.learners],
-                "counters": {"steps": self.num_timesteps, "episodes": self.num_episodes, "updates": self.updates},
-                "elapsed_s": self.stopwatch.elapsed_s,
-                "best": self._best,
+                **self._progress_state(updates=self.updates),
             }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -296,9 +292,4 @@ class A3C(GaussianPolicyMixin, Algorithm):
         for lr, s in zip(self.learners, state["learner_rngs"]):
             set_rng_state(lr.rng, s)
             lr.obs = None  # each robot restarts at an episode boundary
-        counters = state["counters"]
-        self.num_timesteps = int(counters["steps"])
-        self.num_episodes = int(counters["episodes"])
-        self.updates = int(counters["updates"])
-        self.stopwatch = Stopwatch(state["elapsed_s"])
-        self._best = dict(state["best"])
+        self.updates = int(self._load_progress_state(state)["updates"])

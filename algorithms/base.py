@@ -91,6 +91,7 @@ class Algorithm(abc.ABC):
         self.num_episodes = 0
         self._best: dict[str, Any] = {"score": -np.inf}
         self._last_reward = math.nan
+        self.stopwatch = Stopwatch()  # training wall time, checkpointed
 
     @abc.abstractmethod
     def learn(self, budget: int, callback: Callback | None = None) -> None:
@@ -162,6 +163,24 @@ class Algorithm(abc.ABC):
         self.obs_dim = int(obs_low.shape[0])
         self.act_dim = int(self.scaler.low.shape[0])
         self.rng = seed_everything(self.seed)
+
+    def _progress_state(self, **counters: int) -> dict[str, Any]:
+        """The checkpoint entries of the counters (``steps``, ``episodes``, then the learner's own
+        ``counters``), the training wall time and ``_best``."""
+        return {
+            "counters": {"steps": self.num_timesteps, "episodes": self.num_episodes, **counters},
+            "elapsed_s": self.stopwatch.elapsed_s,
+            "best": self._best,
+        }
+
+    def _load_progress_state(self, state: dict[str, Any]) -> dict[str, int]:
+        """Restore what :meth:`_progress_state` wrote; returns the counters (for the learner's own)."""
+        counters = state["counters"]
+        self.num_timesteps = int(counters["steps"])
+        self.num_episodes = int(counters["episodes"])
+        self.stopwatch = Stopwatch(state["elapsed_s"])
+        self._best = dict(state["best"])
+        return counters
 
     def _report(self, metrics: dict[str, Any], callback: Callback | None) -> bool:
         """Note ``metrics["reward"]`` as the latest result and pass ``metrics`` on; False when the callback says stop."""

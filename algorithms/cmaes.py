@@ -104,7 +104,6 @@ class CMAES(Algorithm):
         self.es: cma.CMAEvolutionStrategy | None = None  # built at the first learn (needs x0)
         self.popsize = int(config.popsize) if config.popsize else 4 + int(3 * np.log(self.dim))  # cma's default
         self.generations = 0
-        self.stopwatch = Stopwatch()
         self._history_x: list[np.ndarray] = []  # per generation (popsize, dim), normalized
         self._history_f: list[np.ndarray] = []  # per generation (popsize,), fitness = -reward
         self._best: dict[str, Any] = {

@@ -27,7 +27,6 @@ import torch.nn.functional as F
 from algorithms.base import (
     Algorithm,
     Callback,
-    Stopwatch,
     VecStepper,
     algo_rng,
     empty_best,
@@ -133,7 +132,6 @@ class DDPG(Algorithm):
         self.vec_steps = 0
         self.updates = 0
         self._updates_due = 0  # update rounds owed (paid at once with update_at="episode_end")
-        self.stopwatch = Stopwatch()
         self._best: dict[str, Any] = empty_best()
         self._last_losses = {"critic_loss": float("nan"), "actor_loss": float("nan")}
         self._ep_return = np.zeros(self.num_envs)
@@ -303,12 +301,7 @@ class DDPG(Algorithm):
             "obs_norm": self.obs_norm.state_dict(),
             "rng": rng_state(self.rng),
             "predict_rng": rng_state(self._predict_rng),
-            "counters": {
-                "steps": self.num_timesteps, "vec_steps": self.vec_steps, "episodes": self.num_episodes,
-                "updates": self.updates, "updates_due": self._updates_due,
-            },
-            "elapsed_s": self.stopwatch.elapsed_s,
-            "best": self._best,
+            **self._progress_state(vec_steps=self.vec_steps, updates=self.updates, updates_due=self._updates_due),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -320,12 +313,8 @@ class DDPG(Algorithm):
         self.obs_norm.load_state_dict(state["obs_norm"])
         set_rng_state(self.rng, state["rng"])
         set_rng_state(self._predict_rng, state["predict_rng"])
-        counters = state["counters"]
-        self.num_timesteps = int(counters["steps"])
+        counters = self._load_progress_state(state)
         self.vec_steps = int(counters["vec_steps"])
-        self.num_episodes = int(counters["episodes"])
         self.updates = int(counters["updates"])
         self._updates_due = int(counters["updates_due"])
-        self.stopwatch = Stopwatch(state["elapsed_s"])
-        self._best = dict(state["best"])
         self.stepper.obs = None  # the env restarts at an episode boundary on the next learn()

@@ -31,7 +31,6 @@ from algorithms.base import (
     Algorithm,
     Callback,
     GaussianPolicyMixin,
-    Stopwatch,
     VecStepper,
     empty_best,
     env_spaces,
@@ -121,7 +120,6 @@ class PPO(GaussianPolicyMixin, Algorithm):
         self.obs_norm = ObsNormalizer(self.obs_dim, config.normalize_obs)
         self.stepper = VecStepper(env)
         self.iterations = 0
-        self.stopwatch = Stopwatch()
         self._best: dict[str, Any] = empty_best()
         self._last_losses = {"policy_loss": float("nan"), "value_loss": float("nan"), "approx_kl": float("nan")}
         self._ep_return = np.zeros(self.num_envs)
@@ -252,17 +250,10 @@ class PPO(GaussianPolicyMixin, Algorithm):
     def state_dict(self) -> dict[str, Any]:
         return {
             **self._learner_state(),
-            "counters": {"steps": self.num_timesteps, "episodes": self.num_episodes, "iterations": self.iterations},
-            "elapsed_s": self.stopwatch.elapsed_s,
-            "best": self._best,
+            **self._progress_state(iterations=self.iterations),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self._load_learner_state(state)
-        counters = state["counters"]
-        self.num_timesteps = int(counters["steps"])
-        self.num_episodes = int(counters["episodes"])
-        self.iterations = int(counters["iterations"])
-        self.stopwatch = Stopwatch(state["elapsed_s"])
-        self._best = dict(state["best"])
+        self.iterations = int(self._load_progress_state(state)["iterations"])
         self.stepper.obs = None
