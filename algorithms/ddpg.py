@@ -38,7 +38,7 @@ from algorithms.base import (
 )
 from algorithms.networks import DeterministicActor, ObsNormalizer, QCritic, soft_update
 from algorithms.registry import register
-from algorithms.replay import HeterogeneousReplay, UniformReplay
+from algorithms.replay import Replay, UniformReplay
 
 
 @dataclasses.dataclass
@@ -126,7 +126,7 @@ class DDPG(Algorithm):
         self._init_spaces_and_seed(obs_space, act_space)
         self._predict_rng = algo_rng(self.seed, 1)
         self.members = [Member(self.obs_dim, self.act_dim, config) for _ in range(self.num_members())]
-        self.replay = self._make_replay()
+        self.replay: Replay = self._make_replay()
         self.obs_norm = ObsNormalizer(self.obs_dim, config.normalize_obs)
         self.stepper = VecStepper(env)
         self.vec_steps = 0
@@ -143,7 +143,7 @@ class DDPG(Algorithm):
     def num_members(self) -> int:
         return 1
 
-    def _make_replay(self) -> UniformReplay | HeterogeneousReplay:
+    def _make_replay(self) -> Replay:
         return UniformReplay(self.config.buffer_size, self.obs_dim, self.act_dim)
 
     @torch.no_grad()
