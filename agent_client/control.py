@@ -20,8 +20,6 @@ from control_protocol.schema import ErrorKind, RequestError, error_reply, ok_rep
 
 log = logging.getLogger("agent_client.control")
 
-#: The line printed once the endpoint is bound (tests and launchers wait for it).
-READY_PREFIX = "gaitforge worker control listening:"
 #: Longest single poll, ms, so a stop request is noticed.
 _POLL_MS = 200
 #: Bodies up to this much over the limit still get a clear error reply; bigger ones make

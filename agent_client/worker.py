@@ -47,10 +47,10 @@ import numpy as np
 
 from agent_client.agent import CYCLE_S, AgentConfig, HandshakeError, NaoAgent
 from agent_client.connection import AgentConnectionError, ServerDisconnected
-from agent_client.control import READY_PREFIX, ControlEndpoint, SimError
+from agent_client.control import ControlEndpoint, SimError
 from agent_client.effectors import SYN, validate_team_name
 from agent_client.perception import Perception
-from control_protocol.schema import DEFAULT_ACTION_JOINTS, ErrorKind, RequestError
+from control_protocol.schema import DEFAULT_ACTION_JOINTS, READY_PREFIX, ErrorKind, RequestError
 from control_protocol.types import ConnectInfo, RewardIngredients, StepResult, WorkerState
 from nao.model import BEAM_TORSO_HEIGHT_M, nao_model
 from simwire import encode_frame

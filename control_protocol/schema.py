@@ -22,6 +22,9 @@ from enum import StrEnum
 from typing import Any
 
 PROTOCOL_VERSION = 1
+#: The line a worker prints on stdout once its endpoint is bound, followed by its address
+#: (launchers and tests wait for it).
+READY_PREFIX = "gaitforge worker control listening:"
 METHODS = ("Connect", "Reset", "Step", "GetState", "GetReward", "Close", "Ping")
 #: The leg joints a Step's ``offsets_deg`` act on unless Connect names others (paper, section 4.3):
 #: hip roll, hip pitch, knee and ankle pitch of each leg, perceptor names.

@@ -29,9 +29,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from agent_client.control import READY_PREFIX
 from agent_client.launcher import die_with_parent
 from agent_client.local_server import LocalServer
+from control_protocol.schema import READY_PREFIX
 
 log = logging.getLogger("gym_bridge.launch")
 

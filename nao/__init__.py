@@ -1,4 +1,5 @@
-"""nao: the one home of the simulated Nao's facts (pure data and formulas, no I/O).
+"""nao: the one home of the simulated Nao's facts and of the SimSpark world it stands in (pure data
+and formulas, no I/O).
 
 The server's model builder, the agent, the walk engine and the gym tasks all read the robot from
 here, so a number such as the 20 ms cycle or a joint limit is written once::
@@ -8,6 +9,7 @@ here, so a number such as the 20 ms cycle or a joint limit is written once::
 - :mod:`nao.model`: the bodies, joints and perceptors of types 0-4, and the robot's constants.
 - :mod:`nao.spatial`: frames, rotations, quaternions, heading, tilt and team frames.
 - :mod:`nao.cop`: the feet's centre of pressure (the ZMP) from the FRP foot-force readings.
+- :mod:`nao.field`: the soccer field (dimensions, landmarks, lines, walls) in the field frame.
 """
 
 from nao.model import (

@@ -28,9 +28,9 @@ REPO = Path(__file__).resolve().parent.parent
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from agent_client.control import READY_PREFIX  # noqa: E402
 from agent_client.launcher import die_with_parent  # noqa: E402
 from agent_client.local_server import LocalServer, ServerStartError  # noqa: E402
+from control_protocol.schema import READY_PREFIX  # noqa: E402
 from gym_bridge.launch import TRAINING_SERVER_ARGS  # noqa: E402
 
 log = logging.getLogger("worker_stack")

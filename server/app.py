@@ -30,8 +30,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from nao import field as fld
 from nao.model import nao_model
-from server import field as fld
 from server.agent_session import AgentSession, ClientClosed, Connection, MonitorSession, Robot
 from server.config import ServerSettings, physics_settings
 from server.effectors import (

@@ -12,8 +12,8 @@ import math
 import random
 from dataclasses import dataclass, field
 
+from nao.field import HALF_LENGTH_M, HALF_WIDTH_M
 from nao.model import BEAM_TORSO_HEIGHT_M
-from server.field import HALF_LENGTH_M, HALF_WIDTH_M
 
 #: Play-mode strings in SimSpark's index order (soccertypes.h).
 PLAY_MODES: tuple[str, ...] = (

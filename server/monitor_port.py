@@ -27,9 +27,9 @@ from typing import Any
 
 import numpy as np
 
+from nao import field as fld
 from nao.model import BEAM_TORSO_HEIGHT_M
 from server import bounds
-from server import field as fld
 from server.effectors import Problem
 from server.game_log import GameLog, GameLogError
 from server.game_state import TEAM_YAW_OFFSET_DEG

@@ -23,7 +23,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from server import field as fld
+from nao import field as fld
 
 #: SimSpark's RuleGoalPauseTime, s.
 GOAL_PAUSE_S = 3.0

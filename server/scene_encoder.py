@@ -45,8 +45,8 @@ from functools import cache, lru_cache
 
 import numpy as np
 
+from nao import field as fld
 from nao.model import BEAM_TORSO_HEIGHT_M, NaoModel, nao_model
-from server import field as fld
 from server.game_state import PLAY_MODES
 
 #: A transform element must change by more than this to be resent in a partial update.

@@ -33,8 +33,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from nao import field as fld
 from nao.spatial import matrix_heading_rad, normalize_deg, quat_xyzw_to_matrix, to_team_frame, to_team_heading_deg
-from server import field as fld
 from simwire.sexp import fmt_fixed
 
 Vec3 = tuple[float, float, float]

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from nao import field as fld
 from nao.model import CAMERA_REL_TORSO_M, nao_model
 from nao.spatial import quat_xyzw_to_matrix, yaw_quat_xyzw
-from server import field as fld
 from server.vision import (
     ROBOT_MARKERS,
     RobotMarkers,

@@ -12,9 +12,9 @@ from conftest import ServerProcess, start_server
 from helpers_agent import RawAgent, drive_until_answered
 from helpers_monitor import parse_see
 
+from nao import field as fld
 from nao.model import CAMERA_REL_TORSO_M
 from nao.spatial import quat_xyzw_to_matrix
-from server import field as fld
 
 EXACT = ["--sync", "--no-real-time", "--no-beam-noise", "--no-vision-noise", "--ground-truth"]
 

@@ -114,7 +114,7 @@ class FieldSpec:
     @classmethod
     def from_constants(cls, constants: Mapping[str, float]) -> FieldSpec:
         """From ``GameInfo.constants`` (FieldLength, FieldWidth, GoalWidth, ...); penalty areas are SimSpark's."""
-        from server import field as fld
+        from nao import field as fld
 
         def get(name: str, default: float) -> float:
             value = float(constants.get(name, default))
