@@ -59,9 +59,6 @@ class PositionSource(Protocol):
         ...
 
 
-# The old name, for algorithms/evaluate.py until it imports nao.spatial (issue 17); not a second copy.
-quat_to_matrix = quat_xyzw_to_matrix
-
 
 def _pose_from_rotation(pos_m: np.ndarray, rot: np.ndarray) -> TorsoPose:
     return TorsoPose(pos_m.copy(), matrix_tilt_deg(rot), math.degrees(matrix_heading_rad(rot)))

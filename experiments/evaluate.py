@@ -46,7 +46,9 @@ import numpy as np
 
 from experiments.cli import EXIT_OK, add_verbose_flag, run_command, setup_logging, usage_error
 from experiments.run_folder import RunFolder, RunFolderError
+from nao.cop import CONTACT_FORCE_N, centre_of_pressure_m, foot_pressure
 from nao.model import CYCLE_S
+from nao.spatial import HEADING_OF_ZERO_YAW_RAD, heading_rad, model_yaw_rad, rot_z
 
 log = logging.getLogger("experiments.evaluate")
 #: Hip pitch perceptors (right, left): lj3 of each leg (lj1 yaw-pitch, lj2 roll, lj3 pitch).
@@ -162,50 +164,28 @@ class TraceSample:
     right_force_n: float
 
 
-def _rot_z(angle_rad: float) -> np.ndarray:
-    c, s = math.cos(angle_rad), math.sin(angle_rad)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def make_sample(time_s: float, joint_deg: Mapping[str, float], com_m: Any, left_foot_m: Any, right_foot_m: Any,
                 torso_quat_xyzw: Any, feet: Mapping[str, tuple[np.ndarray, np.ndarray]]) -> TraceSample | None:
     """A :class:`TraceSample` from ground truth (field frame) and foot pressure readings.
 
-    ``feet``: FRP name ("lf", "rf") -> (centre m (3,), force N (3,)) in the foot frame, for the
-    feet touching the ground. The ZMP is their centre of pressure: each FRP centre is turned
-    into the field frame with the torso's heading (the soles are close to level while walking)
-    and the points are averaged weighted by their vertical force. None without ground truth.
+    ``feet``: FRP name ("lf", "rf", and the toes "lf1", "rf1" of type 4) -> (contact point m (3,),
+    force N (3,)) in that body's frame, for the bodies touching the ground. The ZMP is their
+    centre of pressure (:func:`nao.cop.centre_of_pressure_m`, the reward's formula too); the foot
+    forces include the toes. None without ground truth.
     """
-    from agent_client.position import quat_to_matrix
-
     com, lf, rf, quat = (np.asarray(v, dtype=float) if v is not None else None
                          for v in (com_m, left_foot_m, right_foot_m, torso_quat_xyzw))
     if com is None or lf is None or rf is None or quat is None:
         return None
     if not all(np.all(np.isfinite(v)) for v in (com, lf, rf, quat)):
         return None
-    forward = quat_to_matrix(quat)[:, 1]  # the robot's +y axis
-    heading_rad = math.atan2(forward[1], forward[0])
-    # Foot frame (x right, y forward) -> field: built facing +y, so turn by heading - 90 deg.
-    to_field = _rot_z(heading_rad - math.pi / 2)
-    weighted = np.zeros(2)
-    total_n = 0.0
-    forces = {"lf": 0.0, "rf": 0.0}
-    for frp, foot_pos in (("lf", lf), ("rf", rf)):
-        reading = feet.get(frp)
-        if reading is None:
-            continue
-        center, force = (np.asarray(v, dtype=float) for v in reading)
-        fz = float(force[2]) if math.isfinite(force[2]) else 0.0
-        forces[frp] = max(0.0, fz)
-        if fz > 1.0 and np.all(np.isfinite(center)):
-            weighted += fz * (foot_pos + to_field @ center)[:2]
-            total_n += fz
+    cop_local, force = foot_pressure(feet)
+    zmp = centre_of_pressure_m(np.stack([lf, rf]), cop_local, force, model_yaw_rad(quat))
     return TraceSample(
         time_s=time_s, hip_pitch_r_deg=float(joint_deg.get(HIP_PITCH[0], math.nan)),
         hip_pitch_l_deg=float(joint_deg.get(HIP_PITCH[1], math.nan)), com_m=com, left_foot_m=lf, right_foot_m=rf,
-        heading_deg=math.degrees(heading_rad), zmp_m=weighted / total_n if total_n > 0 else np.full(2, math.nan),
-        left_force_n=forces["lf"], right_force_n=forces["rf"],
+        heading_deg=math.degrees(heading_rad(quat)), zmp_m=zmp[:2] if zmp is not None else np.full(2, math.nan),
+        left_force_n=float(force[0]), right_force_n=float(force[1]),
     )
 
 
@@ -221,7 +201,7 @@ def sample_from_perception(perception: Any, time_s: float) -> TraceSample | None
 
 def sample_from_worker_state(state: Mapping[str, Any], joint_names: Sequence[str], frp_names: Sequence[str],
                              time_s: float) -> TraceSample | None:
-    """:func:`make_sample` from an agent worker's raw state (``GetState``, see agent_client/worker.py)."""
+    """:func:`make_sample` from an agent worker's state (``GetState``, :class:`control_protocol.types.WorkerState`)."""
     joints = dict(zip(joint_names, np.asarray(state["joint_deg"], dtype=float).tolist()))
     centers = np.asarray(state.get("frp_center_m", np.zeros((0, 3))), dtype=float)
     forces = np.asarray(state.get("frp_force_n", np.zeros((0, 3))), dtype=float)
@@ -346,10 +326,9 @@ def plot_traces(traces: Mapping[str, Sequence[TraceSample]], out_dir: Path, *, w
         ax = axes[k][0]
         last_drawn: dict[str, np.ndarray] = {}
         for s in samples:
-            h = math.radians(s.heading_deg) - math.pi / 2
-            rot = _rot_z(h)[:2, :2]
+            rot = rot_z(math.radians(s.heading_deg) - HEADING_OF_ZERO_YAW_RAD)[:2, :2]
             for name, pos, fz in (("l", s.left_foot_m, s.left_force_n), ("r", s.right_foot_m, s.right_force_n)):
-                if fz < 1.0:
+                if fz < CONTACT_FORCE_N:
                     continue
                 prev = last_drawn.get(name)
                 if prev is not None and np.linalg.norm(prev - pos[:2]) < 0.02:

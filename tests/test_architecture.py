@@ -29,7 +29,8 @@ def _allowed_table() -> dict[str, set[str]]:
         if len(cells) < 2 or not cells[0].startswith("`"):
             continue
         package = cells[0].strip("`/")
-        targets = set(re.findall(r"`([a-z_.]+)`", cells[1]))
+        # A row may name its own modules to say what it holds; those are not edges.
+        targets = {t for t in re.findall(r"`([a-z_.]+)`", cells[1]) if t.split(".")[0] != package}
         table[package] = targets
     return table
 
