@@ -16,7 +16,8 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-test: $(STAMP)
+# Lint and types first (seconds), then the whole suite.
+test: $(STAMP) lint typecheck
 	$(PY) -m pytest -q
 
 # The tests marked `fast` (pyproject.toml markers): no server or worker process, under a minute.

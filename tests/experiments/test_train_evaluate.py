@@ -23,8 +23,8 @@ from experiments.evaluate import (
 from experiments.run_folder import moving_average
 from experiments.train import train
 
-REPO = Path(__file__).resolve().parent.parent
-TESTS = Path(__file__).resolve().parent
+REPO = Path(__file__).resolve().parents[2]
+TESTS = Path(__file__).resolve().parents[1]
 FACING_X = np.array([0.0, 0.0, -math.sqrt(0.5), math.sqrt(0.5)])  # model yaw -90 deg: the robot faces +x
 
 

@@ -23,7 +23,7 @@ from pathlib import Path
 import pytest
 from conftest import child_pids, free_port
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 READY = "gaitforge worker control listening:"
 
 

@@ -3,7 +3,7 @@
 Spaces and check_env, the env's time limit (truncated, never terminated; Gymnasium's outer
 TimeLimit), falls, rewards and their terms, the GaitParams walk (chunks, heading, penalty),
 seeding, the vector env's autoreset modes and a dead worker. The same behaviour against real
-workers is tests/test_gym_envs.py.
+workers is tests/gym_bridge/test_gym_envs.py.
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ import pytest
 from experiments.config import load_config
 from experiments.train import make_algorithm, train
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 CLOCK_COLUMNS = {"time_s", "wall_s"}
 
 PER_CYCLE = ["env.settings.max_episode_steps=20", "env.settings.settle_s=0.2", "train.checkpoint_every=0"]

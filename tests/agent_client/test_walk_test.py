@@ -19,7 +19,7 @@ from agent_client.position import GroundTruthSource, LegOdometrySource
 from agent_client.walk_test import TrialResult, WalkTestConfig, format_table, summarize
 from nao.spatial import quat_xyzw_to_matrix
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def test_one_metre_trial_end_to_end_writes_valid_json(tmp_path):

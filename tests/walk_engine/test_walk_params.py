@@ -10,7 +10,7 @@ from walk_engine.params import PARAM_SPECS, WalkParams, load_params, param_bound
 pytestmark = pytest.mark.fast
 
 # CI checks shared/ out at ../shared relative to the repository root.
-REF_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "reference" / "ut-walk-params"
+REF_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "reference" / "ut-walk-params"
 
 
 def test_every_spec_is_a_field_with_sane_bounds():

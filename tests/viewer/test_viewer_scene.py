@@ -134,7 +134,7 @@ def test_iter_game_log_reads_plain_and_compressed_logs(tmp_path: Path, suffix: s
 def test_reads_a_real_rcssserver3d_stream() -> None:
     """A full state and a later partial update captured from the reference rcssserver3d (one type-1 robot)."""
     scene = SceneState()
-    for message in iter_game_log(Path(__file__).parent / "data" / "rcssserver3d_monitor_1robot.log"):
+    for message in iter_game_log(Path(__file__).resolve().parents[1] / "data" / "rcssserver3d_monitor_1robot.log"):
         scene.apply(message)
     (robot,) = scene.robots()
     assert (robot.side, robot.unum, robot.robot_type) == ("left", 1, 1)

@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 TINY = ["--budget", "4", "--trials", "1", "--distance", "1", "--set", "algo.cmaes.popsize=4",
         "--set", "env.settings.walk_time_s=1.0", "--set", "env.settings.settle_s=0.2"]
 

@@ -25,8 +25,8 @@ from experiments.config import load_config
 from experiments.run_folder import RunFolder
 from experiments.train import algorithm_class, build_env, train
 
-REPO = Path(__file__).resolve().parent.parent
-TESTS = Path(__file__).resolve().parent
+REPO = Path(__file__).resolve().parents[2]
+TESTS = Path(__file__).resolve().parents[1]
 #: Columns that depend on the wall clock, never on the seed.
 CLOCK_COLUMNS = {"time_s", "wall_s"}
 

@@ -21,7 +21,7 @@ from viewer.video import (
     walked_distance_m,
 )
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 
 
 def robot_mask(image: np.ndarray) -> np.ndarray:

@@ -17,7 +17,7 @@ from agent_client.local_server import LocalServer
 from nao.model import nao_model
 from walk_engine import servo_velocities
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture

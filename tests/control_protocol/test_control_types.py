@@ -12,7 +12,7 @@ from control_protocol.types import ConnectInfo, RewardIngredients, StepResult, W
 
 pytestmark = pytest.mark.fast
 
-PROTOCOL = (Path(__file__).resolve().parents[1] / "protocol.md").read_text()
+PROTOCOL = (Path(__file__).resolve().parents[2] / "protocol.md").read_text()
 SECTION = PROTOCOL[PROTOCOL.index("## Control protocol"):]
 
 

@@ -21,7 +21,7 @@ from experiments.config import (
 
 pytestmark = pytest.mark.fast
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 CONFIGS = sorted((REPO / "configs").glob("*.toml"))
 
 BASE = {
