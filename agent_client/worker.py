@@ -53,6 +53,7 @@ from agent_client.perception import Perception
 from control_protocol.schema import DEFAULT_ACTION_JOINTS, READY_PREFIX, ErrorKind, RequestError
 from control_protocol.types import ConnectInfo, RewardIngredients, StepResult, WorkerState
 from nao.model import BEAM_TORSO_HEIGHT_M, nao_model
+from nao.spatial import beam_model_yaw_offset_deg
 from simwire import encode_frame
 from simwire.framing import FrameDecoder, FrameTooLarge
 from walk_engine import SensorInput, WalkCommand, WalkEngine, WalkParams, load_params
@@ -361,7 +362,7 @@ class RobotWorker:
         x, y, rot = beam
         left = agent.side != "right"
         field_x, field_y = (x, y) if left else (-x, -y)
-        yaw = rot - 90.0 if left else rot + 90.0
+        yaw = rot + beam_model_yaw_offset_deg("left" if left else "right")
         team = "Left" if left else "Right"
         try:
             if self._monitor is None:

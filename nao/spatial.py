@@ -154,3 +154,12 @@ def to_team_frame(vec_m: Sequence[float] | np.ndarray, side: TeamSide) -> np.nda
 def to_team_heading_deg(heading_deg: float, side: TeamSide) -> float:
     """A field-frame heading as the team ``side`` sees it (and back): +180 deg for ``"right"``, in (-180, 180]."""
     return normalize_deg(heading_deg + 180.0) if side == "right" else heading_deg
+
+
+def beam_model_yaw_offset_deg(side: TeamSide) -> float:
+    """Model yaw minus a beam's ``rot`` for team ``side``, deg: -90 left, +90 right.
+
+    A beam's rot is the heading in the team's frame (0 = toward the opponent goal); model yaw 0
+    faces field +y (:data:`HEADING_OF_ZERO_YAW_RAD`), and the right team's frame is turned by 180.
+    """
+    return normalize_deg((180.0 if side == "right" else 0.0) - math.degrees(HEADING_OF_ZERO_YAW_RAD))

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 from nao.field import HALF_LENGTH_M, HALF_WIDTH_M
 from nao.model import BEAM_TORSO_HEIGHT_M
+from nao.spatial import beam_model_yaw_offset_deg
 
 #: Play-mode strings in SimSpark's index order (soccertypes.h).
 PLAY_MODES: tuple[str, ...] = (
@@ -37,7 +38,7 @@ INIT_COLUMN_STEP_X_M = 2 * BEAM_TORSO_HEIGHT_M
 BEAM_NOISE_XY_M = 0.05
 BEAM_NOISE_ANGLE_DEG = 10.0
 #: Model yaw added to a beam's rot, and the init yaw: both teams face the opponent goal.
-TEAM_YAW_OFFSET_DEG = {"left": -90.0, "right": 90.0}
+TEAM_YAW_OFFSET_DEG = {side: beam_model_yaw_offset_deg(side) for side in ("left", "right")}
 #: SimSpark's robot-type rules per team (naosoccersim.rb).
 MAX_ROBOT_TYPE_COUNT = 7
 MAX_SUM_TWO_ROBOT_TYPES = 9

@@ -118,3 +118,16 @@ def test_team_frames_flip_the_right_team_and_back() -> None:
     h = math.radians(40.0)
     fwd = to_team_frame((math.cos(h), math.sin(h), 0.0), "right")
     assert math.degrees(math.atan2(fwd[1], fwd[0])) == pytest.approx(to_team_heading_deg(40.0, "right"))
+
+
+def test_beam_model_yaw_offset_faces_each_team_toward_the_opponent_goal() -> None:
+    from nao.spatial import HEADING_OF_ZERO_YAW_RAD, beam_model_yaw_offset_deg, to_team_heading_deg
+
+    for side in ("left", "right"):
+        for rot_deg in (0.0, 45.0, -120.0):
+            model_yaw_deg = rot_deg + beam_model_yaw_offset_deg(side)
+            field_heading_deg = model_yaw_deg + math.degrees(HEADING_OF_ZERO_YAW_RAD)
+            # The beam's rot is the heading in the team's own frame.
+            assert to_team_heading_deg(normalize_deg(field_heading_deg), side) == pytest.approx(normalize_deg(rot_deg))
+    assert beam_model_yaw_offset_deg("left") == -90.0
+    assert beam_model_yaw_offset_deg("right") == 90.0
