@@ -14,11 +14,8 @@ import numpy as np
 from control_protocol.types import WorkerState
 from gym_bridge.rewards import RewardConfig, RewardInputs, reference_heights_m
 from nao.cop import foot_pressure
-from nao.model import nao_model
+from nao.model import GRAVITY_MPS2, nao_model
 from nao.spatial import HEADING_OF_ZERO_YAW_RAD, heading_rad, tilt_deg
-
-#: Standard gravity used for the robot weight, m/s^2.
-GRAVITY_MPS2 = 9.81
 
 State = WorkerState
 

@@ -25,6 +25,8 @@ from typing import Literal
 
 #: One simulation cycle, s (SimSpark's 20 ms step; every perception is one cycle).
 CYCLE_S = 0.02
+#: Standard gravity of SimSpark's world, m/s^2 (the accelerometer reads about +this on z at rest).
+GRAVITY_MPS2 = 9.81
 #: SimSpark's default joint speed limit, pi * 351.77 / 180 rad/s.
 MAX_JOINT_SPEED_RPS = math.pi * 351.77 / 180.0
 #: Maximum motor torque of every hinge, N*m (hingejoint.rsg setMaxMotorForce).

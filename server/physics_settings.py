@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
-from nao.model import CYCLE_S
+from nao.model import CYCLE_S, GRAVITY_MPS2
 
 #: Names of the constraint solvers ``PhysicsSettings.solver`` accepts.
 SOLVERS = ("dantzig", "pgs")
@@ -35,7 +35,7 @@ class PhysicsSettings:
     #: It regularises the redundant contact rows of two flat feet: with 0 the direct solver fails.
     global_cfm: float = 1e-5
     #: Gravity magnitude, m/s^2 (acts along world -z).
-    gravity_mps2: float = 9.81
+    gravity_mps2: float = GRAVITY_MPS2
 
     #: Coulomb friction coefficient of every robot body; pybullet multiplies the two surfaces'
     #: coefficients, and the ground's is 1, so this is the foot-ground mu (SimSpark: infinite).

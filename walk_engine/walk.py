@@ -25,7 +25,7 @@ from typing import Literal
 
 import numpy as np
 
-from nao.model import CYCLE_S
+from nao.model import CYCLE_S, GRAVITY_MPS2
 from nao.spatial import lean_matrix, rot_x, rot_z
 from walk_engine.gait import FootTarget, StepSize, cycle_phase, foot_targets, lipm_k, next_phase_start, stand_targets
 from walk_engine.kinematics import kinematics, leg_ik
@@ -78,7 +78,7 @@ class SensorInput:
 
     joint_deg: Mapping[str, float]
     gyro_dps: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    acc_mps2: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 9.81]))
+    acc_mps2: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, GRAVITY_MPS2]))
     torso_roll_rad: float = 0.0
     torso_pitch_rad: float = 0.0
     left_force_n: float = 0.0
