@@ -98,6 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="servo P gain, rad/s per degree of error (default: the walk engine's, 0.15)")
     ap.add_argument("--servo-predict", action="store_true",
                     help="servo works on the angle predicted after the pending command (the 2-cycle delay)")
+    ap.add_argument("--no-get-up", action="store_true",
+                    help="do not stand up again after a fall (the get-up is on by default; --control workers "
+                         "never get up: a fall ends their episode)")
     ap.add_argument("--recv-timeout", type=float, default=30.0, metavar="S",
                     help="give up when the server sends nothing for S seconds (default %(default)s)")
     ap.add_argument("-v", "--verbose", action="store_true", help="debug logging")
@@ -122,6 +125,8 @@ def _child_args(args: argparse.Namespace, unum: int, index: int) -> list[str]:
         out += ["--servo-gain", repr(args.servo_gain)]
     if args.servo_predict:
         out.append("--servo-predict")
+    if args.no_get_up:
+        out.append("--no-get-up")
     if args.params:
         out += ["--params", args.params]
     if args.beam is not None:
@@ -145,6 +150,7 @@ def run_single(args: argparse.Namespace) -> int:
         host=args.host, port=args.port, team=args.team, unum=args.unum or 0, robot_type=args.robot_type,
         use_nao_rsg=args.nao_rsg, params_path=args.params, command=args.command, beam=args.beam,
         recv_timeout_s=args.recv_timeout, servo_gain=args.servo_gain, servo_predict=args.servo_predict,
+        get_up=not args.no_get_up,
     )
 
     def on_term(_signum: int, _frame: object) -> None:

@@ -26,6 +26,7 @@ import numpy as np
 
 from agent_client.connection import ServerConnection
 from agent_client.effectors import SYN, beam_message, init_message, joint_velocity_message, scene_message
+from agent_client.getup import GetUp
 from agent_client.perception import Perception, parse_perception
 from nao.model import CYCLE_S, nao_model
 from walk_engine.tilt import TiltEstimator
@@ -82,6 +83,10 @@ class AgentConfig:
     servo_gain: float | None = None
     #: Servo error from the angle predicted after the still-pending previous command (2-cycle delay).
     servo_predict: bool = False
+    #: Stand up again after a fall (agent_client/getup.py), then walk on. Off here, so library users
+    #: (the gym worker, whose episodes end at a fall, walk_test, benchmarks) keep their behaviour;
+    #: ``python -m agent_client`` turns it on (``--no-get-up`` keeps it off).
+    get_up: bool = False
 
 
 @dataclass
@@ -155,6 +160,8 @@ class NaoAgent:
         self._make_sensors = make_sensors
         self._tilt = TiltEstimator(dt_s=CYCLE_S)
         self._level_cycles_left = 0
+        #: The get-up behaviour (None when ``config.get_up`` is off).
+        self.get_up: GetUp | None = GetUp(config.robot_type) if config.get_up else None
         self.command = make_command(*config.command)
         self.connection: ServerConnection | None = None
         self.unum: int | None = None
@@ -262,6 +269,8 @@ class NaoAgent:
         """
         self._tilt.reset(roll_rad=0.0, pitch_rad=0.0)
         self._level_cycles_left = BEAM_LANDING_CYCLES
+        if self.get_up is not None:
+            self.get_up.reset()
 
     # --- the per-cycle step -------------------------------------------------------------------
 
@@ -274,7 +283,22 @@ class NaoAgent:
         return joint_velocity_message(self.compute_velocities(perception), self._effector_order)
 
     def compute_velocities(self, perception: Perception) -> dict[str, float]:
-        """Tilt estimate, walk engine step and servo: effector name -> rad/s for this perception."""
+        """Tilt estimate, walk engine step and servo: effector name -> rad/s for this perception.
+
+        With the get-up on, a fall hands the joints to :class:`~agent_client.getup.GetUp` until the
+        robot stands still again; then the walk restarts from standing (engine reset, tilt filter
+        restarted from the next ACC reading) and goes on with the same command.
+        """
+        if self.get_up is not None:
+            targets = self.get_up.update(perception.acc_mps2, perception.gyro_dps, self._joint_deg)
+            if targets is not None:
+                self.last_velocities_rps = self.get_up.velocities(targets, self._joint_deg)
+                return self.last_velocities_rps
+            if self.get_up.stood_up:
+                log.info("stood up again (get-up %d, after %d attempt(s))", self.get_up.successes, self.get_up.attempts)
+                self.engine.reset()
+                self._tilt.reset()
+                self._level_cycles_left = 0
         acc = perception.acc_mps2
         if not abs(float(np.linalg.norm(acc)) - GRAVITY_MPS2) < ACC_GATE_MPS2:  # also catches NaN
             acc = np.full(3, math.nan)

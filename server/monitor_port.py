@@ -212,7 +212,8 @@ class MonitorPort:
                     raise ValueError(f"unknown joint {clip(name, 20)!r} for robot type {robot.robot_type}") from None
                 joints[joint.perceptor] = bounds.joint_deg(deg, f"joint {joint.perceptor}", joint.min_deg,
                                                            joint.max_deg)
-            robot.world.reset_robot(robot.robot_id, cmd.pos_m, cmd.model_yaw_deg, joints)
+            robot.world.reset_robot(robot.robot_id, cmd.pos_m, cmd.model_yaw_deg, joints,
+                                    pitch_deg=cmd.pitch_deg, roll_deg=cmd.roll_deg)
             if self.cut_log_per_episode and self.game_log is not None and self.game_log.active:
                 try:
                     self.game_log.cut()  # a new episode, a new file

@@ -25,10 +25,12 @@ getAck              ``(getAck)`` (accepted, does nothing, as in SimSpark)
 ==================  =========================================================================
 
 gaitforge extension, for episode resets:
-``(gfReset (unum 1) (team Left) (pos x y z) [(yaw deg)] [(joints (rlj3 10) (llj3 10) ...)])``
+``(gfReset (unum 1) (team Left) (pos x y z) [(yaw deg)] [(pitch deg)] [(roll deg)] [(joints (rlj3 10) ...)])``
 puts that robot into a clean start state within one cycle: the torso at ``pos``
-(global frame, m) with pure model yaw ``yaw`` (degrees, 0 = facing +y, -90 =
-facing +x, as in ``move``; default 0), every joint at the listed angle in
+(global frame, m) with model yaw ``yaw`` (degrees, 0 = facing +y, -90 =
+facing +x, as in ``move``; default 0), then leaned by ``pitch`` (> 0 forward; 90 lies
+face down, -90 face up) and ``roll`` (> 0 onto its right side) about the torso's own axes
+(default 0; a leaned robot is raised until no part is below the ground), every joint at the listed angle in
 degrees (perceptor or effector names; joints not listed go to 0), every body's
 linear and angular velocity and every motor command zero.
 
@@ -158,6 +160,9 @@ class ResetRobotCommand:
     model_yaw_deg: float = 0.0
     #: Joint name (perceptor or effector) -> angle in degrees; unlisted joints go to 0.
     joint_deg: dict[str, float] = field(default_factory=dict)
+    #: Lean after the yaw, deg: pitch > 0 forward (90: face down, -90: face up), roll > 0 to the right.
+    pitch_deg: float = 0.0
+    roll_deg: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -364,7 +369,7 @@ def _parse_score(args: list[SExp]) -> ScoreCommand:
 
 def _parse_reset(args: list[SExp]) -> ResetRobotCommand:
     opts = _options(args)
-    unknown = set(opts) - {"unum", "team", "pos", "yaw", "joints"}
+    unknown = set(opts) - {"unum", "team", "pos", "yaw", "pitch", "roll", "joints"}
     if unknown:
         raise TrainerCommandError(f"unknown gfReset option(s) {clip(str(sorted(unknown)))}")
     player = _player(opts, required=True)
@@ -372,14 +377,15 @@ def _parse_reset(args: list[SExp]) -> ResetRobotCommand:
     if "pos" not in opts:
         raise TrainerCommandError("gfReset needs (pos x y z)")
     pos = _vector(bounds.position, opts["pos"], "pos")
-    yaw = _bounded(bounds.angle_deg, _single_atom("yaw", opts["yaw"]), "yaw") if "yaw" in opts else 0.0
+    yaw, pitch, roll = (_bounded(bounds.angle_deg, _single_atom(name, opts[name]), name) if name in opts else 0.0
+                        for name in ("yaw", "pitch", "roll"))
     joints: dict[str, float] = {}
     for entry in opts.get("joints", []):
         if (not isinstance(entry, list) or len(entry) != 2 or not isinstance(entry[0], str)
                 or not isinstance(entry[1], str)):
             raise TrainerCommandError(f"joints entries are (name degrees), got {clip(format_sexp(entry))!r}")
         joints[entry[0]] = _number(entry[1], f"joint {clip(entry[0], 20)}")
-    return ResetRobotCommand(player, pos, yaw, joints)  # type: ignore[arg-type]
+    return ResetRobotCommand(player, pos, yaw, joints, pitch, roll)  # type: ignore[arg-type]
 
 
 def _parse_log_cut(args: list[SExp]) -> LogCutCommand:

@@ -109,6 +109,19 @@ def _finite(value: float, what: str) -> float:
     return v
 
 
+def _lean_quat_xyzw(model_yaw_deg: float, pitch_deg: float, roll_deg: float) -> tuple[float, float, float, float]:
+    """Quaternion of ``rot_z(yaw) @ lean_matrix(pitch, roll)``: yaw about world z, then the lean (deg)."""
+    if pitch_deg == 0.0 and roll_deg == 0.0:
+        return yaw_quat_xyzw(model_yaw_deg)
+    half_p, half_r = math.radians(-pitch_deg) / 2.0, math.radians(roll_deg) / 2.0
+    q_pitch = (math.sin(half_p), 0.0, 0.0, math.cos(half_p))
+    q_roll = (0.0, math.sin(half_r), 0.0, math.cos(half_r))
+    _, lean = pb.multiplyTransforms((0.0, 0.0, 0.0), q_pitch, (0.0, 0.0, 0.0), q_roll)
+    _, orn = pb.multiplyTransforms((0.0, 0.0, 0.0), yaw_quat_xyzw(model_yaw_deg), (0.0, 0.0, 0.0), lean)
+    x, y, z, w = orn
+    return (float(x), float(y), float(z), float(w))
+
+
 def _rot(orn_xyzw: Sequence[float], client: int) -> np.ndarray:
     """(3, 3) rotation matrix body -> world of a quaternion xyzw."""
     return np.asarray(pb.getMatrixFromQuaternion(orn_xyzw, physicsClientId=client)).reshape(3, 3)
@@ -295,18 +308,27 @@ class World:
         self._place(robot, pos, orn, self._joint_rad(robot))
 
     def reset_robot(self, robot_id: int, torso_pos_m: Sequence[float], model_yaw_deg: float,
-                    joint_deg: dict[str, float] | None = None) -> None:
+                    joint_deg: dict[str, float] | None = None, *, pitch_deg: float = 0.0,
+                    roll_deg: float = 0.0) -> None:
         """Clean start state in one call.
 
-        Torso at ``torso_pos_m`` with pure yaw ``model_yaw_deg``; joint angles from
-        ``joint_deg`` (perceptor name -> degrees; missing joints 0; unknown name ->
-        KeyError); every velocity and motor command 0; the ACC reads as at rest next.
-        The multibody is rebuilt, so no contact or solver state survives from before.
+        Torso at ``torso_pos_m`` turned by ``model_yaw_deg`` about world z, then leaned by
+        ``pitch_deg`` (> 0 forward: 90 lies face down, -90 face up) and ``roll_deg`` (> 0 onto
+        the robot's right side) about its own axes, the angles of
+        :class:`walk_engine.tilt.TiltEstimator` (:func:`nao.spatial.lean_matrix`); joint angles
+        from ``joint_deg`` (perceptor name -> degrees; missing joints 0; unknown name ->
+        KeyError); every velocity and motor command 0; the ACC reads as at rest next. A leaned
+        robot (pitch or roll not 0) that would start with a part below the ground (a lying
+        torso at a standing height's z, say) is raised until its lowest point is on the
+        ground; an upright one keeps ``torso_pos_m`` exactly. The multibody is rebuilt,
+        so no contact or solver state survives from before.
         """
         robot = self._robot(robot_id)
         model = robot.built.model
         pos = _vec3(torso_pos_m, "torso_pos_m")
         yaw = _finite(model_yaw_deg, "model_yaw_deg")
+        pitch = _finite(pitch_deg, "pitch_deg")
+        roll = _finite(roll_deg, "roll_deg")
         q = np.zeros(len(model.joints))
         if joint_deg:
             names = {j.perceptor: k for k, j in enumerate(model.joints)}
@@ -314,13 +336,40 @@ class World:
                 if name not in names:
                     raise KeyError(f"unknown joint {name!r} for robot type {model.robot_type}")
                 q[names[name]] = math.radians(_finite(deg, f"joint_deg[{name!r}]"))
-        orn = yaw_quat_xyzw(yaw)
+        orn = _lean_quat_xyzw(yaw, pitch, roll)
         fresh = _Robot(build_robot(self._cid, model, pos, orn, self.settings, self._shapes), self.settings)
         pb.removeBody(robot.built.body_id, physicsClientId=self._cid)
         self._robots[robot_id] = fresh
         self._place(fresh, pos, orn, q)
+        # Only a leaned robot is raised: an upright reset keeps its z exactly (the gym's resets).
+        below_m = -self._lowest_point_z_m(fresh) if (pitch or roll) else 0.0
+        if below_m > 0.0:
+            self._place(fresh, (pos[0], pos[1], pos[2] + below_m), orn, q)
         # As at rest: the next ACC update sees no velocity change.
         fresh.acc_mps2 = _rot(orn, self._cid).T @ np.array([0.0, 0.0, self.settings.gravity_mps2])
+
+    def _lowest_point_z_m(self, robot: _Robot) -> float:
+        """World z of the lowest point of the robot's collision shapes, m (after a placement)."""
+        c = self._cid
+        b = robot.built.body_id
+        lowest = math.inf
+        for body in robot.built.model.bodies:
+            if not body.collides:
+                continue
+            link = robot.built.link_of_body[body.name]
+            if link == TORSO_LINK:
+                centre, orn = pb.getBasePositionAndOrientation(b, physicsClientId=c)
+            else:
+                centre, orn = pb.getLinkState(b, link, computeForwardKinematics=1, physicsClientId=c)[:2]
+            rot_z_row = _rot(orn, c)[2]  # world z of each body axis
+            if body.shape == "box":
+                reach = 0.5 * float(np.abs(rot_z_row) @ np.asarray(body.size_m))
+            elif body.shape == "sphere":
+                reach = body.size_m[0]
+            else:  # capsule along the body's z
+                reach = body.size_m[0] + 0.5 * body.size_m[1] * abs(float(rot_z_row[2]))
+            lowest = min(lowest, centre[2] - reach)
+        return lowest
 
     def _place(self, robot: _Robot, pos: tuple[float, float, float], orn: Sequence[float], q_rad: np.ndarray) -> None:
         """Set torso pose and joint angles, zero every velocity (bodies and joints)."""

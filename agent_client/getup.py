@@ -1,0 +1,419 @@
+"""Get-up: notice a fall from the robot's own IMU, and stand a lying Nao up again by keyframes.
+
+Everything here reads only what the agent perceives: the accelerometer (ACC, specific force in
+the torso frame, about +9.81 m/s^2 on z when upright) and the gyro (GYR, deg/s). At rest the
+ACC vector points "up" in torso coordinates, so its direction tells the posture:
+
+===============  ======================  ==========================================
+posture          ACC direction (torso)   meaning
+===============  ======================  ==========================================
+``UPRIGHT``      +z                      torso tilt under :data:`FALL_TILT_DEG`
+``FACE_DOWN``    -y                      chest on the ground (fell forward)
+``FACE_UP``      +y                      back on the ground (fell backward)
+``RIGHT_SIDE``   -x                      lying on the right side
+``LEFT_SIDE``    +x                      lying on the left side
+===============  ======================  ==========================================
+
+A motion is a :class:`Motion`: keyframes written as a text table (one row per keyframe, the
+time to reach it in s, then joint angles in deg for the right side; the left side is its mirror
+image, see :data:`MIRRORED`). :class:`KeyframePlayer` interpolates the targets linearly from
+where the joints were when each keyframe started, and the servo is the walk engine's
+(:func:`walk_engine.servo.servo_velocities`, joint velocity = gain * (target - measured), clamped
+to each joint's speed limit).
+
+:class:`GetUp` is the whole behaviour, one call per cycle: watch for a fall; once fallen, relax
+into a lying pose until still, pick the motion for the posture (a side roll first when lying on a
+side), play it, then check that the robot is upright and still; if not, start over (a retry).
+:class:`agent_client.agent.NaoAgent` runs it when ``AgentConfig.get_up`` is on and hands control
+back to the walk engine when it reports :attr:`GetUpState.DONE`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+from nao.model import CYCLE_S, nao_model
+from walk_engine.servo import servo_velocities
+
+#: Torso tilt beyond which the robot counts as fallen, deg (the angle between the ACC vector and torso z).
+FALL_TILT_DEG = 60.0
+#: Tilt under which a finished get-up counts as standing, deg.
+UPRIGHT_TILT_DEG = 25.0
+#: Cycles the tilt must stay beyond :data:`FALL_TILT_DEG` before the get-up starts (a stumble that
+#: recovers within 0.1 s is not a fall).
+FALL_CONFIRM_CYCLES = 5
+#: ACC readings further than this from 1 g are impacts, not gravity: ignored for the posture, m/s^2.
+ACC_GATE_MPS2 = 3.0
+GRAVITY_MPS2 = 9.81
+#: "Still": the largest gyro component under this, deg/s.
+STILL_GYRO_DPS = 30.0
+#: Cycles of stillness that end the settle phase and confirm a stand.
+STILL_CYCLES = 5
+#: Longest settle before a motion starts anyway (a robot that rocks on its back), s.
+SETTLE_MAX_S = 1.0
+#: Longest wait after a motion for the robot to be upright and still, s; then a retry.
+VERIFY_MAX_S = 1.0
+#: Low-pass time constant of the gravity direction, s (ACC is noisy while limbs hit the ground).
+GRAVITY_FILTER_S = 0.06
+#: Servo P gain of the get-up motions, rad/s per degree of error (the walk uses 0.15; get-ups need to
+#: follow fast keyframes, so stiffer, still clamped to each joint's speed limit).
+GETUP_GAIN = 0.5
+
+#: Joints whose left angle is minus the right angle in a mirror-symmetric pose (roll and yaw axes);
+#: the others (pitch axes and the 45-degree hip yaw-pitch) take the same angle on both sides.
+MIRRORED = frozenset({"lj2", "lj6", "aj2", "aj3", "aj4"})
+
+
+class Posture(Enum):
+    UPRIGHT = "upright"
+    FACE_DOWN = "face down"
+    FACE_UP = "face up"
+    RIGHT_SIDE = "right side"
+    LEFT_SIDE = "left side"
+
+
+def posture_from_gravity(acc_mps2: np.ndarray | tuple[float, float, float],
+                         fall_tilt_deg: float = FALL_TILT_DEG) -> Posture:
+    """The posture that a (filtered) ACC vector (3,), torso frame, m/s^2, says the robot is in.
+
+    Upright while the tilt (angle of ACC from torso +z) is under ``fall_tilt_deg``; otherwise the
+    torso axis nearest to "up" names the side it lies on. A zero or non-finite vector -> ValueError.
+    """
+    a = np.asarray(acc_mps2, dtype=float)
+    norm = float(np.linalg.norm(a))
+    if not (norm > 0.0 and math.isfinite(norm)):
+        raise ValueError(f"no gravity direction in ACC {a.tolist()!r}")
+    up = a / norm
+    if up[2] > math.cos(math.radians(fall_tilt_deg)):
+        return Posture.UPRIGHT
+    if abs(up[1]) >= abs(up[0]):
+        return Posture.FACE_DOWN if up[1] < 0 else Posture.FACE_UP
+    return Posture.RIGHT_SIDE if up[0] < 0 else Posture.LEFT_SIDE
+
+
+def tilt_from_gravity_deg(acc_mps2: np.ndarray) -> float:
+    """Angle between the ACC vector (3,) and torso +z, deg, [0, 180]."""
+    a = np.asarray(acc_mps2, dtype=float)
+    return math.degrees(math.acos(max(-1.0, min(1.0, float(a[2] / np.linalg.norm(a))))))
+
+
+# --- keyframe motions -----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Keyframe:
+    """Reach ``targets_deg`` (perceptor name -> deg) ``duration_s`` after the previous keyframe."""
+
+    duration_s: float
+    targets_deg: Mapping[str, float]
+
+
+@dataclass(frozen=True)
+class Motion:
+    name: str
+    keyframes: tuple[Keyframe, ...]
+
+    @property
+    def duration_s(self) -> float:
+        return sum(k.duration_s for k in self.keyframes)
+
+
+def parse_motion(name: str, table: str, robot_type: int = 0) -> Motion:
+    """A :class:`Motion` from a text table.
+
+    First non-comment line: the header ``t_s`` then joint names: without side (``lj3``, ``aj1``)
+    for both sides, or a full perceptor name (``hj1``, ``laj1``) for one joint. Every further
+    line: the time to reach the keyframe (s, > 0) and each column's angle (deg); a side-less
+    column gives the right side's angle and the left side gets the mirror (:data:`MIRRORED`). ``#`` starts a
+    comment. Angles are clipped to the joint ranges of ``robot_type`` (a keyframe may push a
+    joint against its stop on purpose). Bad tables -> ValueError with the line.
+    """
+    model = nao_model(robot_type)
+    header: list[str] | None = None
+    frames: list[Keyframe] = []
+    for line_no, raw in enumerate(table.splitlines(), 1):
+        line = raw.split("#", 1)[0].split()
+        if not line:
+            continue
+        if header is None:
+            if line[0] != "t_s":
+                raise ValueError(f"{name} line {line_no}: the header starts with t_s, got {line[0]!r}")
+            header = line[1:]
+            for j in header:
+                for n in _sides(j, 0.0, model.joint_names):
+                    model.joint(n[0])  # KeyError for a joint this type lacks
+            continue
+        if len(line) != len(header) + 1:
+            raise ValueError(f"{name} line {line_no}: {len(header) + 1} numbers expected, got {len(line)}")
+        try:
+            values = [float(v) for v in line]
+        except ValueError:
+            raise ValueError(f"{name} line {line_no}: not a number in {raw.strip()!r}") from None
+        if not all(math.isfinite(v) for v in values) or values[0] <= 0.0:
+            raise ValueError(f"{name} line {line_no}: times > 0 and finite angles expected")
+        targets: dict[str, float] = {}
+        for j, deg in zip(header, values[1:]):
+            for perceptor, d in _sides(j, deg, model.joint_names):
+                joint = model.joint(perceptor)
+                targets[perceptor] = min(joint.max_deg, max(joint.min_deg, d))
+        frames.append(Keyframe(values[0], targets))
+    if header is None or not frames:
+        raise ValueError(f"{name}: a header and at least one keyframe are needed")
+    return Motion(name, tuple(frames))
+
+
+def _sides(column: str, deg: float, perceptors: tuple[str, ...]) -> list[tuple[str, float]]:
+    """A table column -> (perceptor, deg) pairs: a full name (``hj1``, ``laj1``) is one joint, a
+    side-less one (``lj3``) is both sides, the left mirrored for :data:`MIRRORED` joints."""
+    if column in perceptors:
+        return [(column, deg)]
+    return [(f"r{column}", deg), (f"l{column}", -deg if column in MIRRORED else deg)]
+
+
+class KeyframePlayer:
+    """Targets of one :class:`Motion` over time, linearly from where each keyframe started.
+
+    Call :meth:`start` with the measured angles, then :meth:`targets` once per cycle; a joint a
+    keyframe does not name holds its last target.
+    """
+
+    def __init__(self, motion: Motion, start_deg: Mapping[str, float], dt_s: float = CYCLE_S) -> None:
+        self.motion = motion
+        self.dt_s = dt_s
+        self._index = 0
+        self._elapsed_s = 0.0
+        self._from_deg = dict(start_deg)
+        self._last_deg = dict(start_deg)
+
+    @property
+    def done(self) -> bool:
+        return self._index >= len(self.motion.keyframes)
+
+    def targets(self) -> dict[str, float]:
+        """Joint targets (perceptor -> deg) for the coming cycle; advances time by ``dt_s``."""
+        self._elapsed_s += self.dt_s
+        while not self.done and self._elapsed_s >= self.motion.keyframes[self._index].duration_s - 1e-9:
+            frame = self.motion.keyframes[self._index]
+            self._elapsed_s -= frame.duration_s
+            self._from_deg.update(frame.targets_deg)
+            self._index += 1
+        if self.done:
+            self._last_deg = dict(self._from_deg)
+            return dict(self._last_deg)
+        frame = self.motion.keyframes[self._index]
+        a = self._elapsed_s / frame.duration_s
+        out = dict(self._from_deg)
+        for name, goal in frame.targets_deg.items():
+            start = self._from_deg.get(name, goal)
+            out[name] = start + a * (goal - start)
+        self._last_deg = out
+        return dict(out)
+
+
+# --- the motions ----------------------------------------------------------------------------------
+
+#: Relax into a flat lying pose (arms along the body) before any motion: every get-up then starts
+#: from the same joint angles, whatever the fall left them at.
+LIE_FLAT = """
+t_s   lj1  lj2  lj3  lj4  lj5  lj6  aj1  aj2  aj3  aj4  hj1  hj2
+0.40   0    0    0    0    0    0  -90    0    0    0    0    0
+"""
+
+#: Lying on the right side: swing the upper (left) arm and leg forward, and the torso tips onto
+#: its front. Lying on the left side: the mirror image.
+ROLL_FROM_RIGHT_SIDE = """
+t_s   laj1  laj2  llj3  llj2  raj1
+0.30   90    60    60    20   -90
+0.40   90    60    60    20   -90
+"""
+ROLL_FROM_LEFT_SIDE = """
+t_s   raj1  raj2  rlj3  rlj2  laj1
+0.30   90   -60    60   -20   -90
+0.40   90   -60    60   -20   -90
+"""
+
+
+class GetUpState(Enum):
+    WATCHING = "watching"  # upright, the walk engine has control
+    SETTLING = "settling"  # fallen: relaxing into the lying pose until still
+    MOVING = "moving"  # playing a get-up (or side roll) motion
+    VERIFYING = "verifying"  # motion done: waiting to be upright and still
+
+
+class GetUp:
+    """The whole get-up behaviour; call :meth:`update` every cycle with the robot's own senses.
+
+    ``update`` returns joint targets (perceptor -> deg) while it has control, ``None`` while the
+    walk has it; :attr:`stood_up` turns True for the one update in which control goes back,
+    upright and still (the caller then restarts its walk). ``motions`` maps the two lying postures to their motions
+    (default: :data:`GET_UP_TABLES` of the robot type).
+    """
+
+    def __init__(self, robot_type: int = 0, motions: Mapping[Posture, Motion] | None = None,
+                 gain: float = GETUP_GAIN, dt_s: float = CYCLE_S) -> None:
+        self.robot_type = robot_type
+        self.gain = gain
+        self.dt_s = dt_s
+        self.motions = dict(motions) if motions is not None else default_motions(robot_type)
+        self._lie_flat = parse_motion("lie flat", LIE_FLAT, robot_type)
+        self._rolls = {Posture.RIGHT_SIDE: parse_motion("roll from the right side", ROLL_FROM_RIGHT_SIDE, robot_type),
+                       Posture.LEFT_SIDE: parse_motion("roll from the left side", ROLL_FROM_LEFT_SIDE, robot_type)}
+        #: Motions started since the last success (1 = first try; more = retries).
+        self.attempts = 0
+        #: Successful get-ups so far.
+        self.successes = 0
+        #: True for the one update in which control goes back to the walk, upright and still.
+        self.stood_up = False
+        #: The posture the current motion started from (None while watching).
+        self.posture: Posture | None = None
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to watching, with no gravity estimate (after a beam or a trainer reset)."""
+        self.state = GetUpState.WATCHING
+        self._gravity: np.ndarray | None = None
+        self._fallen_cycles = 0
+        self._still_cycles = 0
+        self._state_s = 0.0
+        self._player: KeyframePlayer | None = None
+        self._hold_deg: dict[str, float] = {}
+        self.posture = None
+        self.attempts = 0
+        self.stood_up = False
+
+    @property
+    def active(self) -> bool:
+        """True while the get-up, not the walk, drives the joints."""
+        return self.state is not GetUpState.WATCHING
+
+    def velocities(self, targets_deg: Mapping[str, float], joint_deg: Mapping[str, float]) -> dict[str, float]:
+        """Joint velocity commands (effector -> rad/s) toward ``targets_deg``: the walk engine's servo, stiffer."""
+        return servo_velocities(targets_deg, joint_deg, self.robot_type, gain=self.gain)
+
+    def update(self, acc_mps2: np.ndarray, gyro_dps: np.ndarray,
+               joint_deg: Mapping[str, float]) -> dict[str, float] | None:
+        """One cycle: ACC (3,) m/s^2 and GYR (3,) deg/s in the torso frame, joint angles (perceptor -> deg)."""
+        self.stood_up = False
+        self._observe(acc_mps2, gyro_dps)
+        self._state_s += self.dt_s
+        if self._gravity is None:
+            return None
+        tilt = tilt_from_gravity_deg(self._gravity)
+        if self.state is GetUpState.WATCHING:
+            self._fallen_cycles = self._fallen_cycles + 1 if tilt > FALL_TILT_DEG else 0
+            if self._fallen_cycles < FALL_CONFIRM_CYCLES:
+                return None
+            self.attempts = 0
+            self._start(GetUpState.SETTLING, self._lie_flat, joint_deg)
+        if self.state is GetUpState.SETTLING:
+            targets = self._next_targets()
+            assert self._player is not None
+            settled = self._player.done and self._still_cycles >= STILL_CYCLES
+            if not (settled or self._state_s >= SETTLE_MAX_S):
+                return targets
+            posture = posture_from_gravity(self._gravity)
+            if posture is Posture.UPRIGHT:  # it never really fell, or a roll left it sitting up
+                self._finish()
+                return None
+            self.posture = posture
+            self.attempts += 1
+            if posture in self._rolls:
+                self._start(GetUpState.MOVING, self._rolls[posture], joint_deg)
+            else:
+                self._start(GetUpState.MOVING, self.motions[posture], joint_deg)
+        if self.state is GetUpState.MOVING:
+            targets = self._next_targets()
+            assert self._player is not None
+            if not self._player.done:
+                return targets
+            if self.posture in self._rolls:  # a side roll: lie flat again and look where it went
+                self._start(GetUpState.SETTLING, self._lie_flat, joint_deg)
+                return self._next_targets()
+            self.state, self._state_s = GetUpState.VERIFYING, 0.0
+            return targets
+        # VERIFYING: hold the last pose until upright and still, or give up and retry.
+        if tilt < UPRIGHT_TILT_DEG and self._still_cycles >= STILL_CYCLES:
+            self._finish()
+            return None
+        if tilt > FALL_TILT_DEG or self._state_s >= VERIFY_MAX_S:
+            self._start(GetUpState.SETTLING, self._lie_flat, joint_deg)
+            return self._next_targets()
+        return dict(self._hold_deg)
+
+    # --- internals ---------------------------------------------------------------------------------
+
+    def _observe(self, acc_mps2: np.ndarray, gyro_dps: np.ndarray) -> None:
+        acc = np.asarray(acc_mps2, dtype=float)
+        gyro = np.asarray(gyro_dps, dtype=float)
+        still = bool(np.isfinite(gyro).all() and float(np.abs(gyro).max()) < STILL_GYRO_DPS)
+        self._still_cycles = self._still_cycles + 1 if still else 0
+        norm = float(np.linalg.norm(acc))
+        if not (math.isfinite(norm) and abs(norm - GRAVITY_MPS2) < ACC_GATE_MPS2):
+            return
+        if self._gravity is None:
+            self._gravity = acc.copy()
+        else:
+            a = self.dt_s / (GRAVITY_FILTER_S + self.dt_s)
+            self._gravity = (1.0 - a) * self._gravity + a * acc
+
+    def _start(self, state: GetUpState, motion: Motion, joint_deg: Mapping[str, float]) -> None:
+        self.state, self._state_s = state, 0.0
+        self._player = KeyframePlayer(motion, joint_deg, self.dt_s)
+
+    def _next_targets(self) -> dict[str, float]:
+        assert self._player is not None
+        self._hold_deg = self._player.targets()
+        return dict(self._hold_deg)
+
+    def _finish(self) -> None:
+        if self.posture is not None:
+            self.successes += 1
+        self.stood_up = True
+        self.state, self._state_s = GetUpState.WATCHING, 0.0
+        self._fallen_cycles = 0
+        self._player = None
+        self.posture = None
+
+
+#: The get-ups, one table per lying posture, starting from :data:`LIE_FLAT`. Columns: the time to
+#: reach the row (s), then the right side's angles (deg; the left mirrored). The sequences began
+#: as FC Portugal's type-0 keyframes (FCPCodebase behaviors/slot/r0/Get_Up_Front.xml and
+#: Get_Up_Back.xml, their sign flips undone), with a last row into the walk's stand pose; the back
+#: one was then tuned on gaitforge's physics by a (1+1)-ES over every number (bench/getup.py
+#: measures them). Values past a joint's range push it against its stop on purpose.
+GET_UP_TABLES: dict[Posture, str] = {
+    Posture.FACE_DOWN: """
+t_s     lj1    lj2    lj3    lj4    lj5    lj6    aj1    aj2    aj3    aj4
+0.20   -5.0  -14.6    6.8   -0.4    0.2    5.2   23.9   -9.9   -6.9  -16.7   # arms forward, under the chest
+0.08    1.0   22.4  265.2 -133.8  118.3    7.3    2.8  -17.1  -27.1   -8.7   # legs tucked under
+0.08  -14.8  -37.4    7.7  -91.4   -0.4   24.0    8.5   -7.8    5.7  -17.7
+0.02  -89.4  -14.2   -3.4 -103.9  -48.1   21.9   -0.5    9.9   -0.2  -12.2
+0.02   -1.0    4.3   -1.6    5.7    4.3    3.3   50.1   11.3   -6.0   -3.1
+0.02  -60.7  -15.5   -1.5 -121.5   44.1   10.8   -4.7    7.3    4.0  -11.4
+0.04  -58.6  -31.8  100.5 -123.1   38.8   37.3   -4.5   -6.2   12.4   -4.5   # push up onto the feet
+0.14  -62.1  -69.9  104.8 -132.9   35.7   33.2  -19.5   -0.2   20.6    8.6
+0.40   -0.7   -7.3   36.8 -102.5   65.2   -7.9 -117.1  -37.8   47.9   -8.8   # crouch
+0.50    0.0    0.0   23.2  -61.8   38.5    0.0  -80.0  -15.0    0.0   15.0   # the walk's stand pose
+""",
+    Posture.FACE_UP: """
+t_s     lj1    lj2    lj3    lj4    lj5    lj6    aj1    aj2    aj3    aj4
+0.02  -38.6   -6.3  106.7   23.1   12.5   -8.2   57.0   53.3 -120.6   89.1   # legs up, arms back
+0.24  -62.2   11.9   24.5   14.5   53.2  -10.2   -7.4  -61.0  106.2   48.0   # swing forward: sit up
+0.33  -47.5  -45.1  143.5  -47.9  -54.7   34.4   75.3   49.9  -98.0  -17.2
+0.09  -79.5  -58.3   26.5  -57.9  -62.7   22.1   45.9 -132.0  123.5   29.0
+0.04  -20.9  -56.5  123.1 -177.0   34.5   72.9  -33.1  -16.6 -102.6   82.9   # feet under the hips
+0.13    3.5  -51.4  138.9 -126.0   31.2   10.4   44.0   12.5   20.8  -16.0   # squat
+0.50    0.0    0.0   25.1  -61.8   38.5   -8.8  -78.9  -15.0    0.9   10.0   # the walk's stand pose
+""",
+}
+
+
+def default_motions(robot_type: int = 0) -> dict[Posture, Motion]:
+    """:data:`GET_UP_TABLES` parsed for ``robot_type`` (the same angles for every type)."""
+    return {posture: parse_motion(f"get up from {posture.value}", table, robot_type)
+            for posture, table in GET_UP_TABLES.items()}
