@@ -148,7 +148,12 @@ class LegOdometrySource:
         """Torso frame -> team frame: yaw (robot +y at heading), then forward pitch and right roll."""
         return rot_z(self._yaw_rad - HEADING_OF_ZERO_YAW_RAD) @ lean_matrix(pitch_rad, roll_rad)
 
-    def update(self, perception: Perception) -> TorsoPose | None:
+    @property
+    def tilt_rad(self) -> tuple[float, float]:
+        """The IMU filter's latest (roll_rad, pitch_rad) (:class:`walk_engine.tilt.TiltEstimator`)."""
+        return self._tilt.roll_rad, self._tilt.pitch_rad
+
+    def update(self, perception: Perception) -> TorsoPose:
         for name, angle in perception.joint_deg.items():
             if math.isfinite(angle):
                 self._joint_deg[name] = angle
@@ -173,3 +178,13 @@ class LegOdometrySource:
         self._support_rel = sole_rel
         torso = self._support_world_m - sole_rel
         return TorsoPose(torso, matrix_tilt_deg(rot), math.degrees(matrix_heading_rad(rot)))
+
+
+def leg_odometry(robot_type: int) -> LegOdometrySource:
+    """A :class:`LegOdometrySource` with the kinematics of Nao type ``robot_type`` (starts at (0, 0), heading 0)."""
+    from nao.model import nao_model
+    from walk_engine.kinematics import kinematics, leg_ik
+
+    ankle = leg_ik(robot_type, "right").ankle_point_build_m
+    return LegOdometrySource(kinematics(robot_type).foot_pose,
+                             sole_below_ankle_m=float(ankle[2] - nao_model(robot_type).sole_z_m))

@@ -17,10 +17,21 @@ With no ``--host`` it starts its own server (``python -m server --sync
 --no-real-time --ground-truth --seed S`` on free ports) and stops it afterwards,
 also on Ctrl-C. SimSpark's beam noise (seeded: the run is reproducible) makes
 the trials differ; ``--no-beam-noise`` makes them identical. The agent code is
-the real one, over TCP. The torso position comes from the server's ``GT``
-ground-truth perceptor; against a server without it (``--host`` to another
-server) it falls back to See's ``mypos`` training switch, and then to leg
-odometry, which is an estimate and is labelled as such in the output.
+the real one, over TCP.
+
+Two position sources, reported separately:
+
+- **steering** (what the heading hold reads): by default the agent's own estimate,
+  :class:`agent_client.localization.VisionLocalizationSource` (vision EKF with leg
+  odometry and the gyro), or leg odometry alone when the server sends no ``See``;
+  ``--steer-ground-truth`` steers on the server's ground truth instead (a
+  comparison, not something a real agent has).
+- **measuring** (distance, drift, speed, falls): the server's ``GT`` perceptor;
+  against a server without it (``--host``) See's ``mypos`` training switch, and
+  without that the steering estimate itself, labelled ``ESTIMATED`` in the output.
+
+With ground truth present and an estimate steering, each trial also reports the
+localization error (torso x-y distance, estimate vs ground truth, every cycle).
 """
 
 from __future__ import annotations
@@ -35,14 +46,17 @@ import statistics
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
+
+import numpy as np
 
 from agent_client.__main__ import join_signed_values
 from agent_client.agent import AgentConfig, NaoAgent
 from agent_client.connection import AgentConnectionError, ServerDisconnected
 from agent_client.local_server import LocalServer, ServerStartError
+from agent_client.localization import VisionLocalizationSource, wrap_rad
 from agent_client.perception import Perception
 from agent_client.position import (
     GroundTruthSource,
@@ -50,6 +64,7 @@ from agent_client.position import (
     PositionSource,
     TorsoPose,
     VisionTruthSource,
+    leg_odometry,
 )
 from nao.model import CAMERA_REL_TORSO_M, CYCLE_S
 from simwire.framing import encode_frame
@@ -69,8 +84,17 @@ class TrialResult:
     distance_m: float  # covered along +x when the trial ended
     elapsed_s: float  # simulated seconds walked
     start_heading_deg: float
+    #: The source that measured (distance, drift, falls) and whether it is an estimate.
     position_source: str
     estimated: bool
+    #: The source the heading hold steered on and whether it is an estimate.
+    steering_source: str = ""
+    steering_estimated: bool = False
+    #: Localization error of the steering estimate vs ground truth, torso x-y, m (None: not measured).
+    loc_error_median_m: float | None = None
+    loc_error_p95_m: float | None = None
+    #: Every cycle's localization error, m (left out of the JSON).
+    loc_errors_m: list[float] = field(default_factory=list, repr=False)
 
 
 @dataclass
@@ -89,8 +113,14 @@ class WalkTestConfig:
     fall_tilt_deg: float = 60.0
     team: str = "WalkTest"
     command: tuple[float, float, float] = (1.0, 0.0, 0.0)
-    #: Turn command per radian of heading error, heading from the position source (0: pure forward command).
+    #: Turn command per radian of heading error, heading from the steering source (0: pure forward command).
     heading_hold_gain: float = 1.0
+    #: Heading target per metre of lateral offset from the start line, rad/m: steers back to the line.
+    line_gain_rad_per_m: float = 0.5
+    #: The largest heading target the line hold asks for, rad.
+    line_max_heading_rad: float = math.radians(20.0)
+    #: Steer on the server's ground truth instead of the agent's own estimate (for comparisons).
+    steer_ground_truth: bool = False
     servo_gain: float | None = None
     servo_predict: bool = False
     #: Own server only: SimSpark's beam noise (x, y +-5 cm, rot +-10 deg), seeded by ``seed``, so trials differ.
@@ -122,34 +152,44 @@ def _has_mypos(p: Perception) -> bool:
     return p.vision is not None and p.vision.mypos_m is not None
 
 
+def _has_landmarks(p: Perception) -> bool:
+    return p.vision is not None and bool(p.vision.objects_pol or p.vision.lines_pol)
+
+
 def _choose_source(seen: list[Perception], robot_type: int, side: str) -> PositionSource:
-    """Ground truth when the stream carries it, else an estimate (labelled)."""
+    """The measuring source: ground truth when the stream carries it, else an estimate (labelled)."""
     if any(_has_gt(p) for p in seen):
         return GroundTruthSource(side)
     if any(_has_mypos(p) for p in seen):
         return VisionTruthSource(CAMERA_REL_TORSO_M[2])
-    from walk_engine.kinematics import kinematics
-
-    kin = kinematics(robot_type)
-    return LegOdometrySource(kin.foot_pose, sole_below_ankle_m=_ankle_to_sole_m(robot_type))
+    return leg_odometry(robot_type)
 
 
-def _ankle_to_sole_m(robot_type: int) -> float:
-    from nao.model import nao_model
-    from walk_engine.kinematics import leg_ik
+def _choose_steering(seen: list[Perception], robot_type: int) -> PositionSource:
+    """The agent's own estimate: vision localization when See shows landmarks or lines, else leg odometry."""
+    if any(_has_landmarks(p) for p in seen):
+        return VisionLocalizationSource.for_robot_type(robot_type)
+    return leg_odometry(robot_type)
 
-    model = nao_model(robot_type)
-    ankle = leg_ik(robot_type, "right").ankle_point_build_m
-    return float(ankle[2] - model.sole_z_m)
+
+def line_hold_turn(pose: TorsoPose, line_y_m: float, cfg: WalkTestConfig) -> float:
+    """Turn command that steers back onto the line y = ``line_y_m`` heading +x, in [-1, 1].
+
+    Heading target ``-clip(line_gain * (y - line_y), +-line_max_heading)``, then
+    ``turn = turn0 + heading_hold_gain * (target - heading)``.
+    """
+    offset_m = float(pose.pos_m[1]) - line_y_m
+    target = -max(-cfg.line_max_heading_rad, min(cfg.line_max_heading_rad, cfg.line_gain_rad_per_m * offset_m))
+    error = wrap_rad(target - math.radians(pose.heading_deg))
+    return max(-1.0, min(1.0, cfg.command[2] + cfg.heading_hold_gain * error))
 
 
 def run_trial(cfg: WalkTestConfig, host: str, port: int, trial: int, trace: TextIO | None = None) -> TrialResult:
     """Connect a fresh agent, beam, settle, walk; return the measurements.
 
-    With ``cfg.heading_hold_gain`` > 0 the turn command steers back to heading
-    0 (+x): ``turn = clip(turn0 - gain * heading_rad, -1, 1)``, with the heading
-    from the position source (ground truth when the server sends it, like UT's
-    optimization harness; the gyro-integrated estimate under leg odometry).
+    With ``cfg.heading_hold_gain`` > 0 the turn command steers back onto the start
+    line (:func:`line_hold_turn`), on the agent's own estimate unless
+    ``cfg.steer_ground_truth``; the measuring source never steers then.
     """
     agent = NaoAgent(AgentConfig(
         host=host, port=port, team=cfg.team, unum=0, robot_type=cfg.robot_type, params_path=cfg.params_path,
@@ -159,25 +199,36 @@ def run_trial(cfg: WalkTestConfig, host: str, port: int, trial: int, trace: Text
     agent.connect()
     try:
         perception = agent.handshake()
-        source: PositionSource | None = None
+        measure: PositionSource | None = None
+        steer: PositionSource | None = None
         pose: TorsoPose | None = None
+        steer_pose: TorsoPose | None = None
         # Settle: stand for settle_s; the first cycles after the beam still show the old pose.
         seen: list[Perception] = []
         for _ in range(max(2 * _SOURCE_PROBE_CYCLES, round(cfg.settle_s / CYCLE_S))):
             perception = agent.receive()
-            if source is None:
+            if measure is None:
                 seen.append(perception)
-                if _has_gt(perception) or len(seen) >= _SOURCE_PROBE_CYCLES:
-                    source = _choose_source(seen, cfg.robot_type, agent.side or "left")
-                    if isinstance(source, LegOdometrySource):
-                        source.reset(start_xy_m=cfg.start_xy_m, start_heading_deg=0.0)
-            if source is not None:
-                pose = source.update(perception) or pose
+                if len(seen) >= _SOURCE_PROBE_CYCLES:
+                    measure = _choose_source(seen, cfg.robot_type, agent.side or "left")
+                    steer = measure if cfg.steer_ground_truth else _choose_steering(seen, cfg.robot_type)
+                    if cfg.steer_ground_truth and not isinstance(measure, GroundTruthSource):
+                        raise RuntimeError("--steer-ground-truth: the server sends no GT perceptor "
+                                           "(start it with --ground-truth)")
+                    _reset_at_beam(measure, cfg)
+                    if steer is not measure:
+                        _reset_at_beam(steer, cfg)
+            if measure is not None and steer is not None:
+                pose = measure.update(perception) or pose
+                steer_pose = (pose if steer is measure else steer.update(perception)) or steer_pose
             agent.act(perception)
-        assert source is not None
-        if pose is None:
-            raise RuntimeError(f"{source.name}: no torso pose during the settle phase")
+        assert measure is not None and steer is not None
+        if pose is None or steer_pose is None:
+            raise RuntimeError(f"{measure.name} / {steer.name}: no torso pose during the settle phase")
         start: TorsoPose = pose
+        line_y_m = float(steer_pose.pos_m[1])
+        compare = not measure.estimated and steer.estimated
+        loc_errors_m: list[float] = []
         start_time_s: float | None = None
         keep_play_on = cfg.host is not None and cfg.monitor_port is not None
         if keep_play_on:
@@ -200,9 +251,14 @@ def run_trial(cfg: WalkTestConfig, host: str, port: int, trial: int, trace: Text
                 log.info("trial %d: play mode %s; setting PlayOn again", trial, gs.play_mode)
                 set_play_mode(cfg.host, cfg.monitor_port, "PlayOn")  # type: ignore[arg-type]
                 play_on_sent_cycle = cycles
-            new_pose = source.update(perception)
+            new_pose = measure.update(perception)
             if new_pose is not None:
                 pose = new_pose
+            new_steer = new_pose if steer is measure else steer.update(perception)
+            if new_steer is not None:
+                steer_pose = new_steer
+            if compare and new_pose is not None and new_steer is not None:
+                loc_errors_m.append(float(np.hypot(*(new_steer.pos_m[:2] - new_pose.pos_m[:2]))))
             t = perception.time_s
             if cycles == 1:  # the clock and the start line: the first perception answered with the walk command
                 start, start_time_s = pose, t
@@ -217,23 +273,38 @@ def run_trial(cfg: WalkTestConfig, host: str, port: int, trial: int, trace: Text
                 break
             if trace is not None:
                 trace.write(f"{trial},{elapsed_s:.2f},{pose.pos_m[0]:.4f},{pose.pos_m[1]:.4f},{pose.pos_m[2]:.4f},"
-                            f"{pose.heading_deg:.2f},{pose.tilt_deg:.2f},{turn:.3f}\n")
+                            f"{pose.heading_deg:.2f},{pose.tilt_deg:.2f},{turn:.3f},{steer_pose.pos_m[0]:.4f},"
+                            f"{steer_pose.pos_m[1]:.4f},{steer_pose.heading_deg:.2f}\n")
             if elapsed_s >= cfg.timeout_s:
                 break
-            if cfg.heading_hold_gain > 0.0 and math.isfinite(pose.heading_deg):
-                turn = max(-1.0, min(1.0, cfg.command[2] - cfg.heading_hold_gain * math.radians(pose.heading_deg)))
+            if cfg.heading_hold_gain > 0.0 and math.isfinite(steer_pose.heading_deg):
+                turn = line_hold_turn(steer_pose, line_y_m, cfg)
                 agent.set_command(cfg.command[0], cfg.command[1], turn)
             agent.act(perception)
-        log.info("trial %d: %s after %.2f s sim, %.2f m, drift %.2f m", trial,
-                 "reached" if reached else ("FELL" if fell else "timeout"), elapsed_s, progress_m, max_drift_m)
+        loc_median = loc_p95 = None
+        if loc_errors_m:
+            loc_median, loc_p95 = (float(v) for v in np.percentile(loc_errors_m, [50, 95]))
+        log.info("trial %d: %s after %.2f s sim, %.2f m, drift %.2f m%s", trial,
+                 "reached" if reached else ("FELL" if fell else "timeout"), elapsed_s, progress_m, max_drift_m,
+                 f", localization error median {loc_median:.3f} m p95 {loc_p95:.3f} m" if loc_errors_m else "")
         return TrialResult(
             time_s=elapsed_s if reached else None,
             speed_mps=progress_m / elapsed_s if reached and elapsed_s > 0 else None,
             max_drift_m=max_drift_m, fell=fell, reached=reached, distance_m=progress_m, elapsed_s=elapsed_s,
-            start_heading_deg=start.heading_deg, position_source=source.name, estimated=source.estimated,
+            start_heading_deg=start.heading_deg, position_source=measure.name, estimated=measure.estimated,
+            steering_source=steer.name, steering_estimated=steer.estimated,
+            loc_error_median_m=loc_median, loc_error_p95_m=loc_p95, loc_errors_m=loc_errors_m,
         )
     finally:
         agent.close()
+
+
+def _reset_at_beam(source: PositionSource, cfg: WalkTestConfig) -> None:
+    """Estimates start at the beam spot (the agent knows where it sent itself; beam noise is not known)."""
+    if isinstance(source, VisionLocalizationSource):
+        source.reset((cfg.start_xy_m[0], cfg.start_xy_m[1], 0.0))
+    elif isinstance(source, LegOdometrySource):
+        source.reset(start_xy_m=cfg.start_xy_m, start_heading_deg=0.0)
 
 
 def set_play_mode(host: str, monitor_port: int, play_mode: str, game_time_s: float | None = None) -> None:
@@ -264,7 +335,16 @@ def summarize(trials: list[TrialResult]) -> dict[str, Any]:
         "reached": len(done),
         "trials": len(trials),
         "max_drift_m": max((t.max_drift_m for t in trials), default=None),
+        "localization_error_m": _percentiles([e for t in trials for e in t.loc_errors_m]),
     }
+
+
+def _percentiles(errors_m: list[float]) -> dict[str, float | None]:
+    """Median and 95th percentile of localization errors (m) and their count; None without samples."""
+    if not errors_m:
+        return {"median": None, "p95": None, "samples": 0}
+    median, p95 = (float(v) for v in np.percentile(errors_m, [50, 95]))
+    return {"median": median, "p95": p95, "samples": len(errors_m)}
 
 
 def _fmt(v: float | None, spec: str = ".2f") -> str:
@@ -281,15 +361,23 @@ def format_table(trials: list[TrialResult], summary: dict[str, Any], cfg: WalkTe
     lines += [
         "",
         f"Straight walk, {cfg.distance_m:g} m, robot type {cfg.robot_type}, {len(trials)} trials "
-        f"(position: {trials[0].position_source if trials else '-'}; heading hold "
-        f"{cfg.heading_hold_gain:g} turn/rad; params {cfg.params_path or 'engine default'})",
+        f"(line hold {cfg.heading_hold_gain:g} turn/rad, {cfg.line_gain_rad_per_m:g} rad/m; "
+        f"params {cfg.params_path or 'engine default'})",
+        f"steered by: {trials[0].steering_source if trials else '-'}"
+        f"{'' if cfg.heading_hold_gain > 0 else ' (heading hold off: nothing steered)'}",
+        f"measured by: {trials[0].position_source if trials else '-'}",
         f"{'':>10} {'avg':>8} {'max':>8} {'min':>8}",
         f"{'time_s':>10} {_fmt(ts['avg']):>8} {_fmt(ts['max']):>8} {_fmt(ts['min']):>8}",
         f"{'speed_mps':>10} {_fmt(sp['avg'], '.3f'):>8} {_fmt(sp['max'], '.3f'):>8} {_fmt(sp['min'], '.3f'):>8}",
-        f"falls: {summary['falls']}/{len(trials)}   reached: {summary['reached']}/{len(trials)}",
+        f"falls: {summary['falls']}/{len(trials)}   reached: {summary['reached']}/{len(trials)}   "
+        f"max drift: {_fmt(summary['max_drift_m'])} m",
     ]
+    loc = summary.get("localization_error_m") or {}
+    if loc.get("samples"):
+        lines.append(f"localization error (steering estimate vs ground truth, torso x-y, every cycle): "
+                     f"median {loc['median']:.3f} m, p95 {loc['p95']:.3f} m, {loc['samples']} samples")
     if any(t.estimated for t in trials):
-        lines.append("NOTE: positions are ESTIMATED by leg odometry (the server sent no ground truth)")
+        lines.append("NOTE: positions are ESTIMATED (the server sent no ground truth)")
     return "\n".join(lines)
 
 
@@ -314,7 +402,7 @@ def run_walk_test(
             host, port = cfg.host, cfg.port
         trace = open(cfg.trace_path, "w") if cfg.trace_path else None
         if trace is not None:
-            trace.write("trial,time_s,x_m,y_m,z_m,heading_deg,tilt_deg,turn\n")
+            trace.write("trial,time_s,x_m,y_m,z_m,heading_deg,tilt_deg,turn,steer_x_m,steer_y_m,steer_heading_deg\n")
         try:
             for k in range(cfg.trials):
                 trials.append(run_trial(cfg, host, port, k + 1, trace))
@@ -359,8 +447,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--fall-height-m", type=float, default=0.22, help="torso below this is a fall")
     ap.add_argument("--fall-tilt-deg", type=float, default=60.0, help="torso up-axis tilt above this is a fall")
     ap.add_argument("--heading-hold", type=float, default=1.0, metavar="GAIN",
-                    help="steer back to heading +x: turn = -GAIN * heading_rad, heading from the position source "
-                         "(default %(default)s; 0: pure forward command)")
+                    help="steer back onto the start line: turn = GAIN * (target - heading_rad), pose from the "
+                         "agent's own estimate (default %(default)s; 0: pure forward command)")
+    ap.add_argument("--line-gain", type=float, default=0.5, metavar="RAD_PER_M",
+                    help="heading target per metre off the start line (default %(default)s; 0: heading only)")
+    ap.add_argument("--steer-ground-truth", action="store_true",
+                    help="steer on the server's GT perceptor instead of the agent's estimate (comparisons only)")
     ap.add_argument("--servo-gain", type=float, default=None, metavar="K",
                     help="servo P gain, rad/s per degree (default: the walk engine's)")
     ap.add_argument("--servo-predict", action="store_true", help="servo predicts the pending command's motion")
@@ -386,6 +478,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         start_xy_m=args.start, fall_height_m=args.fall_height_m, fall_tilt_deg=args.fall_tilt_deg,
         heading_hold_gain=args.heading_hold, trace_path=args.trace, servo_gain=args.servo_gain,
         servo_predict=args.servo_predict, beam_noise=args.beam_noise, monitor_port=args.monitor_port,
+        line_gain_rad_per_m=args.line_gain, steer_ground_truth=args.steer_ground_truth,
     )
     if args.monitor_port is not None and args.host is None:
         ap.error("--monitor-port needs --host (the server started here needs no play mode)")
@@ -413,7 +506,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"{' (server stopped)' if cfg.host is None else ''}", file=sys.stderr)
     if args.json and (trials or error is None):
         doc: dict[str, Any] = {
-            "trials": [asdict(t) for t in trials],
+            "trials": [{k: v for k, v in asdict(t).items() if k != "loc_errors_m"} for t in trials],
             "summary": summary,
             "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()},
         }

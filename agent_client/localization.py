@@ -1,0 +1,555 @@
+"""Self-localization from ``See``: the agent's own field pose (x, y, heading) with no server help.
+
+The estimator is an iterated extended Kalman filter on the torso's 2-D pose and velocity
+``s = (x_m, y_m, heading_rad, v_right_mps, v_forward_mps)`` in the agent's team frame (heading =
+direction of the robot's +y axis, 0 = +x, counter-clockwise positive, as :mod:`nao.spatial`
+defines it; the velocity in the robot's level frame):
+
+- **Predict, every cycle** (20 ms): constant velocity, the heading turned by the integrated gyro
+  (``GYR`` z). Leg odometry is not used for translation: on this simulation the feet slip and it
+  sees about a third of the torso's real travel (measured while walking); it gives the torso
+  height and the IMU tilt only.
+- **Correct, every vision frame** (every 3rd cycle): each ``See`` polar ``(d m, h deg, v deg)``
+  becomes a camera-frame vector, is turned by the head joints (``hj1`` about z, ``hj2`` about x,
+  :mod:`nao.model`) and the IMU's torso pitch/roll (:class:`walk_engine.tilt.TiltEstimator`) into
+  the torso's level frame, and then enters a Gauss-Newton MAP fit together with the prediction
+  (the prior) as its residuals:
+
+  - flags and goal posts (:data:`nao.field.STATIC_LANDMARKS`, known by name): horizontal bearing
+    and horizontal range from the camera;
+  - field line segments (:data:`nao.field.FIELD_LINES`, anonymous): each seen segment is
+    associated to the field line nearest to it under the current estimate (direction and
+    distance gated), and both endpoints' distances to that line are residuals.
+
+  Measurements whose normalised residual exceeds a gate after the fit are dropped and the fit is
+  redone (outliers: a wrong line association, a flag seen through an odd pose); a frame whose fit
+  contradicts the prior beyond a chi-square gate is rejected as a whole.
+- **(Re)initialisation**: with no estimate yet, or after :data:`KIDNAP_FRAMES` consecutive frames
+  whose landmark-only fit is self-consistent but far from the estimate (a beam or a trainer
+  move the agent did not see), the pose is re-fitted from the flags and posts alone (at least two,
+  closed-form 2-D Procrustes, then Gauss-Newton).
+
+The vision noise it is built for is SimSpark's (server/vision.py): distance sigma 0.0965 % of
+the distance, angle sigmas 0.148 deg / 0.1225 deg, a fixed calibration offset of up to 5 mm per
+axis, numbers rounded to 2 decimals. Everything is deterministic: no random numbers are drawn.
+
+:class:`VisionLocalizationSource` is the :class:`agent_client.position.PositionSource` view of
+it (``estimated = True``), with the torso height and tilt from leg odometry and the IMU.
+
+Measured (bench/localization_walk.py, type 0, 15 m straight walks, torso x-y error every cycle
+vs the server's ground truth): see docs/localization.md.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from agent_client.perception import Perception, Vision
+from agent_client.position import LegOdometrySource, TorsoPose
+from nao import field as fld
+from nao.model import CAMERA_REL_TORSO_M, CYCLE_S, nao_model
+from nao.spatial import HEADING_OF_ZERO_YAW_RAD, lean_matrix, rot_x, rot_z
+
+#: Consecutive vision frames that must place the robot elsewhere (consistently) before a re-fit.
+KIDNAP_FRAMES = 3
+#: A landmark-only fit this far (m) or this turned (rad) from the estimate counts toward a kidnap.
+KIDNAP_DISTANCE_M = 0.75
+KIDNAP_HEADING_RAD = math.radians(25.0)
+#: Normalised residual above which one measurement is an outlier and dropped.
+OUTLIER_SIGMAS = 4.0
+#: At most this many measurements of one frame are dropped as outliers.
+_MAX_OUTLIERS = 8
+#: Chi-square (3 dof) of the fit's move away from the prediction above which a frame is rejected.
+PRIOR_GATE_CHI2 = 30.0
+#: Above this torso tilt (deg, a fall) the camera model is not trusted: no corrections.
+MAX_TILT_FOR_VISION_DEG = 40.0
+
+#: Measurement sigmas: the server's noise plus what the IMU's tilt error and the model add.
+_BEARING_SIGMA_RAD = math.radians(0.2)
+_BEARING_SIGMA_M = 0.01  # a lateral offset error (calibration, head position) seen at range d
+_RANGE_SIGMA_M = 0.01
+_RANGE_SIGMA_PER_M = 0.0015
+_LINE_SIGMA_M = 0.02
+_LINE_SIGMA_PER_M = 0.005
+#: Process noise per cycle: position m (the torso's sway about the constant velocity), heading rad
+#: (a floor and a share of the gyro's turn), acceleration m/s^2 (random walk of the velocity).
+_Q_POS_M = 0.003
+_Q_ACCEL_MPS2 = 1.0
+_Q_HEADING_RAD = math.radians(0.05)
+_Q_HEADING_PER_RAD = 0.05
+#: Covariance of a fresh (re)initialisation before its first fit: position m, heading rad.
+_INIT_SIGMA_M = 5.0
+_INIT_SIGMA_HEADING_RAD = math.pi
+_INIT_SIGMA_SPEED_MPS = 1.0
+#: Velocity sigma of a robot known to stand (after a beam), m/s.
+_REST_SIGMA_SPEED_MPS = 0.05
+
+_LM_NAMES = tuple(lm.name for lm in fld.STATIC_LANDMARKS)
+_LM_POS = {lm.name: np.array(lm.pos_m[:2]) for lm in fld.STATIC_LANDMARKS}
+_LINE_A = np.array([ln.begin_m[:2] for ln in fld.FIELD_LINES])
+_LINE_B = np.array([ln.end_m[:2] for ln in fld.FIELD_LINES])
+_LINE_LEN = np.linalg.norm(_LINE_B - _LINE_A, axis=1)
+_LINE_DIR = (_LINE_B - _LINE_A) / _LINE_LEN[:, None]
+_LINE_NORMAL = np.stack([-_LINE_DIR[:, 1], _LINE_DIR[:, 0]], axis=1)
+
+
+def wrap_rad(angle_rad: float) -> float:
+    """Angle wrapped to [-pi, pi)."""
+    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _rot2(angle_rad: float) -> np.ndarray:
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return np.array([[c, -s], [s, c]])
+
+
+def _yaw_rot2(heading_rad: float) -> np.ndarray:
+    """Torso level frame (x right, y forward) -> team frame, 2-D, for a robot with this heading."""
+    return _rot2(heading_rad - HEADING_OF_ZERO_YAW_RAD)
+
+
+def polar_to_camera(pol: np.ndarray) -> np.ndarray:
+    """Camera-frame vectors (..., 3) m of ``See`` polars (..., 3) = (distance m, h deg, v deg).
+
+    The inverse of server/vision.py's ``polar_of``: h = 0 is the camera's +y (forward), + left; v + up.
+    """
+    pol = np.asarray(pol, dtype=float)
+    d, h, v = pol[..., 0], np.radians(pol[..., 1] + 90.0), np.radians(pol[..., 2])
+    return np.stack([d * np.cos(v) * np.cos(h), d * np.cos(v) * np.sin(h), d * np.sin(v)], axis=-1)
+
+
+def camera_in_torso_level(hj1_deg: float, hj2_deg: float, pitch_rad: float, roll_rad: float,
+                          robot_type: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """The camera's rotation (3, 3) and position (3,) m in the torso's level, yaw-aligned frame.
+
+    The head turns about the neck's z (``hj1``) and then about its x (``hj2``, anchor from
+    :mod:`nao.model`); the torso leans by the IMU's ``pitch_rad`` / ``roll_rad``
+    (:func:`nao.spatial.lean_matrix`). A camera vector ``r`` is ``pos + rot @ r`` in that frame.
+    """
+    model = nao_model(robot_type)
+    pan = rot_z(math.radians(hj1_deg))
+    head_rel_torso = pan @ rot_x(math.radians(hj2_deg))
+    tilt_anchor = np.array(model.joint("hj2").anchor_m)
+    pan_anchor = np.array(model.joint("hj1").anchor_m)
+    camera = np.array(CAMERA_REL_TORSO_M)
+    # Chain: the pan joint turns everything above it about its anchor, the tilt joint the head about its own.
+    pos_rel_torso = pan_anchor + pan @ (tilt_anchor - pan_anchor) + head_rel_torso @ (camera - tilt_anchor)
+    lean = lean_matrix(pitch_rad, roll_rad)
+    return lean @ head_rel_torso, lean @ pos_rel_torso
+
+
+@dataclass
+class VisionObservations:
+    """One ``See`` in the torso's level frame: what the fit uses. Positions m, 2-D (horizontal).
+
+    ``landmark_rel_camera`` are horizontal vectors from the camera (n, 2) to the landmarks named
+    in ``landmark_names``; ``line_ends_rel_torso`` the seen line segments' endpoints from the torso
+    centre (m, 2, 2); ``camera_rel_torso`` (2,) the camera's horizontal offset.
+    """
+
+    landmark_names: list[str] = field(default_factory=list)
+    landmark_rel_camera: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    line_ends_rel_torso: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
+    camera_rel_torso: np.ndarray = field(default_factory=lambda: np.zeros(2))
+
+    @property
+    def landmark_world(self) -> np.ndarray:
+        """Field positions (n, 2) of the seen landmarks, team frame."""
+        return np.array([_LM_POS[n] for n in self.landmark_names]).reshape(-1, 2)
+
+    @classmethod
+    def from_vision(cls, vision: Vision, cam_rot: np.ndarray, cam_pos: np.ndarray) -> VisionObservations:
+        """Convert a parsed ``See`` with the camera pose from :func:`camera_in_torso_level`."""
+        names = [n for n in _LM_NAMES if n in vision.objects_pol and np.all(np.isfinite(vision.objects_pol[n]))]
+        lm = np.zeros((0, 2))
+        if names:
+            rel = polar_to_camera(np.array([vision.objects_pol[n] for n in names])) @ cam_rot.T
+            lm = rel[:, :2]
+        segs = [s for s in vision.lines_pol if s.shape == (2, 3) and np.all(np.isfinite(s))]
+        ends = np.zeros((0, 2, 2))
+        if segs:
+            ends = (polar_to_camera(np.array(segs)) @ cam_rot.T + cam_pos)[:, :, :2]
+        return cls(names, lm, ends, np.asarray(cam_pos[:2], dtype=float))
+
+
+@dataclass
+class FitResult:
+    """A Gauss-Newton fit: pose (3,) (x m, y m, heading rad), covariance (3, 3), what it used."""
+
+    pose: np.ndarray
+    cov: np.ndarray
+    landmarks_used: int
+    lines_used: int
+    outliers: int
+    #: Chi-square of the pose's move away from the prior (0 without a prior).
+    prior_chi2: float
+
+
+class _Problem:
+    """The residuals of one frame (each divided by its sigma) as a function of the pose."""
+
+    def __init__(self, obs: VisionObservations, prior: np.ndarray | None, prior_cov: np.ndarray | None,
+                 use_lines: bool) -> None:
+        self.obs = obs
+        self.lm_world = obs.landmark_world
+        o = obs.landmark_rel_camera
+        self.lm_bearing = np.arctan2(o[:, 1], o[:, 0])
+        self.lm_range = np.linalg.norm(o, axis=1)
+        self.lm_sigma_b = _BEARING_SIGMA_RAD + _BEARING_SIGMA_M / np.maximum(self.lm_range, 0.3)
+        self.lm_sigma_r = _RANGE_SIGMA_M + _RANGE_SIGMA_PER_M * self.lm_range
+        self.lm_keep = np.ones(len(o), dtype=bool)
+        ends = obs.line_ends_rel_torso
+        self.line_ends = ends if use_lines else np.zeros((0, 2, 2))
+        self.line_sigma = _LINE_SIGMA_M + _LINE_SIGMA_PER_M * np.linalg.norm(self.line_ends, axis=2)  # (m, 2)
+        self.line_match = np.full(len(self.line_ends), -1)
+        self.prior = prior
+        self.prior_info_sqrt = None if prior_cov is None else np.linalg.cholesky(np.linalg.inv(prior_cov)).T
+
+    def associate(self, pose: np.ndarray) -> None:
+        """Match each seen segment to the nearest field line under ``pose`` (-1: none fits)."""
+        if not len(self.line_ends):
+            return
+        w = self.line_ends @ _yaw_rot2(pose[2]).T + pose[:2]  # (m, 2, 2) team frame
+        rel = w[:, None, :, :] - _LINE_A[None, :, None, :]  # (m, L, 2, 2)
+        perp = np.abs(np.einsum("mlkj,lj->mlk", rel, _LINE_NORMAL))  # (m, L, 2)
+        along = np.einsum("mlkj,lj->mlk", rel, _LINE_DIR)
+        seg = w[:, 1] - w[:, 0]
+        seg_len = np.linalg.norm(seg, axis=1)
+        cos_angle = np.abs(seg @ _LINE_DIR.T) / np.maximum(seg_len, 1e-9)[:, None]  # (m, L)
+        dist = np.linalg.norm(self.line_ends, axis=2)  # (m, 2)
+        gate = (0.25 + 0.05 * dist)[:, None, :]
+        ok = (perp < gate).all(axis=2)
+        ok &= ((along > -0.3) & (along < _LINE_LEN[None, :, None] + 0.3)).all(axis=2)
+        ok &= (cos_angle > math.cos(math.radians(12.0))) | (seg_len < 0.4)[:, None]
+        cost = np.where(ok, (perp ** 2).sum(axis=2), np.inf)
+        best = np.argmin(cost, axis=1)
+        self.line_match = np.where(np.isfinite(cost[np.arange(len(best)), best]), best, -1)
+
+    def residuals(self, pose: np.ndarray) -> np.ndarray:
+        x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
+        rot = _yaw_rot2(th)
+        parts: list[np.ndarray] = []
+        if self.lm_keep.any():
+            cam = np.array([x, y]) + rot @ self.obs.camera_rel_torso
+            u = (self.lm_world[self.lm_keep] - cam) @ rot  # R^T (p - c), rows
+            bearing = np.arctan2(u[:, 1], u[:, 0])
+            db = (self.lm_bearing[self.lm_keep] - bearing + math.pi) % (2 * math.pi) - math.pi
+            dr = self.lm_range[self.lm_keep] - np.linalg.norm(u, axis=1)
+            parts += [db / self.lm_sigma_b[self.lm_keep], dr / self.lm_sigma_r[self.lm_keep]]
+        matched = self.line_match >= 0
+        if matched.any():
+            idx = self.line_match[matched]
+            w = self.line_ends[matched] @ rot.T + np.array([x, y])  # (k, 2, 2)
+            perp = np.einsum("kej,kj->ke", w - _LINE_A[idx][:, None, :], _LINE_NORMAL[idx])
+            parts.append((perp / self.line_sigma[matched]).ravel())
+        if self.prior is not None and self.prior_info_sqrt is not None:
+            d = pose - self.prior
+            d[2] = wrap_rad(float(d[2]))
+            parts.append(self.prior_info_sqrt @ d)
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    def measurement_count(self) -> int:
+        return 2 * int(self.lm_keep.sum()) + 2 * int((self.line_match >= 0).sum())
+
+    def gate_landmarks_on_prior(self) -> int:
+        """Drop landmarks that contradict the prior beyond :data:`OUTLIER_SIGMAS`, its uncertainty added."""
+        if self.prior is None or self.prior_info_sqrt is None or not self.lm_keep.any():
+            return 0
+        prior_cov = np.linalg.inv(self.prior_info_sqrt.T @ self.prior_info_sqrt)
+        sigma_pos = math.sqrt(max(prior_cov[0, 0], prior_cov[1, 1]))
+        sigma_th = math.sqrt(prior_cov[2, 2])
+        rot = _yaw_rot2(float(self.prior[2]))
+        cam = self.prior[:2] + rot @ self.obs.camera_rel_torso
+        u = (self.lm_world - cam) @ rot
+        rng = np.linalg.norm(u, axis=1)
+        db = np.abs((self.lm_bearing - np.arctan2(u[:, 1], u[:, 0]) + math.pi) % (2 * math.pi) - math.pi)
+        dr = np.abs(self.lm_range - rng)
+        bad = (dr > OUTLIER_SIGMAS * (self.lm_sigma_r + sigma_pos)) | (
+            db > OUTLIER_SIGMAS * (self.lm_sigma_b + sigma_th + sigma_pos / np.maximum(rng, 0.3)))
+        bad &= self.lm_keep
+        self.lm_keep &= ~bad
+        return int(bad.sum())
+
+    def drop_worst(self, pose: np.ndarray) -> bool:
+        """Drop the one landmark or line match with the largest normalised residual if it exceeds the gate."""
+        r = self.residuals(pose)
+        n_lm = int(self.lm_keep.sum())
+        lm_worst = np.maximum(np.abs(r[:n_lm]), np.abs(r[n_lm:2 * n_lm]))
+        matched = np.flatnonzero(self.line_match >= 0)
+        line_worst = np.abs(r[2 * n_lm:2 * n_lm + 2 * len(matched)]).reshape(-1, 2).max(axis=1)
+        worst_lm = float(lm_worst.max()) if n_lm else 0.0
+        worst_line = float(line_worst.max()) if len(matched) else 0.0
+        if max(worst_lm, worst_line) <= OUTLIER_SIGMAS:
+            return False
+        if worst_lm >= worst_line:
+            self.lm_keep[np.flatnonzero(self.lm_keep)[int(np.argmax(lm_worst))]] = False
+        else:
+            self.line_match[matched[int(np.argmax(line_worst))]] = -1
+        return True
+
+
+def _gauss_newton(problem: _Problem, pose: np.ndarray, iterations: int, reassociate: bool) -> tuple[np.ndarray,
+                                                                                                      np.ndarray]:
+    """Minimise the problem's squared residuals from ``pose``; returns (pose, J^T J at the optimum)."""
+    eps = np.array([1e-5, 1e-5, 1e-6])
+    jtj = np.zeros((3, 3))
+    for it in range(iterations):
+        if reassociate and it < 3:
+            problem.associate(pose)
+        r = problem.residuals(pose)
+        if not len(r):
+            break
+        jac = np.empty((len(r), 3))
+        for k in range(3):
+            step = np.zeros(3)
+            step[k] = eps[k]
+            jac[:, k] = (problem.residuals(pose + step) - r) / eps[k]
+        jtj = jac.T @ jac
+        try:
+            delta = -np.linalg.solve(jtj + 1e-9 * np.eye(3), jac.T @ r)
+        except np.linalg.LinAlgError:
+            break
+        pose = pose + delta
+        pose[2] = wrap_rad(float(pose[2]))
+        if abs(delta[0]) + abs(delta[1]) < 1e-5 and abs(delta[2]) < 1e-6:
+            break
+    return pose, jtj
+
+
+def fit_pose(obs: VisionObservations, prior: np.ndarray | None = None, prior_cov: np.ndarray | None = None,
+             use_lines: bool = True, iterations: int = 8) -> FitResult | None:
+    """The MAP pose (3,) of one frame, given a prior pose (3,) and covariance (3, 3) or none.
+
+    Without a prior the start comes from the landmarks alone (:func:`landmark_pose`; None when
+    fewer than two are seen) and lines join once that start is known. None when the fit is
+    under-determined (no measurement, or a singular information matrix).
+    """
+    start = prior
+    if start is None:
+        start = landmark_pose(obs)
+        if start is None:
+            return None
+    problem = _Problem(obs, prior, prior_cov, use_lines)
+    outliers = problem.gate_landmarks_on_prior()
+    pose, _ = _gauss_newton(problem, np.array(start, dtype=float), iterations, reassociate=use_lines)
+    # Worst first: one gross error drags the fit, and then its honest neighbours look bad too.
+    while outliers < _MAX_OUTLIERS and problem.drop_worst(pose):
+        outliers += 1
+        pose, _ = _gauss_newton(problem, pose, iterations, reassociate=False)
+    pose, jtj = _gauss_newton(problem, pose, 2, reassociate=False)
+    if problem.measurement_count() == 0 or np.linalg.cond(jtj) > 1e12:
+        return None
+    cov = np.linalg.inv(jtj)
+    chi2 = 0.0
+    if prior is not None and prior_cov is not None:
+        d = pose - prior
+        d[2] = wrap_rad(float(d[2]))
+        chi2 = float(d @ np.linalg.solve(prior_cov, d))
+    return FitResult(pose, cov, int(problem.lm_keep.sum()), int((problem.line_match >= 0).sum()), outliers, chi2)
+
+
+def landmark_pose(obs: VisionObservations) -> np.ndarray | None:
+    """A pose (3,) from two or more flags/posts alone: weighted 2-D Procrustes; None with fewer."""
+    n = len(obs.landmark_names)
+    if n < 2:
+        return None
+    q = obs.landmark_rel_camera + obs.camera_rel_torso  # torso-relative, level frame
+    p = obs.landmark_world
+    w = 1.0 / np.maximum(np.linalg.norm(obs.landmark_rel_camera, axis=1), 0.5) ** 2
+    qc, pc = (w @ q) / w.sum(), (w @ p) / w.sum()
+    dq, dp = q - qc, p - pc
+    cross = float(w @ (dq[:, 0] * dp[:, 1] - dq[:, 1] * dp[:, 0]))
+    dot = float(w @ (dq * dp).sum(axis=1))
+    if cross == 0.0 and dot == 0.0:
+        return None
+    angle = math.atan2(cross, dot)
+    t = pc - _rot2(angle) @ qc
+    return np.array([t[0], t[1], wrap_rad(angle + HEADING_OF_ZERO_YAW_RAD)])
+
+
+@dataclass
+class LocalizerStats:
+    """Counters of one localizer since its last reset."""
+
+    vision_frames: int = 0
+    corrections: int = 0
+    rejected: int = 0
+    reinitialisations: int = 0
+    landmarks_used: int = 0
+    lines_used: int = 0
+
+
+class VisionLocalizer:
+    """The iterated EKF. State (5,): x m, y m, heading rad (team frame), velocity (right, forward) m/s
+    in the robot's level frame; ``pose`` (3,) is its first three, None until initialised.
+
+    The motion model is constant velocity (random-walk acceleration) plus the gyro's heading change:
+    leg odometry here sees about a third of the torso's real travel (the feet slip), so it is
+    not used for translation.
+    """
+
+    def __init__(self) -> None:
+        self.state: np.ndarray | None = None
+        self.cov = self._init_cov()
+        self.stats = LocalizerStats()
+        self._disagreements = 0
+
+    @staticmethod
+    def _init_cov(sigma_m: float = _INIT_SIGMA_M, sigma_heading_rad: float = _INIT_SIGMA_HEADING_RAD) -> np.ndarray:
+        return np.diag([sigma_m ** 2, sigma_m ** 2, sigma_heading_rad ** 2, _INIT_SIGMA_SPEED_MPS ** 2,
+                        _INIT_SIGMA_SPEED_MPS ** 2])
+
+    @property
+    def pose(self) -> np.ndarray | None:
+        """(x m, y m, heading rad), team frame; None before the first fix."""
+        return None if self.state is None else self.state[:3].copy()
+
+    @property
+    def velocity_mps(self) -> np.ndarray | None:
+        """Torso velocity (right, forward) (2,) m/s in the robot's level frame; None before the first fix."""
+        return None if self.state is None else self.state[3:].copy()
+
+    def reset(self, pose: tuple[float, float, float] | None = None,
+              sigma: tuple[float, float] = (0.1, math.radians(15.0))) -> None:
+        """Forget the estimate; with ``pose`` (x m, y m, heading rad) start there, at rest, with sigmas (m, rad)."""
+        self.stats = LocalizerStats()
+        self._disagreements = 0
+        if pose is None:
+            self.state = None
+            self.cov = self._init_cov()
+        else:
+            self.state = np.array([pose[0], pose[1], pose[2], 0.0, 0.0], dtype=float)
+            self.cov = self._init_cov(sigma[0], sigma[1])
+            self.cov[3:, 3:] = np.eye(2) * _REST_SIGMA_SPEED_MPS ** 2
+
+    def predict(self, dt_s: float, turn_rad: float) -> None:
+        """Advance ``dt_s`` seconds at the estimated velocity, turning by ``turn_rad`` (the gyro's)."""
+        if self.state is None:
+            return
+        th = float(self.state[2])
+        rot = _yaw_rot2(th)
+        v = self.state[3:]
+        step = rot @ v * dt_s
+        self.state[:2] += step
+        self.state[2] = wrap_rad(th + turn_rad)
+        # The velocity is robot-relative: turning with the robot keeps it. Jacobian of the motion:
+        f = np.eye(5)
+        f[0, 2], f[1, 2] = -step[1], step[0]
+        f[0:2, 3:5] = rot * dt_s
+        q = np.diag([_Q_POS_M ** 2, _Q_POS_M ** 2, (_Q_HEADING_RAD + _Q_HEADING_PER_RAD * abs(turn_rad)) ** 2,
+                     (_Q_ACCEL_MPS2 * dt_s) ** 2, (_Q_ACCEL_MPS2 * dt_s) ** 2])
+        self.cov = f @ self.cov @ f.T + q
+
+    def correct(self, obs: VisionObservations) -> FitResult | None:
+        """Fold in one vision frame; returns the accepted fit or None (nothing usable, or rejected)."""
+        self.stats.vision_frames += 1
+        if self.state is None:
+            return self._initialise(obs)
+        prior = self.state[:3].copy()
+        p_pp = self.cov[:3, :3]
+        fit = fit_pose(obs, prior, p_pp)
+        if fit is not None and fit.prior_chi2 <= PRIOR_GATE_CHI2:
+            self._condition_on_pose(fit.pose, fit.cov)
+            self._disagreements = 0
+            self.stats.corrections += 1
+            self.stats.landmarks_used += fit.landmarks_used
+            self.stats.lines_used += fit.lines_used
+            return fit
+        self.stats.rejected += int(fit is not None)
+        # Kidnap check: a self-consistent landmark-only fit far from the estimate, several frames in a row.
+        alone = fit_pose(obs, use_lines=False)
+        if alone is not None and alone.landmarks_used >= 2 and alone.outliers == 0:
+            d = alone.pose - prior
+            if math.hypot(d[0], d[1]) > KIDNAP_DISTANCE_M or abs(wrap_rad(float(d[2]))) > KIDNAP_HEADING_RAD:
+                self._disagreements += 1
+                if self._disagreements >= KIDNAP_FRAMES:
+                    self.state = None
+                    return self._initialise(obs)
+        return None
+
+    def _condition_on_pose(self, pose: np.ndarray, pose_cov: np.ndarray) -> None:
+        """The whole state given the pose's posterior (mean (3,), cov (3, 3)) from a fit that used the
+        pose part of this state as its prior: the velocity follows through its correlation with the pose."""
+        assert self.state is not None
+        p = self.cov
+        gain = p[:, :3] @ np.linalg.inv(p[:3, :3])  # (5, 3)
+        d = pose - self.state[:3]
+        d[2] = wrap_rad(float(d[2]))
+        self.state = self.state + gain @ d
+        self.state[2] = wrap_rad(float(self.state[2]))
+        self.cov = p - gain @ p[:3, :] + gain @ pose_cov @ gain.T
+        self.cov = 0.5 * (self.cov + self.cov.T)
+
+    def _initialise(self, obs: VisionObservations) -> FitResult | None:
+        fit = fit_pose(obs)
+        if fit is None or fit.landmarks_used < 2:
+            return None
+        # Lines join once the landmark start is known: fit again with them from there.
+        with_lines = fit_pose(obs, fit.pose, fit.cov * 4.0)
+        if with_lines is not None:
+            fit = with_lines
+        self.state = np.concatenate([fit.pose, np.zeros(2)])
+        self.cov = self._init_cov()
+        self.cov[:3, :3] = fit.cov
+        self._disagreements = 0
+        self.stats.reinitialisations += 1
+        return fit
+
+
+class VisionLocalizationSource:
+    """ESTIMATE of the torso pose from the agent's own senses: the vision EKF with the gyro, plus the IMU.
+
+    Positions m in the team frame; heading from the localizer; height and tilt from leg odometry
+    and the IMU. ``update`` returns None until vision has placed the robot once (two flags or
+    posts in one frame). Call :meth:`reset` after a beam or any teleport the agent knows of
+    (optionally with the pose it was sent to); one it does not know of is found by the kidnap check.
+    """
+
+    name = "ESTIMATED (vision localization + gyro)"
+    estimated = True
+
+    def __init__(self, odometry: LegOdometrySource, robot_type: int = 0) -> None:
+        self.odometry = odometry
+        self.robot_type = robot_type
+        self.localizer = VisionLocalizer()
+        self.last_fit: FitResult | None = None
+        self._last_odo: TorsoPose | None = None
+
+    @classmethod
+    def for_robot_type(cls, robot_type: int) -> VisionLocalizationSource:
+        """The source with leg odometry of that Nao type's kinematics."""
+        from agent_client.position import leg_odometry
+
+        return cls(leg_odometry(robot_type), robot_type)
+
+    def reset(self, pose: tuple[float, float, float] | None = None) -> None:
+        """Forget everything; ``pose`` (x m, y m, heading deg) seeds the estimate (e.g. the beam spot)."""
+        self.localizer.reset(None if pose is None else (pose[0], pose[1], math.radians(pose[2])))
+        self.odometry.reset()
+        self.last_fit = None
+        self._last_odo = None
+
+    def update(self, perception: Perception) -> TorsoPose | None:
+        odo = self.odometry.update(perception)
+        if self._last_odo is not None:
+            turn = wrap_rad(math.radians(odo.heading_deg - self._last_odo.heading_deg))  # the integrated gyro
+            self.localizer.predict(CYCLE_S, turn)
+        self._last_odo = odo
+        vision = perception.vision
+        if vision is not None and odo.tilt_deg <= MAX_TILT_FOR_VISION_DEG:
+            roll_rad, pitch_rad = self.odometry.tilt_rad
+            cam_rot, cam_pos = camera_in_torso_level(perception.joint_deg.get("hj1", 0.0),
+                                                     perception.joint_deg.get("hj2", 0.0),
+                                                     pitch_rad, roll_rad, self.robot_type)
+            fit = self.localizer.correct(VisionObservations.from_vision(vision, cam_rot, cam_pos))
+            if fit is not None:
+                self.last_fit = fit
+        pose = self.localizer.pose
+        if pose is None:
+            return None
+        return TorsoPose(np.array([pose[0], pose[1], float(odo.pos_m[2])]), odo.tilt_deg,
+                         math.degrees(float(pose[2])))
+

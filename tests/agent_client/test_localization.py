@@ -1,0 +1,184 @@
+"""agent_client.localization: the vision EKF on synthetic See frames (the server's own vision code makes
+them, noise included), and while walking over localhost against ground truth."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from agent_client.localization import (
+    KIDNAP_FRAMES,
+    VisionLocalizationSource,
+    VisionLocalizer,
+    VisionObservations,
+    camera_in_torso_level,
+    fit_pose,
+    landmark_pose,
+    polar_to_camera,
+)
+from agent_client.perception import Vision, parse_perception
+from agent_client.walk_test import WalkTestConfig, run_trial
+from nao.spatial import lean_matrix, rot_x, rot_z
+from server.vision import VisionConfig, VisionPerceptor, polar_of
+
+
+def _see(x: float, y: float, heading_deg: float, *, pitch_rad: float = 0.0, roll_rad: float = 0.0,
+         hj1_deg: float = 0.0, hj2_deg: float = 0.0, seed: int = 0, noise: bool = True) -> Vision:
+    """What the server's vision reports for a torso at (x, y, 0.35) with that heading, lean and head."""
+    torso_rot = rot_z(math.radians(heading_deg) - math.pi / 2) @ lean_matrix(pitch_rad, roll_rad)
+    head_rot = torso_rot @ rot_z(math.radians(hj1_deg)) @ rot_x(math.radians(hj2_deg))
+    head_pos = np.array([x, y, 0.35]) + torso_rot @ np.array([0.0, 0.0, 0.15]) + head_rot @ np.array([0, 0, 0.005])
+    percept = VisionPerceptor(VisionConfig(add_noise=noise), np.random.default_rng(seed)).percept(
+        head_pos, head_rot, "left", (0.0, 0.0, 0.042))
+    vision = parse_perception(percept.sexp(2)).vision
+    assert vision is not None
+    return vision
+
+
+def _obs(vision: Vision, pitch_rad: float = 0.0, roll_rad: float = 0.0, hj1_deg: float = 0.0,
+         hj2_deg: float = 0.0) -> VisionObservations:
+    rot, pos = camera_in_torso_level(hj1_deg, hj2_deg, pitch_rad, roll_rad)
+    return VisionObservations.from_vision(vision, rot, pos)
+
+
+def _pose_error(pose: np.ndarray, x: float, y: float, heading_deg: float) -> tuple[float, float]:
+    """(x-y distance m, |heading error| deg)."""
+    dh = (math.degrees(pose[2]) - heading_deg + 180.0) % 360.0 - 180.0
+    return math.hypot(pose[0] - x, pose[1] - y), abs(dh)
+
+
+CASES = [  # x, y, heading deg, pitch rad, roll rad, hj1 deg, hj2 deg
+    (-14.0, -3.0, 0.0, 0.1, 0.02, 0.0, 0.0),
+    (-5.0, 2.0, 30.0, 0.05, -0.03, 20.0, 10.0),
+    (3.0, -7.0, 170.0, 0.0, 0.0, -40.0, -20.0),
+    (0.5, 0.5, 90.0, 0.1, 0.0, 0.0, 0.0),
+    (10.0, 6.0, -120.0, -0.05, 0.04, 60.0, 30.0),
+]
+
+
+@pytest.mark.fast
+def test_polar_to_camera_inverts_the_servers_polar():
+    for rel in ([0.3, 2.0, -0.4], [-5.0, 1.0, 0.2], [0.0, -3.0, 1.0], [4.0, 0.0, -0.5]):
+        pol = polar_of(np.array(rel))
+        np.testing.assert_allclose(polar_to_camera(np.array([pol.dist_m, pol.h_deg, pol.v_deg])), rel, atol=1e-9)
+
+
+@pytest.mark.fast
+@pytest.mark.parametrize("case", CASES)
+def test_fit_from_one_noisy_frame_is_within_centimetres(case):
+    x, y, heading, pitch, roll, hj1, hj2 = case
+    obs = _obs(_see(x, y, heading, pitch_rad=pitch, roll_rad=roll, hj1_deg=hj1, hj2_deg=hj2), pitch, roll, hj1, hj2)
+    assert len(obs.landmark_names) >= 2
+    fit = fit_pose(obs)  # no prior: landmarks start it, lines join
+    assert fit is not None
+    dist_m, dh_deg = _pose_error(fit.pose, x, y, heading)
+    assert dist_m < 0.03 and dh_deg < 0.5
+    # A prior 0.4 m and 6 deg off is pulled in; the lines are associated.
+    prior = np.array([x + 0.3, y - 0.25, math.radians(heading + 6.0)])
+    fit = fit_pose(obs, prior, np.diag([0.25, 0.25, 0.05]))
+    assert fit is not None and fit.lines_used >= 3
+    dist_m, dh_deg = _pose_error(fit.pose, x, y, heading)
+    assert dist_m < 0.03 and dh_deg < 0.5
+
+
+@pytest.mark.fast
+def test_geometry_errors_break_the_fit():
+    """The head joints and the lean matter: ignoring them gives a clearly wrong pose (the test can fail)."""
+    x, y, heading, pitch, roll, hj1, hj2 = CASES[4]
+    vision = _see(x, y, heading, pitch_rad=pitch, roll_rad=roll, hj1_deg=hj1, hj2_deg=hj2, noise=False)
+    fit = fit_pose(_obs(vision))  # head turned 60 deg, taken as straight
+    assert fit is None or _pose_error(fit.pose, x, y, heading)[1] > 30.0
+
+
+@pytest.mark.fast
+def test_lines_alone_hold_the_pose_given_a_prior_and_one_landmark_is_not_enough_to_start():
+    x, y, heading = -5.0, 2.0, 30.0
+    obs = _obs(_see(x, y, heading))
+    lines_only = VisionObservations([], np.zeros((0, 2)), obs.line_ends_rel_torso, obs.camera_rel_torso)
+    assert landmark_pose(lines_only) is None and fit_pose(lines_only) is None
+    fit = fit_pose(lines_only, np.array([x + 0.2, y + 0.1, math.radians(heading - 3.0)]),
+                   np.diag([0.1, 0.1, 0.01]))
+    assert fit is not None and fit.landmarks_used == 0
+    dist_m, dh_deg = _pose_error(fit.pose, x, y, heading)
+    assert dist_m < 0.05 and dh_deg < 1.0
+    one = VisionObservations(obs.landmark_names[:1], obs.landmark_rel_camera[:1])
+    assert landmark_pose(one) is None
+
+
+@pytest.mark.fast
+def test_a_wrong_landmark_is_dropped_as_an_outlier():
+    x, y, heading = -14.0, -3.0, 0.0
+    obs = _obs(_see(x, y, heading))
+    assert len(obs.landmark_names) == 4
+    obs.landmark_rel_camera[1] = obs.landmark_rel_camera[1] * 1.3  # 30 % too far: a bad reading
+    fit = fit_pose(obs, np.array([x, y, 0.0]), np.diag([0.04, 0.04, 0.01]))
+    assert fit is not None and fit.outliers >= 1 and fit.landmarks_used == 3
+    assert _pose_error(fit.pose, x, y, heading)[0] < 0.03
+
+
+@pytest.mark.fast
+def test_filter_follows_a_walk_coasts_without_vision_and_refinds_itself_after_a_teleport():
+    loc = VisionLocalizer()
+    assert loc.pose is None
+    loc.correct(_obs(_see(-14.0, -3.0, 0.0)))  # no estimate yet: the frame initialises it
+    assert loc.pose is not None and _pose_error(loc.pose, -14.0, -3.0, 0.0)[0] < 0.03
+    # Walk +x at 0.9 m/s: a vision frame every 3rd cycle, the gyro says no turn.
+    x = -14.0
+    for k in range(150):
+        x += 0.9 * 0.02
+        loc.predict(0.02, 0.0)
+        if k % 3 == 2:
+            loc.correct(_obs(_see(x, -3.0, 0.0, seed=k)))
+    assert _pose_error(loc.pose, x, -3.0, 0.0)[0] < 0.03
+    assert loc.velocity_mps is not None and loc.velocity_mps[1] == pytest.approx(0.9, abs=0.1)
+    # No vision for 0.5 s: it coasts on the velocity, less sure.
+    sigma_before = math.sqrt(loc.cov[0, 0])
+    for _ in range(25):
+        x += 0.9 * 0.02
+        loc.predict(0.02, 0.0)
+    assert _pose_error(loc.pose, x, -3.0, 0.0)[0] < 0.1 and math.sqrt(loc.cov[0, 0]) > sigma_before
+    # Teleported 5 m away without being told: after a few frames it is back on the true pose.
+    for k in range(KIDNAP_FRAMES + 1):
+        loc.predict(0.06, 0.0)
+        loc.correct(_obs(_see(2.0, 4.0, -20.0, seed=100 + k)))
+    assert loc.stats.reinitialisations == 2
+    assert _pose_error(loc.pose, 2.0, 4.0, -20.0)[0] < 0.1
+
+
+@pytest.mark.fast
+def test_source_from_wire_perceptions_is_deterministic():
+    def frame(k: int) -> str:
+        see = _see(-10.0 + 0.01 * k, 1.0, 10.0, seed=k).objects_pol
+        body = " ".join(f"({n} (pol {p[0]:.2f} {p[1]:.2f} {p[2]:.2f}))" for n, p in see.items())
+        return (f"(time (now {k * 0.02:.2f}))(GYR (n torso) (rt 0 0 0))(ACC (n torso) (a 0 0 9.81))"
+                f"(HJ (n hj1) (ax 0))(HJ (n hj2) (ax 0))(See {body})")
+
+    runs = []
+    for _ in range(2):
+        src = VisionLocalizationSource.for_robot_type(0)
+        assert src.estimated
+        poses = [src.update(parse_perception(frame(k))) for k in range(0, 30, 3)]
+        runs.append(np.array([[*p.pos_m[:2], p.heading_deg] for p in poses if p is not None]))
+    assert len(runs[0]) == 10
+    np.testing.assert_array_equal(runs[0], runs[1])
+    x_m, y_m, heading_deg = runs[0][-1]
+    assert _pose_error(np.array([x_m, y_m, math.radians(heading_deg)]), -9.73, 1.0, 10.0)[0] < 0.05
+
+
+def test_estimate_while_walking_matches_ground_truth(server_factory):
+    """A 4 m walk over localhost, steered on the estimate; every cycle compared to the GT perceptor.
+
+    Bounds are looser than issue 11's targets (median 0.1 m, p95 0.25 m; measured about 0.01 / 0.02 m),
+    so the test is not flaky, but a broken estimator (a wrong frame, a lag, a lost fix) fails them.
+    """
+    srv = server_factory("--sync", "--no-real-time", "--ground-truth", "--beam-noise", "--seed", "3")
+    result = run_trial(WalkTestConfig(distance_m=4.0, timeout_s=30.0), srv.host, srv.agent_port, 1)
+    assert result.steering_estimated and "vision" in result.steering_source
+    assert not result.estimated and "GT" in result.position_source
+    assert not result.fell and result.reached
+    assert len(result.loc_errors_m) > 150
+    assert result.loc_error_median_m is not None and result.loc_error_median_m < 0.05
+    assert result.loc_error_p95_m is not None and result.loc_error_p95_m < 0.12
+    assert result.max_drift_m < 0.3
