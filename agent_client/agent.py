@@ -28,7 +28,7 @@ from agent_client.connection import ServerConnection
 from agent_client.effectors import SYN, beam_message, init_message, joint_velocity_message, scene_message
 from agent_client.getup import GetUp
 from agent_client.perception import Perception, parse_perception
-from nao.model import CYCLE_S, nao_model
+from nao.model import CYCLE_S, GRAVITY_MPS2, nao_model
 from walk_engine.tilt import TiltEstimator
 
 log = logging.getLogger("agent_client")
@@ -40,7 +40,6 @@ ACC_GATE_MPS2 = 2.0
 #: and pitch to exactly 0, and the robot then drops onto its feet, which makes ACC read landing
 #: shocks rather than tilt.
 BEAM_LANDING_CYCLES = 10
-GRAVITY_MPS2 = 9.81
 
 
 def _finite_or_zero(v: np.ndarray) -> np.ndarray:

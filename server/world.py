@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as pb
 
+from nao.field import BALL_MASS_KG, BALL_RADIUS_M
 from nao.model import BODY_DRAG, MAX_MOTOR_TORQUE_NM, NaoModel, nao_model
 from nao.spatial import yaw_quat_xyzw
 from server.physics_settings import PhysicsSettings
@@ -47,9 +48,6 @@ _DRAG_MIN_SPEED = 1e-3
 #: PhysicsSettings.solver -> pybullet constraint solver.
 _SOLVER_TYPES = {"dantzig": pb.CONSTRAINT_SOLVER_LCP_DANTZIG, "pgs": pb.CONSTRAINT_SOLVER_LCP_SI}
 
-#: SimSpark ball (ball.rsg): radius m, mass kg.
-BALL_RADIUS_M = 0.042
-BALL_MASS_KG = 0.026
 
 
 @dataclass
