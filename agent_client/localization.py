@@ -74,6 +74,12 @@ _RANGE_SIGMA_M = 0.01
 _RANGE_SIGMA_PER_M = 0.0015
 _LINE_SIGMA_M = 0.02
 _LINE_SIGMA_PER_M = 0.005
+_ELEVATION_SIGMA_RAD = math.radians(0.2)
+_LINE_HEIGHT_SIGMA_M = 0.02
+#: Prior sigmas of the fit's nuisance parameters: torso height m (leg odometry), pitch and roll rad (the IMU).
+_NUISANCE_SIGMA = np.array([0.03, math.radians(6.0), math.radians(6.0)])
+#: Extra slack of the landmark prior gate for the IMU's lean error, m.
+_TILT_SLACK_M = 0.1
 #: Process noise per cycle: position m (the torso's sway about the constant velocity), heading rad
 #: (a floor and a share of the gyro's turn), acceleration m/s^2 (random walk of the velocity).
 _Q_POS_M = 0.003
@@ -88,7 +94,7 @@ _INIT_SIGMA_SPEED_MPS = 1.0
 _REST_SIGMA_SPEED_MPS = 0.05
 
 _LM_NAMES = tuple(lm.name for lm in fld.STATIC_LANDMARKS)
-_LM_POS = {lm.name: np.array(lm.pos_m[:2]) for lm in fld.STATIC_LANDMARKS}
+_LM_POS3 = {lm.name: np.array(lm.pos_m) for lm in fld.STATIC_LANDMARKS}
 _LINE_A = np.array([ln.begin_m[:2] for ln in fld.FIELD_LINES])
 _LINE_B = np.array([ln.end_m[:2] for ln in fld.FIELD_LINES])
 _LINE_LEN = np.linalg.norm(_LINE_B - _LINE_A, axis=1)
@@ -121,13 +127,11 @@ def polar_to_camera(pol: np.ndarray) -> np.ndarray:
     return np.stack([d * np.cos(v) * np.cos(h), d * np.cos(v) * np.sin(h), d * np.sin(v)], axis=-1)
 
 
-def camera_in_torso_level(hj1_deg: float, hj2_deg: float, pitch_rad: float, roll_rad: float,
-                          robot_type: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """The camera's rotation (3, 3) and position (3,) m in the torso's level, yaw-aligned frame.
+def camera_in_torso(hj1_deg: float, hj2_deg: float, robot_type: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """The camera's rotation (3, 3) and position (3,) m in the torso frame, from the head joints.
 
-    The head turns about the neck's z (``hj1``) and then about its x (``hj2``, anchor from
-    :mod:`nao.model`); the torso leans by the IMU's ``pitch_rad`` / ``roll_rad``
-    (:func:`nao.spatial.lean_matrix`). A camera vector ``r`` is ``pos + rot @ r`` in that frame.
+    The head turns about the neck's z (``hj1``) and then about its x (``hj2``), anchors from
+    :mod:`nao.model`. A camera vector ``r`` is ``pos + rot @ r`` in the torso frame.
     """
     model = nao_model(robot_type)
     pan = rot_z(math.radians(hj1_deg))
@@ -137,47 +141,63 @@ def camera_in_torso_level(hj1_deg: float, hj2_deg: float, pitch_rad: float, roll
     camera = np.array(CAMERA_REL_TORSO_M)
     # Chain: the pan joint turns everything above it about its anchor, the tilt joint the head about its own.
     pos_rel_torso = pan_anchor + pan @ (tilt_anchor - pan_anchor) + head_rel_torso @ (camera - tilt_anchor)
-    lean = lean_matrix(pitch_rad, roll_rad)
-    return lean @ head_rel_torso, lean @ pos_rel_torso
+    return head_rel_torso, pos_rel_torso
 
 
 @dataclass
 class VisionObservations:
-    """One ``See`` in the torso's level frame: what the fit uses. Positions m, 2-D (horizontal).
+    """One ``See`` as the fit uses it: camera-frame vectors (m) and the priors on the torso's lean and height.
 
-    ``landmark_rel_camera`` are horizontal vectors from the camera (n, 2) to the landmarks named
-    in ``landmark_names``; ``line_ends_rel_torso`` the seen line segments' endpoints from the torso
-    centre (m, 2, 2); ``camera_rel_torso`` (2,) the camera's horizontal offset.
+    ``landmark_cam`` (n, 3) are the flags/posts named in ``landmark_names``; ``line_ends_cam``
+    (m, 2, 3) the seen line segments' endpoints. ``head_rot`` (3, 3) / ``camera_pos_m`` (3,): the
+    camera in the torso frame (:func:`camera_in_torso`). ``pitch_rad`` / ``roll_rad``: the IMU's
+    lean (:class:`walk_engine.tilt.TiltEstimator` conventions), ``torso_z_m``: leg odometry's
+    torso height; the fit refines all three (the IMU's lean is degrees off while the robot turns).
     """
 
     landmark_names: list[str] = field(default_factory=list)
-    landmark_rel_camera: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
-    line_ends_rel_torso: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
-    camera_rel_torso: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    landmark_cam: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    line_ends_cam: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 3)))
+    head_rot: np.ndarray = field(default_factory=lambda: np.eye(3))
+    camera_pos_m: np.ndarray = field(default_factory=lambda: np.array(CAMERA_REL_TORSO_M))
+    pitch_rad: float = 0.0
+    roll_rad: float = 0.0
+    torso_z_m: float = 0.35
 
     @property
     def landmark_world(self) -> np.ndarray:
-        """Field positions (n, 2) of the seen landmarks, team frame."""
-        return np.array([_LM_POS[n] for n in self.landmark_names]).reshape(-1, 2)
+        """Field positions (n, 3) of the seen landmarks, team frame."""
+        return np.array([_LM_POS3[n] for n in self.landmark_names]).reshape(-1, 3)
+
+    def level(self, pitch_rad: float, roll_rad: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """With that lean: (landmarks from the camera (n, 3), line ends from the torso (m, 2, 3), camera (3,)),
+        in the torso's level, yaw-aligned frame."""
+        lean = lean_matrix(pitch_rad, roll_rad)
+        cam_rot = lean @ self.head_rot
+        cam_pos = lean @ self.camera_pos_m
+        return self.landmark_cam @ cam_rot.T, self.line_ends_cam @ cam_rot.T + cam_pos, cam_pos
+
+    def without_landmarks(self) -> VisionObservations:
+        """The same frame with the lines only."""
+        return VisionObservations([], np.zeros((0, 3)), self.line_ends_cam, self.head_rot, self.camera_pos_m,
+                                  self.pitch_rad, self.roll_rad, self.torso_z_m)
 
     @classmethod
-    def from_vision(cls, vision: Vision, cam_rot: np.ndarray, cam_pos: np.ndarray) -> VisionObservations:
-        """Convert a parsed ``See`` with the camera pose from :func:`camera_in_torso_level`."""
+    def from_vision(cls, vision: Vision, hj1_deg: float = 0.0, hj2_deg: float = 0.0, pitch_rad: float = 0.0,
+                    roll_rad: float = 0.0, torso_z_m: float = 0.35, robot_type: int = 0) -> VisionObservations:
+        """Convert a parsed ``See``; head joints deg, IMU lean rad and torso height m as the priors."""
         names = [n for n in _LM_NAMES if n in vision.objects_pol and np.all(np.isfinite(vision.objects_pol[n]))]
-        lm = np.zeros((0, 2))
-        if names:
-            rel = polar_to_camera(np.array([vision.objects_pol[n] for n in names])) @ cam_rot.T
-            lm = rel[:, :2]
+        lm = polar_to_camera(np.array([vision.objects_pol[n] for n in names])) if names else np.zeros((0, 3))
         segs = [s for s in vision.lines_pol if s.shape == (2, 3) and np.all(np.isfinite(s))]
-        ends = np.zeros((0, 2, 2))
-        if segs:
-            ends = (polar_to_camera(np.array(segs)) @ cam_rot.T + cam_pos)[:, :, :2]
-        return cls(names, lm, ends, np.asarray(cam_pos[:2], dtype=float))
+        ends = polar_to_camera(np.array(segs)) if segs else np.zeros((0, 2, 3))
+        head_rot, cam_pos = camera_in_torso(hj1_deg, hj2_deg, robot_type)
+        return cls(names, lm, ends, head_rot, cam_pos, pitch_rad, roll_rad, torso_z_m)
 
 
 @dataclass
 class FitResult:
-    """A Gauss-Newton fit: pose (3,) (x m, y m, heading rad), covariance (3, 3), what it used."""
+    """A Gauss-Newton fit: pose (3,) (x m, y m, heading rad) and its covariance (3, 3) (the lean and height
+    marginalised out), the refined (torso height m, pitch rad, roll rad), and what it used."""
 
     pose: np.ndarray
     cov: np.ndarray
@@ -186,40 +206,60 @@ class FitResult:
     outliers: int
     #: Chi-square of the pose's move away from the prior (0 without a prior).
     prior_chi2: float
+    height_lean: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+#: Fit parameters: x m, y m, heading rad, torso height m, pitch rad, roll rad.
+_N_PARAMS = 6
+_FD_STEP = np.array([1e-5, 1e-5, 1e-6, 1e-5, 1e-6, 1e-6])
 
 
 class _Problem:
-    """The residuals of one frame (each divided by its sigma) as a function of the pose."""
+    """The residuals of one frame (each divided by its sigma) as a function of the 6 parameters."""
 
     def __init__(self, obs: VisionObservations, prior: np.ndarray | None, prior_cov: np.ndarray | None,
                  use_lines: bool) -> None:
         self.obs = obs
         self.lm_world = obs.landmark_world
-        o = obs.landmark_rel_camera
-        self.lm_bearing = np.arctan2(o[:, 1], o[:, 0])
-        self.lm_range = np.linalg.norm(o, axis=1)
-        self.lm_sigma_b = _BEARING_SIGMA_RAD + _BEARING_SIGMA_M / np.maximum(self.lm_range, 0.3)
-        self.lm_sigma_r = _RANGE_SIGMA_M + _RANGE_SIGMA_PER_M * self.lm_range
-        self.lm_keep = np.ones(len(o), dtype=bool)
-        ends = obs.line_ends_rel_torso
-        self.line_ends = ends if use_lines else np.zeros((0, 2, 2))
-        self.line_sigma = _LINE_SIGMA_M + _LINE_SIGMA_PER_M * np.linalg.norm(self.line_ends, axis=2)  # (m, 2)
-        self.line_match = np.full(len(self.line_ends), -1)
+        lm_level, _, _ = obs.level(obs.pitch_rad, obs.roll_rad)
+        rng = np.linalg.norm(lm_level, axis=1)
+        self.lm_sigma_b = _BEARING_SIGMA_RAD + _BEARING_SIGMA_M / np.maximum(rng, 0.3)
+        self.lm_sigma_r = _RANGE_SIGMA_M + _RANGE_SIGMA_PER_M * rng
+        self.lm_sigma_v = _ELEVATION_SIGMA_RAD + _BEARING_SIGMA_M / np.maximum(rng, 0.3)
+        self.lm_keep = np.ones(len(rng), dtype=bool)
+        self.line_cam = obs.line_ends_cam if use_lines else np.zeros((0, 2, 3))
+        dist = np.linalg.norm(self.line_cam, axis=2)
+        self.line_sigma = _LINE_SIGMA_M + _LINE_SIGMA_PER_M * dist  # (m, 2)
+        self.line_sigma_z = _LINE_HEIGHT_SIGMA_M + _LINE_SIGMA_PER_M * dist
+        self.line_match = np.full(len(self.line_cam), -1)
         self.prior = prior
         self.prior_info_sqrt = None if prior_cov is None else np.linalg.cholesky(np.linalg.inv(prior_cov)).T
+        self.nuisance_prior = np.array([obs.torso_z_m, obs.pitch_rad, obs.roll_rad])
 
-    def associate(self, pose: np.ndarray) -> None:
-        """Match each seen segment to the nearest field line under ``pose`` (-1: none fits)."""
-        if not len(self.line_ends):
+    def start(self, pose: np.ndarray) -> np.ndarray:
+        return np.concatenate([pose, self.nuisance_prior])
+
+    def _lines_world(self, q: np.ndarray) -> np.ndarray:
+        """Seen line ends in the team frame (m, 2, 3) under parameters ``q``."""
+        lean = lean_matrix(float(q[4]), float(q[5]))
+        ends = self.line_cam @ (lean @ self.obs.head_rot).T + lean @ self.obs.camera_pos_m
+        w = np.empty_like(ends)
+        w[..., :2] = ends[..., :2] @ _yaw_rot2(float(q[2])).T + q[:2]
+        w[..., 2] = ends[..., 2] + q[3]
+        return w
+
+    def associate(self, q: np.ndarray) -> None:
+        """Match each seen segment to the nearest field line under ``q`` (-1: none fits)."""
+        if not len(self.line_cam):
             return
-        w = self.line_ends @ _yaw_rot2(pose[2]).T + pose[:2]  # (m, 2, 2) team frame
+        w = self._lines_world(q)[..., :2]  # (m, 2, 2)
         rel = w[:, None, :, :] - _LINE_A[None, :, None, :]  # (m, L, 2, 2)
         perp = np.abs(np.einsum("mlkj,lj->mlk", rel, _LINE_NORMAL))  # (m, L, 2)
         along = np.einsum("mlkj,lj->mlk", rel, _LINE_DIR)
         seg = w[:, 1] - w[:, 0]
         seg_len = np.linalg.norm(seg, axis=1)
         cos_angle = np.abs(seg @ _LINE_DIR.T) / np.maximum(seg_len, 1e-9)[:, None]  # (m, L)
-        dist = np.linalg.norm(self.line_ends, axis=2)  # (m, 2)
+        dist = np.linalg.norm(self.line_cam, axis=2)  # (m, 2)
         gate = (0.25 + 0.05 * dist)[:, None, :]
         ok = (perp < gate).all(axis=2)
         ok &= ((along > -0.3) & (along < _LINE_LEN[None, :, None] + 0.3)).all(axis=2)
@@ -228,31 +268,40 @@ class _Problem:
         best = np.argmin(cost, axis=1)
         self.line_match = np.where(np.isfinite(cost[np.arange(len(best)), best]), best, -1)
 
-    def residuals(self, pose: np.ndarray) -> np.ndarray:
-        x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
+    def residuals(self, q: np.ndarray) -> np.ndarray:
+        """Normalised residuals: per kept landmark (bearing, range, elevation) in blocks, per matched line
+        (2 distances to the line, 2 heights above ground), the pose prior, the height and lean prior."""
+        x, y, th, z, pitch, roll = (float(v) for v in q)
         rot = _yaw_rot2(th)
         parts: list[np.ndarray] = []
         if self.lm_keep.any():
-            cam = np.array([x, y]) + rot @ self.obs.camera_rel_torso
-            u = (self.lm_world[self.lm_keep] - cam) @ rot  # R^T (p - c), rows
-            bearing = np.arctan2(u[:, 1], u[:, 0])
-            db = (self.lm_bearing[self.lm_keep] - bearing + math.pi) % (2 * math.pi) - math.pi
-            dr = self.lm_range[self.lm_keep] - np.linalg.norm(u, axis=1)
-            parts += [db / self.lm_sigma_b[self.lm_keep], dr / self.lm_sigma_r[self.lm_keep]]
+            lean = lean_matrix(pitch, roll)
+            o = self.obs.landmark_cam[self.lm_keep] @ (lean @ self.obs.head_rot).T
+            cam_level = lean @ self.obs.camera_pos_m
+            cam_xy = np.array([x, y]) + rot @ cam_level[:2]
+            world = self.lm_world[self.lm_keep]
+            u = (world[:, :2] - cam_xy) @ rot  # R^T (p - c), rows
+            u_z = world[:, 2] - (z + cam_level[2])
+            o_h, u_h = np.linalg.norm(o[:, :2], axis=1), np.linalg.norm(u, axis=1)
+            db = (np.arctan2(o[:, 1], o[:, 0]) - np.arctan2(u[:, 1], u[:, 0]) + math.pi) % (2 * math.pi) - math.pi
+            dv = np.arctan2(o[:, 2], o_h) - np.arctan2(u_z, u_h)
+            keep = self.lm_keep
+            parts += [db / self.lm_sigma_b[keep], (o_h - u_h) / self.lm_sigma_r[keep], dv / self.lm_sigma_v[keep]]
         matched = self.line_match >= 0
         if matched.any():
             idx = self.line_match[matched]
-            w = self.line_ends[matched] @ rot.T + np.array([x, y])  # (k, 2, 2)
-            perp = np.einsum("kej,kj->ke", w - _LINE_A[idx][:, None, :], _LINE_NORMAL[idx])
-            parts.append((perp / self.line_sigma[matched]).ravel())
+            w = self._lines_world(q)[matched]  # (k, 2, 3)
+            perp = np.einsum("kej,kj->ke", w[..., :2] - _LINE_A[idx][:, None, :], _LINE_NORMAL[idx])
+            parts += [(perp / self.line_sigma[matched]).ravel(), (w[..., 2] / self.line_sigma_z[matched]).ravel()]
         if self.prior is not None and self.prior_info_sqrt is not None:
-            d = pose - self.prior
+            d = q[:3] - self.prior
             d[2] = wrap_rad(float(d[2]))
             parts.append(self.prior_info_sqrt @ d)
-        return np.concatenate(parts) if parts else np.zeros(0)
+        parts.append((q[3:] - self.nuisance_prior) / _NUISANCE_SIGMA)
+        return np.concatenate(parts)
 
     def measurement_count(self) -> int:
-        return 2 * int(self.lm_keep.sum()) + 2 * int((self.line_match >= 0).sum())
+        return 3 * int(self.lm_keep.sum()) + 4 * int((self.line_match >= 0).sum())
 
     def gate_landmarks_on_prior(self) -> int:
         """Drop landmarks that contradict the prior beyond :data:`OUTLIER_SIGMAS`, its uncertainty added."""
@@ -261,27 +310,30 @@ class _Problem:
         prior_cov = np.linalg.inv(self.prior_info_sqrt.T @ self.prior_info_sqrt)
         sigma_pos = math.sqrt(max(prior_cov[0, 0], prior_cov[1, 1]))
         sigma_th = math.sqrt(prior_cov[2, 2])
+        o, _, cam_level = self.obs.level(self.obs.pitch_rad, self.obs.roll_rad)
         rot = _yaw_rot2(float(self.prior[2]))
-        cam = self.prior[:2] + rot @ self.obs.camera_rel_torso
-        u = (self.lm_world - cam) @ rot
+        u = (self.lm_world[:, :2] - (self.prior[:2] + rot @ cam_level[:2])) @ rot
         rng = np.linalg.norm(u, axis=1)
-        db = np.abs((self.lm_bearing - np.arctan2(u[:, 1], u[:, 0]) + math.pi) % (2 * math.pi) - math.pi)
-        dr = np.abs(self.lm_range - rng)
-        bad = (dr > OUTLIER_SIGMAS * (self.lm_sigma_r + sigma_pos)) | (
-            db > OUTLIER_SIGMAS * (self.lm_sigma_b + sigma_th + sigma_pos / np.maximum(rng, 0.3)))
+        db = np.abs((np.arctan2(o[:, 1], o[:, 0]) - np.arctan2(u[:, 1], u[:, 0]) + math.pi) % (2 * math.pi) - math.pi)
+        dr = np.abs(np.linalg.norm(o[:, :2], axis=1) - rng)
+        bad = (dr > OUTLIER_SIGMAS * (self.lm_sigma_r + sigma_pos + _TILT_SLACK_M)) | (
+            db > OUTLIER_SIGMAS * (self.lm_sigma_b + sigma_th + (sigma_pos + _TILT_SLACK_M) / np.maximum(rng, 0.3)))
         bad &= self.lm_keep
         self.lm_keep &= ~bad
         return int(bad.sum())
 
-    def drop_worst(self, pose: np.ndarray) -> bool:
+    def drop_worst(self, q: np.ndarray) -> bool:
         """Drop the one landmark or line match with the largest normalised residual if it exceeds the gate."""
-        r = self.residuals(pose)
+        r = self.residuals(q)
         n_lm = int(self.lm_keep.sum())
-        lm_worst = np.maximum(np.abs(r[:n_lm]), np.abs(r[n_lm:2 * n_lm]))
+        lm_worst = np.abs(r[:3 * n_lm]).reshape(3, n_lm).max(axis=0) if n_lm else np.zeros(0)
         matched = np.flatnonzero(self.line_match >= 0)
-        line_worst = np.abs(r[2 * n_lm:2 * n_lm + 2 * len(matched)]).reshape(-1, 2).max(axis=1)
+        k = len(matched)
+        line_r = r[3 * n_lm:3 * n_lm + 4 * k]
+        line_worst = np.maximum(np.abs(line_r[:2 * k]).reshape(k, 2).max(axis=1),
+                                np.abs(line_r[2 * k:]).reshape(k, 2).max(axis=1)) if k else np.zeros(0)
         worst_lm = float(lm_worst.max()) if n_lm else 0.0
-        worst_line = float(line_worst.max()) if len(matched) else 0.0
+        worst_line = float(line_worst.max()) if k else 0.0
         if max(worst_lm, worst_line) <= OUTLIER_SIGMAS:
             return False
         if worst_lm >= worst_line:
@@ -291,41 +343,38 @@ class _Problem:
         return True
 
 
-def _gauss_newton(problem: _Problem, pose: np.ndarray, iterations: int, reassociate: bool) -> tuple[np.ndarray,
-                                                                                                      np.ndarray]:
-    """Minimise the problem's squared residuals from ``pose``; returns (pose, J^T J at the optimum)."""
-    eps = np.array([1e-5, 1e-5, 1e-6])
-    jtj = np.zeros((3, 3))
+def _gauss_newton(problem: _Problem, q: np.ndarray, iterations: int, reassociate: bool) -> tuple[np.ndarray,
+                                                                                                 np.ndarray]:
+    """Minimise the problem's squared residuals from parameters ``q`` (6,); returns (q, J^T J at the optimum)."""
+    jtj = np.zeros((_N_PARAMS, _N_PARAMS))
     for it in range(iterations):
         if reassociate and it < 3:
-            problem.associate(pose)
-        r = problem.residuals(pose)
-        if not len(r):
-            break
-        jac = np.empty((len(r), 3))
-        for k in range(3):
-            step = np.zeros(3)
-            step[k] = eps[k]
-            jac[:, k] = (problem.residuals(pose + step) - r) / eps[k]
+            problem.associate(q)
+        r = problem.residuals(q)
+        jac = np.empty((len(r), _N_PARAMS))
+        for k in range(_N_PARAMS):
+            step = np.zeros(_N_PARAMS)
+            step[k] = _FD_STEP[k]
+            jac[:, k] = (problem.residuals(q + step) - r) / _FD_STEP[k]
         jtj = jac.T @ jac
         try:
-            delta = -np.linalg.solve(jtj + 1e-9 * np.eye(3), jac.T @ r)
+            delta = -np.linalg.solve(jtj + 1e-9 * np.eye(_N_PARAMS), jac.T @ r)
         except np.linalg.LinAlgError:
             break
-        pose = pose + delta
-        pose[2] = wrap_rad(float(pose[2]))
+        q = q + delta
+        q[2] = wrap_rad(float(q[2]))
         if abs(delta[0]) + abs(delta[1]) < 1e-5 and abs(delta[2]) < 1e-6:
             break
-    return pose, jtj
+    return q, jtj
 
 
 def fit_pose(obs: VisionObservations, prior: np.ndarray | None = None, prior_cov: np.ndarray | None = None,
              use_lines: bool = True, iterations: int = 8) -> FitResult | None:
     """The MAP pose (3,) of one frame, given a prior pose (3,) and covariance (3, 3) or none.
 
-    Without a prior the start comes from the landmarks alone (:func:`landmark_pose`; None when
-    fewer than two are seen) and lines join once that start is known. None when the fit is
-    under-determined (no measurement, or a singular information matrix).
+    The torso height, pitch and roll are fitted too, from their priors in ``obs``. Without a pose
+    prior the start comes from the landmarks alone (:func:`landmark_pose`; None when fewer than two
+    are seen). None when the fit is under-determined (no measurement, or a singular information matrix).
     """
     start = prior
     if start is None:
@@ -334,31 +383,34 @@ def fit_pose(obs: VisionObservations, prior: np.ndarray | None = None, prior_cov
             return None
     problem = _Problem(obs, prior, prior_cov, use_lines)
     outliers = problem.gate_landmarks_on_prior()
-    pose, _ = _gauss_newton(problem, np.array(start, dtype=float), iterations, reassociate=use_lines)
+    q, _ = _gauss_newton(problem, problem.start(np.array(start, dtype=float)), iterations, reassociate=use_lines)
     # Worst first: one gross error drags the fit, and then its honest neighbours look bad too.
-    while outliers < _MAX_OUTLIERS and problem.drop_worst(pose):
+    while outliers < _MAX_OUTLIERS and problem.drop_worst(q):
         outliers += 1
-        pose, _ = _gauss_newton(problem, pose, iterations, reassociate=False)
-    pose, jtj = _gauss_newton(problem, pose, 2, reassociate=False)
+        q, _ = _gauss_newton(problem, q, iterations, reassociate=False)
+    q, jtj = _gauss_newton(problem, q, 2, reassociate=False)
     if problem.measurement_count() == 0 or np.linalg.cond(jtj) > 1e12:
         return None
-    cov = np.linalg.inv(jtj)
+    cov = np.linalg.inv(jtj)[:3, :3]
+    pose = q[:3].copy()
     chi2 = 0.0
     if prior is not None and prior_cov is not None:
         d = pose - prior
         d[2] = wrap_rad(float(d[2]))
         chi2 = float(d @ np.linalg.solve(prior_cov, d))
-    return FitResult(pose, cov, int(problem.lm_keep.sum()), int((problem.line_match >= 0).sum()), outliers, chi2)
+    return FitResult(pose, cov, int(problem.lm_keep.sum()), int((problem.line_match >= 0).sum()), outliers, chi2,
+                     q[3:].copy())
 
 
 def landmark_pose(obs: VisionObservations) -> np.ndarray | None:
-    """A pose (3,) from two or more flags/posts alone: weighted 2-D Procrustes; None with fewer."""
+    """A pose (3,) from two or more flags/posts alone (the IMU's lean): weighted 2-D Procrustes; None with fewer."""
     n = len(obs.landmark_names)
     if n < 2:
         return None
-    q = obs.landmark_rel_camera + obs.camera_rel_torso  # torso-relative, level frame
-    p = obs.landmark_world
-    w = 1.0 / np.maximum(np.linalg.norm(obs.landmark_rel_camera, axis=1), 0.5) ** 2
+    o, _, cam_level = obs.level(obs.pitch_rad, obs.roll_rad)
+    q = o[:, :2] + cam_level[:2]  # torso-relative, level frame
+    p = obs.landmark_world[:, :2]
+    w = 1.0 / np.maximum(np.linalg.norm(o[:, :2], axis=1), 0.5) ** 2
     qc, pc = (w @ q) / w.sum(), (w @ p) / w.sum()
     dq, dp = q - qc, p - pc
     cross = float(w @ (dq[:, 0] * dp[:, 1] - dq[:, 1] * dp[:, 0]))
@@ -541,10 +593,10 @@ class VisionLocalizationSource:
         vision = perception.vision
         if vision is not None and odo.tilt_deg <= MAX_TILT_FOR_VISION_DEG:
             roll_rad, pitch_rad = self.odometry.tilt_rad
-            cam_rot, cam_pos = camera_in_torso_level(perception.joint_deg.get("hj1", 0.0),
-                                                     perception.joint_deg.get("hj2", 0.0),
-                                                     pitch_rad, roll_rad, self.robot_type)
-            fit = self.localizer.correct(VisionObservations.from_vision(vision, cam_rot, cam_pos))
+            obs = VisionObservations.from_vision(vision, perception.joint_deg.get("hj1", 0.0),
+                                                 perception.joint_deg.get("hj2", 0.0), pitch_rad, roll_rad,
+                                                 float(odo.pos_m[2]), self.robot_type)
+            fit = self.localizer.correct(obs)
             if fit is not None:
                 self.last_fit = fit
         pose = self.localizer.pose

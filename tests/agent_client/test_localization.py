@@ -13,7 +13,6 @@ from agent_client.localization import (
     VisionLocalizationSource,
     VisionLocalizer,
     VisionObservations,
-    camera_in_torso_level,
     fit_pose,
     landmark_pose,
     polar_to_camera,
@@ -39,8 +38,7 @@ def _see(x: float, y: float, heading_deg: float, *, pitch_rad: float = 0.0, roll
 
 def _obs(vision: Vision, pitch_rad: float = 0.0, roll_rad: float = 0.0, hj1_deg: float = 0.0,
          hj2_deg: float = 0.0) -> VisionObservations:
-    rot, pos = camera_in_torso_level(hj1_deg, hj2_deg, pitch_rad, roll_rad)
-    return VisionObservations.from_vision(vision, rot, pos)
+    return VisionObservations.from_vision(vision, hj1_deg, hj2_deg, pitch_rad, roll_rad, torso_z_m=0.35)
 
 
 def _pose_error(pose: np.ndarray, x: float, y: float, heading_deg: float) -> tuple[float, float]:
@@ -84,6 +82,22 @@ def test_fit_from_one_noisy_frame_is_within_centimetres(case):
 
 
 @pytest.mark.fast
+def test_a_wrong_imu_lean_and_height_are_fitted_away():
+    """The IMU's lean is degrees off while the robot turns; the fit refines it from the lines and elevations."""
+    x, y, heading, pitch, roll = -5.0, 0.0, 40.0, 0.08, -0.04
+    vision = _see(x, y, heading, pitch_rad=pitch, roll_rad=roll)
+    obs = _obs(vision, pitch + math.radians(6.0), roll - math.radians(5.0))
+    obs.torso_z_m = 0.39
+    fit = fit_pose(obs, np.array([x + 0.1, y - 0.1, math.radians(heading + 2.0)]), np.diag([0.04, 0.04, 0.005]))
+    assert fit is not None
+    dist_m, dh_deg = _pose_error(fit.pose, x, y, heading)
+    assert dist_m < 0.03 and dh_deg < 0.5
+    height_m, pitch_fit, roll_fit = fit.height_lean
+    assert height_m == pytest.approx(0.35, abs=0.02)
+    assert pitch_fit == pytest.approx(pitch, abs=math.radians(1.0)) and roll_fit == pytest.approx(roll, abs=math.radians(1.0))
+
+
+@pytest.mark.fast
 def test_geometry_errors_break_the_fit():
     """The head joints and the lean matter: ignoring them gives a clearly wrong pose (the test can fail)."""
     x, y, heading, pitch, roll, hj1, hj2 = CASES[4]
@@ -96,14 +110,14 @@ def test_geometry_errors_break_the_fit():
 def test_lines_alone_hold_the_pose_given_a_prior_and_one_landmark_is_not_enough_to_start():
     x, y, heading = -5.0, 2.0, 30.0
     obs = _obs(_see(x, y, heading))
-    lines_only = VisionObservations([], np.zeros((0, 2)), obs.line_ends_rel_torso, obs.camera_rel_torso)
+    lines_only = obs.without_landmarks()
     assert landmark_pose(lines_only) is None and fit_pose(lines_only) is None
     fit = fit_pose(lines_only, np.array([x + 0.2, y + 0.1, math.radians(heading - 3.0)]),
                    np.diag([0.1, 0.1, 0.01]))
     assert fit is not None and fit.landmarks_used == 0
     dist_m, dh_deg = _pose_error(fit.pose, x, y, heading)
     assert dist_m < 0.05 and dh_deg < 1.0
-    one = VisionObservations(obs.landmark_names[:1], obs.landmark_rel_camera[:1])
+    one = VisionObservations(obs.landmark_names[:1], obs.landmark_cam[:1])
     assert landmark_pose(one) is None
 
 
@@ -112,7 +126,7 @@ def test_a_wrong_landmark_is_dropped_as_an_outlier():
     x, y, heading = -14.0, -3.0, 0.0
     obs = _obs(_see(x, y, heading))
     assert len(obs.landmark_names) == 4
-    obs.landmark_rel_camera[1] = obs.landmark_rel_camera[1] * 1.3  # 30 % too far: a bad reading
+    obs.landmark_cam[1] = obs.landmark_cam[1] * 1.3  # 30 % too far: a bad reading
     fit = fit_pose(obs, np.array([x, y, 0.0]), np.diag([0.04, 0.04, 0.01]))
     assert fit is not None and fit.outliers >= 1 and fit.landmarks_used == 3
     assert _pose_error(fit.pose, x, y, heading)[0] < 0.03
