@@ -35,7 +35,11 @@ def test_one_metre_trial_end_to_end_writes_valid_json(tmp_path):
     assert set(doc) >= {"trials", "summary"}
     (trial,) = doc["trials"]
     assert set(trial) >= {"time_s", "speed_mps", "max_drift_m", "fell"}
-    assert trial["estimated"] is False  # the local server sends ground truth
+    assert trial["estimated"] is False  # the local server sends ground truth: it measures
+    assert trial["steering_estimated"] is True and "vision" in trial["steering_source"]  # the agent's own estimate steers
+    assert "loc_errors_m" not in trial and trial["loc_error_median_m"] is not None
+    assert "steered by: ESTIMATED (vision localization" in proc.stdout
+    assert "measured by: ground truth (GT perceptor)" in proc.stdout and "localization error" in proc.stdout
     summary = doc["summary"]
     for key in ("time_s", "speed_mps"):
         assert set(summary[key]) == {"avg", "max", "min"}
@@ -176,8 +180,9 @@ def test_leg_odometry_accumulates_steps():
 
 
 def test_position_source_choice_prefers_truth_and_labels_estimates():
+    from agent_client.localization import VisionLocalizationSource
     from agent_client.position import VisionTruthSource
-    from agent_client.walk_test import _choose_source
+    from agent_client.walk_test import _choose_source, _choose_steering
 
     plain = parse_perception("(time (now 1.00))(HJ (n hj1) (ax 0))")
     gt = parse_perception("(GT (pos 0 0 0.35) (rot 0 0 0 1))")
@@ -187,6 +192,28 @@ def test_position_source_choice_prefers_truth_and_labels_estimates():
     assert isinstance(vision, VisionTruthSource) and not vision.estimated
     odometry = _choose_source([plain, plain, plain], 0, "left")
     assert isinstance(odometry, LegOdometrySource) and odometry.estimated
+    # Steering never uses the server's truth: vision localization when See shows something, else odometry.
+    flags = parse_perception("(See (F1R (pol 20 10 -1)) (G1R (pol 19 3 1)))")
+    assert isinstance(_choose_steering([plain, gt, flags], 0), VisionLocalizationSource)
+    assert isinstance(_choose_steering([plain, gt, see], 0), LegOdometrySource)  # mypos alone is not a landmark
+
+
+@pytest.mark.fast
+def test_line_hold_steers_back_to_the_line_not_just_the_heading():
+    from agent_client.position import TorsoPose
+    from agent_client.walk_test import line_hold_turn
+
+    cfg = WalkTestConfig(heading_hold_gain=1.0, line_gain_rad_per_m=0.5, line_max_heading_rad=math.radians(20))
+
+    def turn(y_m, heading_deg):
+        return line_hold_turn(TorsoPose(np.array([0.0, y_m, 0.35]), 0.0, heading_deg), -3.0, cfg)
+
+    assert turn(-3.0, 0.0) == 0.0
+    assert turn(-2.8, 0.0) == pytest.approx(-0.1)  # left of the line, heading +x: turn right
+    assert turn(-3.2, 0.0) == pytest.approx(0.1)
+    assert turn(-2.8, -math.degrees(0.1)) == pytest.approx(0.0, abs=1e-12)  # already heading back
+    assert turn(7.0, 0.0) == pytest.approx(-math.radians(20))  # far off: the target heading is capped
+    assert turn(-3.0, 120.0) == -1.0  # and the command is clipped
 
 
 def test_set_play_mode_reaches_the_server_and_monitor_port_needs_host():
@@ -208,3 +235,25 @@ def test_set_play_mode_reaches_the_server_and_monitor_port_needs_host():
     proc = subprocess.run([sys.executable, "-m", "agent_client.walk_test", "--monitor-port", "3200"],
                           capture_output=True, text=True, timeout=60, cwd=REPO)
     assert proc.returncode == 2 and "--monitor-port needs --host" in proc.stderr
+
+
+def test_steering_on_ground_truth_is_an_explicit_opt_in(tmp_path):
+    out = tmp_path / "walk.json"
+    srv = LocalServer(sync=True, real_time=False)  # no --ground-truth
+    try:
+        srv.start()
+        proc = subprocess.run(
+            [sys.executable, "-m", "agent_client.walk_test", "--host", "127.0.0.1", "--port", str(srv.agent_port),
+             "--distance", "0.5", "--trials", "1", "--steer-ground-truth"],
+            capture_output=True, text=True, timeout=240, cwd=REPO,
+        )
+    finally:
+        srv.stop()
+    assert proc.returncode == 1 and "--steer-ground-truth: the server sends no GT perceptor" in proc.stderr
+    proc = subprocess.run(
+        [sys.executable, "-m", "agent_client.walk_test", "--distance", "0.5", "--trials", "1", "--steer-ground-truth",
+         "--json", str(out)], capture_output=True, text=True, timeout=240, cwd=REPO)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    (trial,) = json.loads(out.read_text())["trials"]
+    assert trial["steering_estimated"] is False and trial["steering_source"] == trial["position_source"]
+    assert trial["loc_error_median_m"] is None  # nothing estimated, nothing to compare
