@@ -37,7 +37,7 @@ from enum import Enum
 
 import numpy as np
 
-from nao.model import CYCLE_S, nao_model
+from nao.model import CYCLE_S, GRAVITY_MPS2, nao_model
 from walk_engine.servo import servo_velocities
 
 #: Torso tilt beyond which the robot counts as fallen, deg (the angle between the ACC vector and torso z).
@@ -48,8 +48,10 @@ UPRIGHT_TILT_DEG = 25.0
 #: recovers within 0.1 s is not a fall).
 FALL_CONFIRM_CYCLES = 5
 #: ACC readings further than this from 1 g are impacts, not gravity: ignored for the posture, m/s^2.
+#: Wider than the walk's tilt gate (agent_client.agent.ACC_GATE_MPS2, 2): a lying robot whose limbs
+#: hit the ground reads 1 g +- 2 to 3 m/s^2 for many cycles, and the posture needs only the rough
+#: direction (a 3 m/s^2 error tilts it by at most 18 deg), not the walk's fine tilt.
 ACC_GATE_MPS2 = 3.0
-GRAVITY_MPS2 = 9.81
 #: "Still": the largest gyro component under this, deg/s.
 STILL_GYRO_DPS = 30.0
 #: Cycles of stillness that end the settle phase and confirm a stand.

@@ -23,13 +23,15 @@ import argparse
 import math
 import statistics
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
 from agent_client.agent import AgentConfig, NaoAgent
+from agent_client.getup import GetUp, Motion, Posture
 from agent_client.perception import FootPressure, Perception
-from nao.model import CYCLE_S
+from nao.model import BEAM_TORSO_HEIGHT_M, CYCLE_S, nao_model
 from nao.spatial import heading_rad, tilt_deg
 from server.world import World
 
@@ -39,6 +41,8 @@ STAND_TILT_DEG = 25.0
 STAND_Z_M = 0.3
 STAND_HOLD_S = 0.5
 FALL_TILT_DEG = 60.0
+#: Spread of the lying start's joint angles around :data:`LYING_DEG`, deg (1 sigma).
+JOINT_NOISE_DEG = 3.0
 
 
 @dataclass
@@ -48,6 +52,8 @@ class Trial:
     walked_m: float
     fell_again: bool
     attempts: int
+    #: Highest torso centre during the first attempt, m (the tuner's partial credit).
+    first_try_height_m: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -63,39 +69,68 @@ def perception_of(world: World, robot_id: int) -> Perception:
 
 
 def run_trial(world: World, robot_type: int, face: str, rng: np.random.Generator, limit_s: float,
-              walk_m: float, walk_time_s: float) -> Trial:
+              walk_m: float, walk_time_s: float, motions: Mapping[Posture, Motion] | None = None,
+              get_up_only: bool = False) -> Trial:
+    """One fall and get-up, started as on the TCP path (tests/agent_client/test_getup.py).
+
+    The robot first walks upright for a random 10 to 30 cycles; then it is put down lying
+    (``World.reset_robot``, as ``gfReset`` does), a small random yaw, spot and joint-angle
+    offset from ``rng``, while the agent, not told, keeps answering: the walk's last two
+    commands still act after the reset and the walk drives the legs until the fall is confirmed.
+    ``motions`` replaces the get-up tables (the tuner's candidates); ``get_up_only`` ends the
+    trial at the stand (no walk on) or at the first retry (bench/tune_getup.py's trials).
+    """
     if not world.robot_ids:
         world.add_robot(robot_type, (0.0, 0.0, 0.4), 0.0)
     rid = world.robot_ids[0]
     yaw = float(rng.uniform(-180.0, 180.0))
     x, y = (float(v) for v in rng.uniform(-1.0, 1.0, 2))
-    world.reset_robot(rid, (x, y, 0.05), yaw, LYING_DEG, pitch_deg=90.0 if face == "down" else -90.0)
     agent = NaoAgent(AgentConfig(robot_type=robot_type, command=(1.0, 0.0, 0.0), get_up=True))
+    if motions is not None:
+        agent.get_up = GetUp(robot_type, motions=motions)
     assert agent.get_up is not None
+    world.reset_robot(rid, (x, y, BEAM_TORSO_HEIGHT_M), yaw, {})
+    agent.after_teleport()
     pending: deque[dict[str, float]] = deque()
-    hold = 0
-    stood_s = math.nan
-    start_xy = heading = None
-    walked = 0.0
-    fell_again = False
-    attempts = 0
-    n = int(round((limit_s + walk_time_s) / CYCLE_S))
-    for k in range(n):
+
+    def cycle() -> None:
         if len(pending) == 2:
             for eff, v in pending.popleft().items():
                 world.set_joint_velocity(rid, eff, v)
         world.step()
-        t = (k + 1) * CYCLE_S
         perception = perception_of(world, rid)
         agent.observe(perception)
         pending.append(agent.compute_velocities(perception))
+
+    for _ in range(int(rng.integers(10, 31))):
+        cycle()
+    lying = {name: deg + float(rng.normal(0.0, JOINT_NOISE_DEG)) for name, deg in lying_deg(robot_type).items()}
+    world.reset_robot(rid, (x, y, 0.05), yaw, lying, pitch_deg=90.0 if face == "down" else -90.0)
+    hold = 0
+    stood_s = math.nan
+    start_xy = heading = None
+    walk_end_s = math.inf
+    walked = 0.0
+    fell_again = False
+    attempts = 0
+    height_m = 0.0
+    n = int(round((limit_s + walk_time_s) / CYCLE_S))
+    for k in range(n):
+        cycle()
+        t = (k + 1) * CYCLE_S
         attempts = max(attempts, agent.get_up.attempts)
         pos, quat = world.torso_pose(rid)
         tilt = tilt_deg(quat)
+        if attempts <= 1:
+            height_m = max(height_m, float(pos[2]))
+        elif get_up_only:
+            break
         if not math.isfinite(stood_s):
             hold = hold + 1 if tilt < STAND_TILT_DEG and pos[2] > STAND_Z_M else 0
             if hold * CYCLE_S >= STAND_HOLD_S:
                 stood_s = t - STAND_HOLD_S + CYCLE_S
+                if get_up_only:
+                    return Trial(face, stood_s, 0.0, False, attempts, height_m)
                 start_xy, heading = pos[:2].copy(), heading_rad(quat)
                 walk_end_s = t + walk_time_s
             elif t >= limit_s:
@@ -108,7 +143,12 @@ def run_trial(world: World, robot_type: int, face: str, rng: np.random.Generator
             break
         if walked >= walk_m or t >= walk_end_s:
             break
-    return Trial(face, stood_s, walked, fell_again or (math.isfinite(stood_s) and walked < walk_m), attempts)
+    return Trial(face, stood_s, walked, fell_again or (math.isfinite(stood_s) and walked < walk_m), attempts, height_m)
+
+
+def lying_deg(robot_type: int) -> dict[str, float]:
+    """Joint angles of the lying start pose, deg: arms along the body, the rest 0."""
+    return {name: LYING_DEG.get(name, 0.0) for name in nao_model(robot_type).joint_names}
 
 
 def main(argv: list[str] | None = None) -> int:

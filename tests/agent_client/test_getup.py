@@ -20,9 +20,10 @@ from agent_client.getup import (
     parse_motion,
     posture_from_gravity,
 )
+from nao.model import GRAVITY_MPS2
 from nao.spatial import tilt_deg
 
-G = 9.81
+G = GRAVITY_MPS2
 
 
 @pytest.mark.fast
