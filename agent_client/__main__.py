@@ -12,11 +12,12 @@ import logging
 import math
 import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
-from agent_client.agent import AgentConfig, HandshakeError, NaoAgent
+from agent_client.agent import AgentConfig, HandshakeError, NaoAgent, default_beam
 from agent_client.connection import AgentConnectionError, ServerDisconnected
 from agent_client.effectors import validate_team_name
+from agent_client.perception import Perception
 from simwire.address import port_arg
 
 EXIT_OK = 0
@@ -51,6 +52,13 @@ def _command(text: str) -> tuple[float, float, float]:
 
 def _beam(text: str) -> tuple[float, float, float]:
     return _floats(text, 3, "--beam X,Y,ROT")  # type: ignore[return-value]
+
+
+def _target(text: str) -> tuple[float, ...]:
+    """``X,Y`` or ``X,Y,THETA`` (m, m, deg, team frame)."""
+    if text.count(",") not in (1, 2):
+        raise argparse.ArgumentTypeError(f"--target X,Y[,THETA] needs 2 or 3 comma-separated numbers, got {text!r}")
+    return _floats(text, text.count(",") + 1, "--target X,Y[,THETA]")
 
 
 def _team(text: str) -> str:
@@ -88,6 +96,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="walk parameter file (TOML or UT key/value .txt); default: the engine's set")
     ap.add_argument("--command", type=_command, default=(0.0, 0.0, 0.0), metavar="VX,VY,TURN",
                     help="walk command as fractions of the maximum step sizes (default 0,0,0: stand)")
+    ap.add_argument("--target", type=_target, default=None, metavar="X,Y[,THETA]",
+                    help="walk to this field pose (team frame, m, m, final heading deg; no THETA: any heading) on "
+                         "the agent's own vision localization, then stand (agent_client/target_walk.py); "
+                         "replaces --command")
     ap.add_argument("--beam", type=_beam, default=None, metavar="X,Y,ROT",
                     help="beam pose in the team frame, m, m, deg (default: own half, one spot per unum)")
     ap.add_argument("--cycles", type=_nonneg_int, default=None, metavar="N",
@@ -127,6 +139,8 @@ def _child_args(args: argparse.Namespace, unum: int, index: int) -> list[str]:
         out.append("--servo-predict")
     if args.no_get_up:
         out.append("--no-get-up")
+    if args.target is not None:
+        out += ["--target", ",".join(repr(v) for v in args.target)]
     if args.params:
         out += ["--params", args.params]
     if args.beam is not None:
@@ -137,6 +151,29 @@ def _child_args(args: argparse.Namespace, unum: int, index: int) -> list[str]:
     if args.verbose:
         out.append("-v")
     return out
+
+
+def _target_walker(agent: NaoAgent, target: tuple[float, ...]) -> Callable[[NaoAgent, Perception], bool]:
+    """The per-cycle hook that walks to ``target`` on the agent's own estimate, logging arrival once."""
+    from agent_client.localization import VisionLocalizationSource
+    from agent_client.target_walk import TargetPose, TargetWalkController, TargetWalker
+
+    source = VisionLocalizationSource.for_robot_type(agent.config.robot_type)
+    source.reset(agent.config.beam if agent.config.beam is not None else default_beam(agent.unum or 1))
+    walker = TargetWalker(source, TargetWalkController(TargetPose(*target)))
+    logged = False
+
+    def on_cycle(a: NaoAgent, perception: Perception) -> bool:
+        nonlocal logged
+        walker.on_cycle(a, perception)
+        if walker.arrived != logged:
+            logged = walker.arrived
+            pose = walker.pose
+            where = "" if pose is None else f" (estimate {pose.pos_m[0]:.2f}, {pose.pos_m[1]:.2f}, {pose.heading_deg:.1f} deg)"
+            log.info("%s target %s%s", "at" if logged else "left", target, where)
+        return True
+
+    return on_cycle
 
 
 class _Terminated(BaseException):
@@ -162,7 +199,7 @@ def run_single(args: argparse.Namespace) -> int:
         agent = NaoAgent(config)
         agent.connect()
         agent.handshake()
-        agent.run(max_cycles=args.cycles)
+        agent.run(max_cycles=args.cycles, on_cycle=_target_walker(agent, args.target) if args.target else None)
         st = agent.stats
         log.info("done after %d cycles (agent compute %.3f ms/cycle mean, %.3f ms max; %d odd perceptions, "
                  "%d skipped as stale)", st.cycles, st.compute_ms_mean, 1000 * st.compute_s_max,
@@ -189,7 +226,7 @@ def run_single(args: argparse.Namespace) -> int:
 
 
 #: Options whose value may start with a minus sign ("--beam -3,0,0"), which argparse would take for an option.
-_SIGNED_VALUE_OPTIONS = ("--beam", "--command")
+_SIGNED_VALUE_OPTIONS = ("--beam", "--command", "--target")
 
 
 def join_signed_values(argv: Sequence[str], options: Sequence[str] = _SIGNED_VALUE_OPTIONS) -> list[str]:
@@ -212,6 +249,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(join_signed_values(sys.argv[1:] if argv is None else argv))
     if args.count < 1:
         build_parser().error(f"--count must be >= 1, got {args.count}")
+    if args.target is not None and args.command != (0.0, 0.0, 0.0):
+        build_parser().error("--target walks on its own; leave out --command")
     if args.nao_rsg and args.robot_type != 0:
         build_parser().error("--nao-rsg is robot type 0; use --type without --nao-rsg for other types")
     unum_label = args.unum if args.unum is not None else 0

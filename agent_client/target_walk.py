@@ -103,9 +103,9 @@ class TargetWalkConfig:
     heading_gain_per_rad: float = 1.0
     #: At target: entered inside arrive_*, left outside leave_*.
     arrive_m: float = 0.07
-    arrive_deg: float = 4.0
+    arrive_deg: float = 3.0
     leave_m: float = 0.15
-    leave_deg: float = 8.0
+    leave_deg: float = 6.0
 
 
 @dataclass(frozen=True)
