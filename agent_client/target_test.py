@@ -42,8 +42,9 @@ from agent_client.connection import AgentConnectionError, ServerDisconnected
 from agent_client.local_server import LocalServer, ServerStartError
 from agent_client.localization import VisionLocalizationSource
 from agent_client.position import GroundTruthSource, TorsoPose
-from agent_client.target_walk import TargetPose, TargetWalkController, TargetWalker, wrap_deg
+from agent_client.target_walk import TargetPose, TargetWalkController, TargetWalker
 from nao.model import CYCLE_S
+from nao.spatial import normalize_deg
 
 log = logging.getLogger("agent_client.target_test")
 
@@ -169,11 +170,11 @@ def _result(cfg: TargetTestConfig, case: TargetCase, truth: TorsoPose, estimate:
             arrive_time_s: float | None, elapsed_s: float) -> TargetResult:
     t = case.target
     pos_err = float(math.hypot(t.x_m - truth.pos_m[0], t.y_m - truth.pos_m[1]))
-    head_err = None if t.heading_deg is None else wrap_deg(t.heading_deg - truth.heading_deg)
+    head_err = None if t.heading_deg is None else normalize_deg(t.heading_deg - truth.heading_deg)
     est_err = est_head = None
     if estimate is not None:
         est_err = float(np.hypot(*(estimate.pos_m[:2] - truth.pos_m[:2])))
-        est_head = wrap_deg(estimate.heading_deg - truth.heading_deg)
+        est_head = normalize_deg(estimate.heading_deg - truth.heading_deg)
     arrived = arrive_time_s is not None
     passed = (not fell and pos_err <= cfg.tolerance_m
               and (head_err is None or abs(head_err) <= cfg.tolerance_deg))

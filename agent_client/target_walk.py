@@ -37,15 +37,11 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from agent_client.position import PositionSource, TorsoPose
+from nao.spatial import normalize_deg
 
 if TYPE_CHECKING:
     from agent_client.agent import NaoAgent
     from agent_client.perception import Perception
-
-
-def wrap_deg(angle_deg: float) -> float:
-    """``angle_deg`` wrapped into [-180, 180)."""
-    return (angle_deg + 180.0) % 360.0 - 180.0
 
 
 @dataclass(frozen=True)
@@ -153,7 +149,7 @@ class TargetWalkController:
         dist = math.hypot(self.target.x_m - float(pose.pos_m[0]), self.target.y_m - float(pose.pos_m[1]))
         if self.target.heading_deg is None:
             return dist, None
-        return dist, wrap_deg(self.target.heading_deg - pose.heading_deg)
+        return dist, normalize_deg(self.target.heading_deg - pose.heading_deg)
 
     def update(self, pose: TorsoPose | None) -> WalkCommandFractions:
         """The ramped command for this cycle's pose estimate."""
@@ -194,7 +190,7 @@ class TargetWalkController:
     def _far(self, pose: TorsoPose) -> WalkCommandFractions:
         c = self.config
         dx, dy = self.target.x_m - float(pose.pos_m[0]), self.target.y_m - float(pose.pos_m[1])
-        error_deg = wrap_deg(math.degrees(math.atan2(dy, dx)) - pose.heading_deg)
+        error_deg = normalize_deg(math.degrees(math.atan2(dy, dx)) - pose.heading_deg)
         if self._turning_on_spot and abs(error_deg) < c.walk_below_deg:
             self._turning_on_spot = False
         elif not self._turning_on_spot and abs(error_deg) > c.turn_above_deg:
@@ -212,8 +208,8 @@ class TargetWalkController:
         final = self.target.heading_deg if self.target.heading_deg is not None else start
         # 1 at the distance where the robot came near, 0 at the target.
         weight = _clip(dist / self._approach_distance_m, 0.0, 1.0) if self._approach_distance_m > 0 else 0.0
-        wanted_heading = final + weight * wrap_deg(start - final)
-        error_deg = wrap_deg(wanted_heading - pose.heading_deg)
+        wanted_heading = final + weight * normalize_deg(start - final)
+        error_deg = normalize_deg(wanted_heading - pose.heading_deg)
         turn = c.heading_gain_per_rad * math.radians(error_deg)
         if self._turning_on_spot and abs(error_deg) < 0.5 * c.near_turn_first_deg:
             self._turning_on_spot = False

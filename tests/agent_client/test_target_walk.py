@@ -17,9 +17,9 @@ from agent_client.target_walk import (
     TargetWalkConfig,
     TargetWalkController,
     WalkCommandFractions,
-    wrap_deg,
 )
 from nao.model import CYCLE_S
+from nao.spatial import normalize_deg
 
 CFG = TargetWalkConfig()
 
@@ -40,7 +40,7 @@ class KinematicRobot:
         left = cmd.vy * CFG.side_mps_per_command
         self.x_m += (fwd * math.cos(h) - left * math.sin(h)) * CYCLE_S
         self.y_m += (fwd * math.sin(h) + left * math.cos(h)) * CYCLE_S
-        self.heading_deg = wrap_deg(self.heading_deg + cmd.turn * CFG.turn_dps_per_command * CYCLE_S)
+        self.heading_deg = normalize_deg(self.heading_deg + cmd.turn * CFG.turn_dps_per_command * CYCLE_S)
 
 
 def drive(start: tuple[float, float, float], target: TargetPose, seconds: float = 60.0):
@@ -73,7 +73,7 @@ def test_reaches_target_within_tolerance(start, target):
     assert ctl.arrived
     assert math.hypot(robot.x_m - target.x_m, robot.y_m - target.y_m) <= CFG.arrive_m
     if target.heading_deg is not None:
-        assert abs(wrap_deg(robot.heading_deg - target.heading_deg)) <= CFG.arrive_deg
+        assert abs(normalize_deg(robot.heading_deg - target.heading_deg)) <= CFG.arrive_deg
 
 
 @pytest.mark.fast
