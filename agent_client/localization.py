@@ -55,9 +55,8 @@ from nao.spatial import HEADING_OF_ZERO_YAW_RAD, lean_matrix, rot_x, rot_z
 
 #: Consecutive vision frames that must place the robot elsewhere (consistently) before a re-fit.
 KIDNAP_FRAMES = 3
-#: A landmark-only fit this far (m) or this turned (rad) from the estimate counts toward a kidnap.
-KIDNAP_DISTANCE_M = 0.75
-KIDNAP_HEADING_RAD = math.radians(25.0)
+#: Chi-square (3 dof) of a landmark-only fit's distance from the estimate that counts toward a kidnap.
+KIDNAP_CHI2 = 40.0
 #: Normalised residual above which one measurement is an outlier and dropped.
 OUTLIER_SIGMAS = 4.0
 #: At most this many measurements of one frame are dropped as outliers.
@@ -78,8 +77,6 @@ _ELEVATION_SIGMA_RAD = math.radians(0.2)
 _LINE_HEIGHT_SIGMA_M = 0.02
 #: Prior sigmas of the fit's nuisance parameters: torso height m (leg odometry), pitch and roll rad (the IMU).
 _NUISANCE_SIGMA = np.array([0.03, math.radians(6.0), math.radians(6.0)])
-#: Extra slack of the landmark prior gate for the IMU's lean error, m.
-_TILT_SLACK_M = 0.1
 #: Process noise per cycle: position m (the torso's sway about the constant velocity), heading rad
 #: (a floor and a share of the gyro's turn), acceleration m/s^2 (random walk of the velocity).
 _Q_POS_M = 0.003
@@ -303,25 +300,6 @@ class _Problem:
     def measurement_count(self) -> int:
         return 3 * int(self.lm_keep.sum()) + 4 * int((self.line_match >= 0).sum())
 
-    def gate_landmarks_on_prior(self) -> int:
-        """Drop landmarks that contradict the prior beyond :data:`OUTLIER_SIGMAS`, its uncertainty added."""
-        if self.prior is None or self.prior_info_sqrt is None or not self.lm_keep.any():
-            return 0
-        prior_cov = np.linalg.inv(self.prior_info_sqrt.T @ self.prior_info_sqrt)
-        sigma_pos = math.sqrt(max(prior_cov[0, 0], prior_cov[1, 1]))
-        sigma_th = math.sqrt(prior_cov[2, 2])
-        o, _, cam_level = self.obs.level(self.obs.pitch_rad, self.obs.roll_rad)
-        rot = _yaw_rot2(float(self.prior[2]))
-        u = (self.lm_world[:, :2] - (self.prior[:2] + rot @ cam_level[:2])) @ rot
-        rng = np.linalg.norm(u, axis=1)
-        db = np.abs((np.arctan2(o[:, 1], o[:, 0]) - np.arctan2(u[:, 1], u[:, 0]) + math.pi) % (2 * math.pi) - math.pi)
-        dr = np.abs(np.linalg.norm(o[:, :2], axis=1) - rng)
-        bad = (dr > OUTLIER_SIGMAS * (self.lm_sigma_r + sigma_pos + _TILT_SLACK_M)) | (
-            db > OUTLIER_SIGMAS * (self.lm_sigma_b + sigma_th + (sigma_pos + _TILT_SLACK_M) / np.maximum(rng, 0.3)))
-        bad &= self.lm_keep
-        self.lm_keep &= ~bad
-        return int(bad.sum())
-
     def drop_worst(self, q: np.ndarray) -> bool:
         """Drop the one landmark or line match with the largest normalised residual if it exceeds the gate."""
         r = self.residuals(q)
@@ -382,7 +360,7 @@ def fit_pose(obs: VisionObservations, prior: np.ndarray | None = None, prior_cov
         if start is None:
             return None
     problem = _Problem(obs, prior, prior_cov, use_lines)
-    outliers = problem.gate_landmarks_on_prior()
+    outliers = 0
     q, _ = _gauss_newton(problem, problem.start(np.array(start, dtype=float)), iterations, reassociate=use_lines)
     # Worst first: one gross error drags the fit, and then its honest neighbours look bad too.
     while outliers < _MAX_OUTLIERS and problem.drop_worst(q):
@@ -503,24 +481,38 @@ class VisionLocalizer:
         prior = self.state[:3].copy()
         p_pp = self.cov[:3, :3]
         fit = fit_pose(obs, prior, p_pp)
-        if fit is not None and fit.prior_chi2 <= PRIOR_GATE_CHI2:
+        accepted = fit is not None and fit.prior_chi2 <= PRIOR_GATE_CHI2
+        if fit is not None and accepted:
             self._condition_on_pose(fit.pose, fit.cov)
-            self._disagreements = 0
             self.stats.corrections += 1
             self.stats.landmarks_used += fit.landmarks_used
             self.stats.lines_used += fit.lines_used
-            return fit
-        self.stats.rejected += int(fit is not None)
-        # Kidnap check: a self-consistent landmark-only fit far from the estimate, several frames in a row.
-        alone = fit_pose(obs, use_lines=False)
-        if alone is not None and alone.landmarks_used >= 2 and alone.outliers == 0:
-            d = alone.pose - prior
-            if math.hypot(d[0], d[1]) > KIDNAP_DISTANCE_M or abs(wrap_rad(float(d[2]))) > KIDNAP_HEADING_RAD:
+        else:
+            self.stats.rejected += int(fit is not None)
+        # Kidnap check, when the frame was rejected or the fit dropped a landmark (the named, reliable
+        # measurements): a self-consistent landmark-only fit that the estimate cannot explain, several
+        # frames in a row, re-initialises (a move the agent did not see, or a wrong lock-in).
+        if len(obs.landmark_names) >= 2 and (not accepted or (fit is not None and
+                                                              fit.landmarks_used < len(obs.landmark_names))):
+            if self._contradicted_by_landmarks(obs, prior, p_pp):
                 self._disagreements += 1
                 if self._disagreements >= KIDNAP_FRAMES:
                     self.state = None
                     return self._initialise(obs)
-        return None
+            else:
+                self._disagreements = 0
+        elif accepted:
+            self._disagreements = 0
+        return fit if accepted else None
+
+    @staticmethod
+    def _contradicted_by_landmarks(obs: VisionObservations, prior: np.ndarray, prior_cov: np.ndarray) -> bool:
+        alone = fit_pose(obs, use_lines=False)
+        if alone is None or alone.landmarks_used < 2 or alone.outliers:
+            return False
+        d = alone.pose - prior
+        d[2] = wrap_rad(float(d[2]))
+        return float(d @ np.linalg.solve(prior_cov + alone.cov, d)) > KIDNAP_CHI2
 
     def _condition_on_pose(self, pose: np.ndarray, pose_cov: np.ndarray) -> None:
         """The whole state given the pose's posterior (mean (3,), cov (3, 3)) from a fit that used the

@@ -162,6 +162,20 @@ def test_filter_follows_a_walk_coasts_without_vision_and_refinds_itself_after_a_
 
 
 @pytest.mark.fast
+def test_a_confident_wrong_start_is_corrected_by_the_landmarks():
+    """Told it stands 0.2 m and 20 deg from where it does (a bad beam guess), with a tight sigma."""
+    loc = VisionLocalizer()
+    loc.reset((-13.8, -3.2, math.radians(20.0)), sigma=(0.05, math.radians(3.0)))
+    for k in range(3 * (KIDNAP_FRAMES + 2)):
+        loc.predict(0.02, 0.0)
+        if k % 3 == 2:
+            loc.correct(_obs(_see(-14.0, -3.0, 0.0, seed=k)))
+    assert loc.pose is not None
+    dist_m, dh_deg = _pose_error(loc.pose, -14.0, -3.0, 0.0)
+    assert dist_m < 0.03 and dh_deg < 0.5
+
+
+@pytest.mark.fast
 def test_source_from_wire_perceptions_is_deterministic():
     def frame(k: int) -> str:
         see = _see(-10.0 + 0.01 * k, 1.0, 10.0, seed=k).objects_pol
