@@ -1,5 +1,12 @@
-"""Where the torso is: the ``PositionSource`` seam of the walk test.
+"""Where the torso is: the ``PositionSource`` seam (walk_test, and anything that walks somewhere).
 
+A source is fed every perception in order (``update``) and answers the torso pose
+(``TorsoPose``) or None; ``reset()`` forgets its history (after a beam). Steering
+code uses an ``estimated`` source; the ground-truth ones are for measuring.
+
+- :class:`agent_client.localization.VisionLocalizationSource` (its own module) is
+  the agent's real self-localization: ``See`` landmarks and lines, the gyro and the
+  IMU, no server help (docs/localization.md).
 - :class:`GroundTruthSource` reads gaitforge's ``(GT ...)`` extension perceptor
   (server ``--ground-truth``): exact field-frame torso position and orientation.
 - :class:`VisionTruthSource` reads SimSpark's training switches inside ``See``
@@ -8,8 +15,9 @@
 - :class:`LegOdometrySource` is an **estimate** for servers without ground
   truth: the torso hangs from the support foot (the one carrying more FRP
   force), whose field position stays fixed while it supports; yaw comes from the
-  integrated gyro, tilt from the IMU filter. It drifts; results that use it are
-  labelled ``estimated``.
+  integrated gyro, tilt from the IMU filter. It drifts (on gaitforge's physics
+  the feet slip and it sees about a third of the torso's travel); results that
+  use it are labelled ``estimated``.
 
 All positions are metres in the agent's team frame (the field frame for the
 left team), shape (3,).

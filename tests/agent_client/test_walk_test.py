@@ -59,18 +59,23 @@ def test_one_metre_trial_end_to_end_writes_valid_json(tmp_path):
     assert rows[0].startswith("trial,time_s,x_m") and len(rows) > 10
 
 
-def test_external_server_without_ground_truth_falls_back_to_labelled_estimate(tmp_path):
-    out = tmp_path / "walk.json"
-    srv = LocalServer(sync=True, real_time=False)  # no --ground-truth
+def _walk_test_without_ground_truth(*args: str) -> subprocess.CompletedProcess:
+    """``walk_test --host`` against a server of its own started without ``--ground-truth``."""
+    srv = LocalServer(sync=True, real_time=False)
     try:
         srv.start()
-        proc = subprocess.run(
+        return subprocess.run(
             [sys.executable, "-m", "agent_client.walk_test", "--host", "127.0.0.1", "--port", str(srv.agent_port),
-             "--distance", "0.5", "--trials", "1", "--timeout-s", "30", "--json", str(out)],
+             "--distance", "0.5", "--trials", "1", *args],
             capture_output=True, text=True, timeout=240, cwd=REPO,
         )
     finally:
         srv.stop()
+
+
+def test_external_server_without_ground_truth_falls_back_to_labelled_estimate(tmp_path):
+    out = tmp_path / "walk.json"
+    proc = _walk_test_without_ground_truth("--timeout-s", "30", "--json", str(out))
     assert proc.returncode == 0, proc.stderr[-3000:]
     (trial,) = json.loads(out.read_text())["trials"]
     assert trial["estimated"] is True and "ESTIMATED" in trial["position_source"]
@@ -239,16 +244,7 @@ def test_set_play_mode_reaches_the_server_and_monitor_port_needs_host():
 
 def test_steering_on_ground_truth_is_an_explicit_opt_in(tmp_path):
     out = tmp_path / "walk.json"
-    srv = LocalServer(sync=True, real_time=False)  # no --ground-truth
-    try:
-        srv.start()
-        proc = subprocess.run(
-            [sys.executable, "-m", "agent_client.walk_test", "--host", "127.0.0.1", "--port", str(srv.agent_port),
-             "--distance", "0.5", "--trials", "1", "--steer-ground-truth"],
-            capture_output=True, text=True, timeout=240, cwd=REPO,
-        )
-    finally:
-        srv.stop()
+    proc = _walk_test_without_ground_truth("--steer-ground-truth")
     assert proc.returncode == 1 and "--steer-ground-truth: the server sends no GT perceptor" in proc.stderr
     proc = subprocess.run(
         [sys.executable, "-m", "agent_client.walk_test", "--distance", "0.5", "--trials", "1", "--steer-ground-truth",
