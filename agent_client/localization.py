@@ -560,7 +560,7 @@ class VisionLocalizationSource:
         self.robot_type = robot_type
         self.localizer = VisionLocalizer()
         self.last_fit: FitResult | None = None
-        self._last_odo: TorsoPose | None = None
+        self._started = False
 
     @classmethod
     def for_robot_type(cls, robot_type: int) -> VisionLocalizationSource:
@@ -574,14 +574,15 @@ class VisionLocalizationSource:
         self.localizer.reset(None if pose is None else (pose[0], pose[1], math.radians(pose[2])))
         self.odometry.reset()
         self.last_fit = None
-        self._last_odo = None
+        self._started = False
 
     def update(self, perception: Perception) -> TorsoPose | None:
         odo = self.odometry.update(perception)
-        if self._last_odo is not None:
-            turn = wrap_rad(math.radians(odo.heading_deg - self._last_odo.heading_deg))  # the integrated gyro
-            self.localizer.predict(CYCLE_S, turn)
-        self._last_odo = odo
+        gyro_z_dps = float(perception.gyro_dps[2])
+        if self._started:
+            # The gyro's z (torso frame) integrated; not the odometry's heading, which is ill-defined when tilted.
+            self.localizer.predict(CYCLE_S, math.radians(gyro_z_dps) * CYCLE_S if math.isfinite(gyro_z_dps) else 0.0)
+        self._started = True
         vision = perception.vision
         if vision is not None and odo.tilt_deg <= MAX_TILT_FOR_VISION_DEG:
             roll_rad, pitch_rad = self.odometry.tilt_rad

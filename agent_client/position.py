@@ -32,6 +32,7 @@ from typing import Protocol
 import numpy as np
 
 from agent_client.perception import Perception
+from nao.model import GRAVITY_MPS2
 from nao.spatial import (
     HEADING_OF_ZERO_YAW_RAD,
     lean_matrix,
@@ -66,6 +67,20 @@ class PositionSource(Protocol):
         """The pose for this perception, or None when this cycle gives none."""
         ...
 
+
+
+def gravity_like_acc(acc_mps2: np.ndarray) -> np.ndarray:
+    """The ACC reading (3,) m/s^2 if its size is within the agent's gate of gravity, else NaN (3,).
+
+    The same gate as the agent's own tilt filter (:data:`agent_client.agent.ACC_GATE_MPS2`): some
+    types' walks (type 2's slow ankles) shake the torso with readings of 30-40 m/s^2 whose direction
+    is not gravity's, and an ungated filter drifts to 60-90 deg of tilt on a robot that stands upright.
+    """
+    from agent_client.agent import ACC_GATE_MPS2
+
+    if abs(float(np.linalg.norm(acc_mps2)) - GRAVITY_MPS2) < ACC_GATE_MPS2:  # also False for NaN
+        return acc_mps2
+    return np.full(3, math.nan)
 
 
 def _pose_from_rotation(pos_m: np.ndarray, rot: np.ndarray) -> TorsoPose:
@@ -165,7 +180,7 @@ class LegOdometrySource:
         for name, angle in perception.joint_deg.items():
             if math.isfinite(angle):
                 self._joint_deg[name] = angle
-        roll_rad, pitch_rad = self._tilt.update(perception.gyro_dps, perception.acc_mps2)
+        roll_rad, pitch_rad = self._tilt.update(perception.gyro_dps, gravity_like_acc(perception.acc_mps2))
         if np.isfinite(perception.gyro_dps[2]):
             self._yaw_rad += math.radians(float(perception.gyro_dps[2])) * 0.02
         rot = self._torso_rotation(pitch_rad, roll_rad)

@@ -68,9 +68,9 @@ def main() -> int:
     ap.add_argument("--distance", type=float, default=15.0, help="metres per walk (default %(default)s)")
     ap.add_argument("--seed", type=int, default=0, help="server seed: the beam noise (default %(default)s)")
     ap.add_argument("--circle", action="store_true", help="also one turning walk per type (localization only)")
-    ap.add_argument("--circle-forward", type=float, default=0.5,
+    ap.add_argument("--circle-forward", type=float, default=0.6,
                     help="forward command of --circle (default %(default)s)")
-    ap.add_argument("--circle-turn", type=float, default=0.5, help="turn command of --circle (default %(default)s)")
+    ap.add_argument("--circle-turn", type=float, default=0.2, help="turn command of --circle (default %(default)s)")
     ap.add_argument("--circle-s", type=float, default=30.0, help="simulated seconds of --circle (default %(default)s)")
     ap.add_argument("--json", metavar="PATH", default=None, help="write the rows as JSON")
     opts = ap.parse_args()
