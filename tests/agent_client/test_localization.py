@@ -210,3 +210,15 @@ def test_estimate_while_walking_matches_ground_truth(server_factory):
     assert result.loc_error_median_m is not None and result.loc_error_median_m < 0.05
     assert result.loc_error_p95_m is not None and result.loc_error_p95_m < 0.12
     assert result.max_drift_m < 0.3
+
+
+@pytest.mark.fast
+def test_shaking_accelerometer_does_not_tilt_the_estimate():
+    """Type 2's walk shakes ACC (30-40 m/s^2, or 7 m/s^2 sideways); the gated tilt filter keeps an upright robot upright."""
+    src = VisionLocalizationSource.for_robot_type(2)
+    for k in range(300):
+        acc = "0 0 9.81" if k % 3 == 0 else ("2.0 7.3 31.8" if k % 3 == 1 else "0 -5.7 3.7")
+        gyro = "0 0 200" if k % 2 else "0 0 -200"  # a yaw jitter that integrates to nothing
+        src.update(parse_perception(f"(GYR (n torso) (rt 0 0 {gyro.split()[2]}))(ACC (n torso) (a {acc}))"))
+    roll_rad, pitch_rad = src.odometry.tilt_rad
+    assert abs(math.degrees(roll_rad)) < 2.0 and abs(math.degrees(pitch_rad)) < 2.0
