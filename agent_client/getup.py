@@ -58,7 +58,8 @@ STILL_GYRO_DPS = 30.0
 STILL_CYCLES = 5
 #: Longest settle before a motion starts anyway (a robot that rocks on its back), s.
 SETTLE_MAX_S = 1.0
-#: Longest wait after a motion for the robot to be upright and still, s; then a retry.
+#: Longest wait after a motion for the robot to be upright and still, s; then the walk takes over
+#: (or, lying again, a retry).
 VERIFY_MAX_S = 1.0
 #: Low-pass time constant of the gravity direction, s (ACC is noisy while limbs hit the ground).
 GRAVITY_FILTER_S = 0.06
@@ -336,13 +337,24 @@ class GetUp:
             if self.posture in self._rolls:  # a side roll: lie flat again and look where it went
                 self._start(GetUpState.SETTLING, self._lie_flat, joint_deg)
                 return self._next_targets()
-            self.state, self._state_s = GetUpState.VERIFYING, 0.0
+            self.state, self._state_s, self._fallen_cycles = GetUpState.VERIFYING, 0.0, 0
             return targets
-        # VERIFYING: hold the last pose until upright and still, or give up and retry.
+        # VERIFYING: hold the last pose until upright and still, or retry after a confirmed fall.
+        # One tilted reading is no fall: during the motion most ACC readings fail the gate, so the
+        # filtered gravity can still say "lying" for a few cycles after the robot is up.
+        self._fallen_cycles = self._fallen_cycles + 1 if tilt > FALL_TILT_DEG else 0
         if tilt < UPRIGHT_TILT_DEG and self._still_cycles >= STILL_CYCLES:
             self._finish()
             return None
-        if tilt > FALL_TILT_DEG or self._state_s >= VERIFY_MAX_S:
+        if self._fallen_cycles >= FALL_CONFIRM_CYCLES:
+            self._start(GetUpState.SETTLING, self._lie_flat, joint_deg)
+            return self._next_targets()
+        if self._state_s >= VERIFY_MAX_S:
+            # Up but still swaying: the walk, which balances, does better than a rigid hold, and far
+            # better than relaxing a standing robot into the lying pose.
+            if tilt < FALL_TILT_DEG:
+                self._finish()
+                return None
             self._start(GetUpState.SETTLING, self._lie_flat, joint_deg)
             return self._next_targets()
         return dict(self._hold_deg)
@@ -383,23 +395,22 @@ class GetUp:
 
 
 #: The get-ups, one table per lying posture, starting from :data:`LIE_FLAT`. Columns: the time to
-#: reach the row (s), then the right side's angles (deg; the left mirrored). The sequences began
-#: as FC Portugal's type-0 keyframes (FCPCodebase behaviors/slot/r0/Get_Up_Front.xml and
-#: Get_Up_Back.xml, their sign flips undone), with a last row into the walk's stand pose; the back
-#: one was then tuned on gaitforge's physics by a (1+1)-ES over every number (bench/getup.py
-#: measures them). Values past a joint's range push it against its stop on purpose.
+#: reach the row (s), then the right side's angles (deg; the left mirrored); the last row goes into
+#: the walk's stand pose. Face down: the classic Nao front get-up (arms push the chest up, knees
+#: come under the hips with the legs splayed, back onto the feet, crouch), its five phases tuned by
+#: CMA-ES on gaitforge's physics with six fresh randomised starts per candidate
+#: (bench/tune_getup.py; FC Portugal's front get-up never stands here). Face up: FC Portugal's
+#: type-0 Get_Up_Back keyframes (FCPCodebase behaviors/slot/r0, sign flips undone), tuned by a
+#: (1+1)-ES over every number. bench/getup.py measures both. Values past a joint's range push it
+#: against its stop on purpose.
 GET_UP_TABLES: dict[Posture, str] = {
     Posture.FACE_DOWN: """
 t_s     lj1    lj2    lj3    lj4    lj5    lj6    aj1    aj2    aj3    aj4
-0.20   -5.0  -14.6    6.8   -0.4    0.2    5.2   23.9   -9.9   -6.9  -16.7   # arms forward, under the chest
-0.08    1.0   22.4  265.2 -133.8  118.3    7.3    2.8  -17.1  -27.1   -8.7   # legs tucked under
-0.08  -14.8  -37.4    7.7  -91.4   -0.4   24.0    8.5   -7.8    5.7  -17.7
-0.02  -89.4  -14.2   -3.4 -103.9  -48.1   21.9   -0.5    9.9   -0.2  -12.2
-0.02   -1.0    4.3   -1.6    5.7    4.3    3.3   50.1   11.3   -6.0   -3.1
-0.02  -60.7  -15.5   -1.5 -121.5   44.1   10.8   -4.7    7.3    4.0  -11.4
-0.04  -58.6  -31.8  100.5 -123.1   38.8   37.3   -4.5   -6.2   12.4   -4.5   # push up onto the feet
-0.14  -62.1  -69.9  104.8 -132.9   35.7   33.2  -19.5   -0.2   20.6    8.6
-0.40   -0.7   -7.3   36.8 -102.5   65.2   -7.9 -117.1  -37.8   47.9   -8.8   # crouch
+0.39  -40.1    9.8  -38.1  -38.8  -89.9   31.5  -26.5  -64.6    3.4  -48.3   # arms out and forward, legs back
+0.10   14.6   37.1   21.7   -7.1   17.2  -12.3   47.4    3.3  -94.6  -43.1   # push up on the arms
+0.77 -112.5  -36.0  116.2 -108.9   38.1   76.7   47.4  -66.2   26.6   34.8   # knees under the hips, legs splayed
+0.10  -65.5   -9.2  112.8 -139.6   52.1   60.0   28.3  -12.6   -2.1   -5.0   # back onto the feet
+0.02   48.5   -7.4   35.4  -80.4   19.3  -33.6 -131.1  -89.5    1.5   -0.7   # crouch, arms back
 0.50    0.0    0.0   23.2  -61.8   38.5    0.0  -80.0  -15.0    0.0   15.0   # the walk's stand pose
 """,
     Posture.FACE_UP: """

@@ -70,15 +70,15 @@ def perception_of(world: World, robot_id: int) -> Perception:
 
 def run_trial(world: World, robot_type: int, face: str, rng: np.random.Generator, limit_s: float,
               walk_m: float, walk_time_s: float, motions: Mapping[Posture, Motion] | None = None,
-              get_up_only: bool = False) -> Trial:
+              first_try_only: bool = False) -> Trial:
     """One fall and get-up, started as on the TCP path (tests/agent_client/test_getup.py).
 
     The robot first walks upright for a random 10 to 30 cycles; then it is put down lying
     (``World.reset_robot``, as ``gfReset`` does), a small random yaw, spot and joint-angle
     offset from ``rng``, while the agent, not told, keeps answering: the walk's last two
     commands still act after the reset and the walk drives the legs until the fall is confirmed.
-    ``motions`` replaces the get-up tables (the tuner's candidates); ``get_up_only`` ends the
-    trial at the stand (no walk on) or at the first retry (bench/tune_getup.py's trials).
+    ``motions`` replaces the get-up tables (the tuner's candidates); ``first_try_only`` ends the
+    trial at the first retry (bench/tune_getup.py's trials).
     """
     if not world.robot_ids:
         world.add_robot(robot_type, (0.0, 0.0, 0.4), 0.0)
@@ -123,14 +123,12 @@ def run_trial(world: World, robot_type: int, face: str, rng: np.random.Generator
         tilt = tilt_deg(quat)
         if attempts <= 1:
             height_m = max(height_m, float(pos[2]))
-        elif get_up_only:
+        elif first_try_only:
             break
         if not math.isfinite(stood_s):
             hold = hold + 1 if tilt < STAND_TILT_DEG and pos[2] > STAND_Z_M else 0
             if hold * CYCLE_S >= STAND_HOLD_S:
                 stood_s = t - STAND_HOLD_S + CYCLE_S
-                if get_up_only:
-                    return Trial(face, stood_s, 0.0, False, attempts, height_m)
                 start_xy, heading = pos[:2].copy(), heading_rad(quat)
                 walk_end_s = t + walk_time_s
             elif t >= limit_s:

@@ -6,7 +6,9 @@ is scored on ``--starts`` trials of bench/getup.py (``run_trial``: walking, then
 with a random yaw, spot and joint offsets), fresh seeds every generation, so what wins is robust,
 not lucky on a few starts:
 
-* stood (torso tilt < 25 deg, z > 0.3 m for 0.5 s within 4 s): 2 + 0.25 * (4 s - time) / 4 s;
+* stood (torso tilt < 25 deg, z > 0.3 m for 0.5 s within 4 s) and walked on 0.3 m without a fall
+  (within 2 s): 2 + 0.25 * (4 s - time) / 4 s;
+* stood, then fell: 1.4 (a get-up that ends moving, not balanced, is not enough);
 * not stood: the first try's highest torso z / 0.36 m (partial credit, so the search can climb).
 
 CMA-ES works on the offsets from ``--base`` in units of :data:`SCALE` (0.1 s, 20 deg). The
@@ -52,6 +54,8 @@ FRONT_DESIGN = [
     [0.40, 0, -7, 37, -102, 65, -8, -117, -38, 48, -9],  # crouch
 ]
 LIMIT_S = 4.0
+#: The walk on that a candidate's stand must survive: m, within s.
+WALK_ON_M, WALK_ON_S = 0.3, 2.0
 
 
 def table_text(rows: np.ndarray | list[list[float]]) -> str:
@@ -76,9 +80,12 @@ def score(rows: np.ndarray, face: str, seeds: list[int], world: World) -> float:
     motions[posture] = parse_motion("candidate", table_text(rows))
     total = 0.0
     for seed in seeds:
-        tr = run_trial(world, 0, face, np.random.default_rng(seed), LIMIT_S, 0.0, 0.0, motions, get_up_only=True)
-        if math.isfinite(tr.stood_s):
+        tr = run_trial(world, 0, face, np.random.default_rng(seed), LIMIT_S, WALK_ON_M, WALK_ON_S, motions,
+                       first_try_only=True)
+        if tr.ok:
             total += 2.0 + 0.25 * (LIMIT_S - tr.stood_s) / LIMIT_S
+        elif math.isfinite(tr.stood_s):
+            total += 1.4
         else:
             total += min(tr.first_try_height_m, 0.36) / 0.36
     return total / len(seeds)
@@ -98,6 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--face", choices=("down", "up"), required=True)
     ap.add_argument("--base-table", action="store_true",
                     help="start from the shipped table (default: face down starts from FRONT_DESIGN)")
+    ap.add_argument("--base-json", type=Path, help="start from the 'mean' rows of an earlier --out file")
     ap.add_argument("--minutes", type=float, default=20.0)
     ap.add_argument("--popsize", type=int, default=16)
     ap.add_argument("--starts", type=int, default=6, help="trials per candidate (default %(default)s)")
@@ -107,7 +115,12 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.face == "up" and not args.base_table:
         ap.error("--face up has no designed start: use --base-table")
-    base = base_rows_of_table(args.face) if args.base_table else np.array(FRONT_DESIGN, dtype=float)
+    if args.base_json is not None:
+        base = np.array(json.loads(args.base_json.read_text())["mean"], dtype=float)
+    elif args.base_table:
+        base = base_rows_of_table(args.face)
+    else:
+        base = np.array(FRONT_DESIGN, dtype=float)
     es = cma.CMAEvolutionStrategy(np.zeros(base.size), args.sigma,
                                   {"popsize": args.popsize, "seed": args.seed, "verbose": -9})
     best_f, best_rows = -math.inf, base

@@ -89,6 +89,27 @@ def test_getup_starts_only_after_a_confirmed_fall():
     assert up.state is GetUpState.MOVING and up.posture is Posture.FACE_UP and up.attempts == 1
 
 
+@pytest.mark.fast
+def test_a_stale_lying_gravity_after_the_motion_is_no_fall():
+    """After a motion the filtered gravity can lag (most ACC readings failed the gate while it ran):
+    a few "lying" cycles in VERIFYING must not relax a standing robot into the lying pose."""
+    up = GetUp(0)
+    joints = dict.fromkeys(default_motions(0)[Posture.FACE_UP].keyframes[0].targets_deg, 0.0)
+    lying, upright = np.array([0.0, G, 0.0]), np.array([0.0, 0.0, G])
+    for _ in range(FALL_CONFIRM_CYCLES + 60):
+        up.update(lying, np.zeros(3), joints)
+    assert up.state is GetUpState.MOVING
+    while up.state is GetUpState.MOVING:
+        up.update(lying, np.zeros(3), joints)
+    assert up.state is GetUpState.VERIFYING
+    for _ in range(FALL_CONFIRM_CYCLES - 1):  # the filter still reads "lying"
+        up.update(lying, np.zeros(3), joints)
+    assert up.state is GetUpState.VERIFYING
+    results = [up.update(upright, np.zeros(3), joints) for _ in range(20)]
+    assert up.stood_up or results[-1] is None and up.state is GetUpState.WATCHING
+    assert up.successes == 1
+
+
 # --- over localhost -------------------------------------------------------------------------------
 
 
@@ -104,11 +125,16 @@ def gt_server(tmp_path_factory):
         sp.stop(signal.SIGKILL, timeout_s=5)
 
 
+# The TCP path is the same physics as bench/getup.py (this run's trace matches an in-process replay
+# to 0.1 deg for the first second); what differs from run to run is the cycle in which the monitor's
+# gfReset lands (wall-clock timing), so the start state varies. Measured here: face down stood and
+# walked on in 3 of 4 runs; face up stood in none (it comes up rocking and falls from the stand pose
+# in this start; 9-10/10 in-process). Not strict for that reason.
 @pytest.mark.parametrize("pitch", [
-    pytest.param(-90.0, marks=pytest.mark.xfail(strict=False, reason="face up stands 9/10 in-process "
-                                                 "(bench/getup.py) but not yet in this TCP run; to debug")),
-    pytest.param(90.0, marks=pytest.mark.xfail(strict=True, reason="the face-down get-up does not stand on "
-                                                "gaitforge's physics yet (bench/getup.py: 0/10)")),
+    pytest.param(-90.0, marks=pytest.mark.xfail(strict=False, reason="face up: this start comes up rocking "
+                                                 "and falls from the stand pose (bench/getup.py: 9-10/10)")),
+    pytest.param(90.0, marks=pytest.mark.xfail(strict=False, reason="face down: stands every run, falls on "
+                                                "the first steps in about 1 run of 4 (bench/getup.py: 6-10/10)")),
 ])
 def test_lying_robot_stands_up_and_walks_on(gt_server, pitch):
     agent = NaoAgent(AgentConfig(port=gt_server.agent_port, command=(1.0, 0.0, 0.0), get_up=True,
