@@ -1,8 +1,9 @@
 """Get-up benchmark: the real agent (NaoAgent with its get-up) against the server's World, in-process.
 
-Each trial lays the robot flat on its front or back with ``World.reset_robot`` (what
-``gfReset (pitch 90)`` / ``(pitch -90)`` does), arms along the body, at a random spot and yaw
-from ``--seed``; the agent, commanded to walk forward, must notice the fall from its own IMU,
+Each trial lets the agent walk for 10-30 cycles, then lays the robot flat on its front or back
+with ``World.reset_robot`` (what ``gfReset (pitch 90)`` / ``(pitch -90)`` does), arms along the
+body, joints +-3 deg, at a random spot and yaw from ``--seed``, without telling the agent (as on
+the TCP path); the agent, commanded to walk forward, must notice the fall from its own IMU,
 stand up and walk on. Like bench/tune_walk.py the server's action delay is emulated (the
 command answering perception k acts in step k + 2); ground truth only measures:
 
