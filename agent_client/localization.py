@@ -51,7 +51,7 @@ from agent_client.perception import Perception, Vision
 from agent_client.position import LegOdometrySource, TorsoPose
 from nao import field as fld
 from nao.model import CAMERA_REL_TORSO_M, CYCLE_S, nao_model
-from nao.spatial import HEADING_OF_ZERO_YAW_RAD, lean_matrix, rot_x, rot_z
+from nao.spatial import HEADING_OF_ZERO_YAW_RAD, lean_matrix, normalize_rad, rot_x, rot_z
 
 #: Consecutive vision frames that must place the robot elsewhere (consistently) before a re-fit.
 KIDNAP_FRAMES = 3
@@ -97,11 +97,6 @@ _LINE_B = np.array([ln.end_m[:2] for ln in fld.FIELD_LINES])
 _LINE_LEN = np.linalg.norm(_LINE_B - _LINE_A, axis=1)
 _LINE_DIR = (_LINE_B - _LINE_A) / _LINE_LEN[:, None]
 _LINE_NORMAL = np.stack([-_LINE_DIR[:, 1], _LINE_DIR[:, 0]], axis=1)
-
-
-def wrap_rad(angle_rad: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
-    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _rot2(angle_rad: float) -> np.ndarray:
@@ -292,7 +287,7 @@ class _Problem:
             parts += [(perp / self.line_sigma[matched]).ravel(), (w[..., 2] / self.line_sigma_z[matched]).ravel()]
         if self.prior is not None and self.prior_info_sqrt is not None:
             d = q[:3] - self.prior
-            d[2] = wrap_rad(float(d[2]))
+            d[2] = normalize_rad(float(d[2]))
             parts.append(self.prior_info_sqrt @ d)
         parts.append((q[3:] - self.nuisance_prior) / _NUISANCE_SIGMA)
         return np.concatenate(parts)
@@ -340,7 +335,7 @@ def _gauss_newton(problem: _Problem, q: np.ndarray, iterations: int, reassociate
         except np.linalg.LinAlgError:
             break
         q = q + delta
-        q[2] = wrap_rad(float(q[2]))
+        q[2] = normalize_rad(float(q[2]))
         if abs(delta[0]) + abs(delta[1]) < 1e-5 and abs(delta[2]) < 1e-6:
             break
     return q, jtj
@@ -374,7 +369,7 @@ def fit_pose(obs: VisionObservations, prior: np.ndarray | None = None, prior_cov
     chi2 = 0.0
     if prior is not None and prior_cov is not None:
         d = pose - prior
-        d[2] = wrap_rad(float(d[2]))
+        d[2] = normalize_rad(float(d[2]))
         chi2 = float(d @ np.linalg.solve(prior_cov, d))
     return FitResult(pose, cov, int(problem.lm_keep.sum()), int((problem.line_match >= 0).sum()), outliers, chi2,
                      q[3:].copy())
@@ -397,7 +392,7 @@ def landmark_pose(obs: VisionObservations) -> np.ndarray | None:
         return None
     angle = math.atan2(cross, dot)
     t = pc - _rot2(angle) @ qc
-    return np.array([t[0], t[1], wrap_rad(angle + HEADING_OF_ZERO_YAW_RAD)])
+    return np.array([t[0], t[1], normalize_rad(angle + HEADING_OF_ZERO_YAW_RAD)])
 
 
 @dataclass
@@ -464,7 +459,7 @@ class VisionLocalizer:
         v = self.state[3:]
         step = rot @ v * dt_s
         self.state[:2] += step
-        self.state[2] = wrap_rad(th + turn_rad)
+        self.state[2] = normalize_rad(th + turn_rad)
         # The velocity is robot-relative: turning with the robot keeps it. Jacobian of the motion:
         f = np.eye(5)
         f[0, 2], f[1, 2] = -step[1], step[0]
@@ -511,7 +506,7 @@ class VisionLocalizer:
         if alone is None or alone.landmarks_used < 2 or alone.outliers:
             return False
         d = alone.pose - prior
-        d[2] = wrap_rad(float(d[2]))
+        d[2] = normalize_rad(float(d[2]))
         return float(d @ np.linalg.solve(prior_cov + alone.cov, d)) > KIDNAP_CHI2
 
     def _condition_on_pose(self, pose: np.ndarray, pose_cov: np.ndarray) -> None:
@@ -521,9 +516,9 @@ class VisionLocalizer:
         p = self.cov
         gain = p[:, :3] @ np.linalg.inv(p[:3, :3])  # (5, 3)
         d = pose - self.state[:3]
-        d[2] = wrap_rad(float(d[2]))
+        d[2] = normalize_rad(float(d[2]))
         self.state = self.state + gain @ d
-        self.state[2] = wrap_rad(float(self.state[2]))
+        self.state[2] = normalize_rad(float(self.state[2]))
         self.cov = p - gain @ p[:3, :] + gain @ pose_cov @ gain.T
         self.cov = 0.5 * (self.cov + self.cov.T)
 

@@ -26,7 +26,6 @@ import argparse
 import json
 import logging
 import math
-import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -38,11 +37,12 @@ import numpy as np
 
 from agent_client.__main__ import join_signed_values
 from agent_client.agent import AgentConfig, NaoAgent
-from agent_client.connection import AgentConnectionError, ServerDisconnected
-from agent_client.local_server import LocalServer, ServerStartError
+from agent_client.connection import ServerDisconnected
+from agent_client.local_server import LocalServer
 from agent_client.localization import VisionLocalizationSource
 from agent_client.position import GroundTruthSource, TorsoPose
 from agent_client.target_walk import TargetPose, TargetWalkController, TargetWalker
+from agent_client.walk_test import run_measurement
 from nao.model import CYCLE_S
 from nao.spatial import normalize_deg
 
@@ -113,8 +113,6 @@ class TargetTestConfig:
     team: str = "TargetTest"
 
 
-class _Stop(Exception):
-    pass
 
 
 def run_case(cfg: TargetTestConfig, host: str, port: int, case: TargetCase) -> TargetResult:
@@ -310,19 +308,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         hold_s=args.hold_s, tolerance_m=args.tolerance_m, tolerance_deg=args.tolerance_deg,
     )
 
-    def on_term(_signum: int, _frame: object) -> None:
-        raise _Stop()
-
-    signal.signal(signal.SIGTERM, on_term)
     results: list[TargetResult] = []
-    error: str | None = None
-    code = 0
-    try:
-        run_target_test(cfg, results)
-    except (KeyboardInterrupt, _Stop):
-        error, code = "interrupted", 130
-    except (AgentConnectionError, ServerDisconnected, ServerStartError, RuntimeError, OSError, ValueError) as exc:
-        error, code = f"failed: {exc}", 1
+    error, code = run_measurement(lambda: run_target_test(cfg, results))
     if results:
         print(format_table(results, cfg))
     if error is not None:

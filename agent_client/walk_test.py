@@ -45,7 +45,7 @@ import socket
 import statistics
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -56,7 +56,7 @@ from agent_client.__main__ import join_signed_values
 from agent_client.agent import AgentConfig, NaoAgent
 from agent_client.connection import AgentConnectionError, ServerDisconnected
 from agent_client.local_server import LocalServer, ServerStartError
-from agent_client.localization import VisionLocalizationSource, wrap_rad
+from agent_client.localization import VisionLocalizationSource
 from agent_client.perception import Perception
 from agent_client.position import (
     GroundTruthSource,
@@ -67,6 +67,7 @@ from agent_client.position import (
     leg_odometry,
 )
 from nao.model import CAMERA_REL_TORSO_M, CYCLE_S
+from nao.spatial import normalize_rad
 from simwire.framing import encode_frame
 
 log = logging.getLogger("agent_client.walk_test")
@@ -138,6 +139,26 @@ class _Stop(Exception):
     pass
 
 
+def run_measurement(run: Callable[[], object]) -> tuple[str | None, int]:
+    """Run a measurement CLI's loop with SIGTERM as Ctrl-C; ``(error text or None, exit code)``.
+
+    Interrupted: ("interrupted", 130). A server or connection failure: ("failed: ...", 1). The
+    caller prints what was measured so far either way (walk_test, target_test).
+    """
+
+    def on_term(_signum: int, _frame: object) -> None:
+        raise _Stop()
+
+    signal.signal(signal.SIGTERM, on_term)
+    try:
+        run()
+    except (KeyboardInterrupt, _Stop):
+        return "interrupted", 130
+    except (AgentConnectionError, ServerDisconnected, ServerStartError, RuntimeError, OSError, ValueError) as exc:
+        return f"failed: {exc}", 1
+    return None, 0
+
+
 #: Cycles to wait for a PlayOn sent to the trainer port to show in GS before sending it again.
 _PLAY_ON_RESEND_CYCLES = 10
 #: Perceptions looked at before choosing a position source: See (with mypos) comes every 3rd.
@@ -180,7 +201,7 @@ def line_hold_turn(pose: TorsoPose, line_y_m: float, cfg: WalkTestConfig) -> flo
     """
     offset_m = float(pose.pos_m[1]) - line_y_m
     target = -max(-cfg.line_max_heading_rad, min(cfg.line_max_heading_rad, cfg.line_gain_rad_per_m * offset_m))
-    error = wrap_rad(target - math.radians(pose.heading_deg))
+    error = normalize_rad(target - math.radians(pose.heading_deg))
     return max(-1.0, min(1.0, cfg.command[2] + cfg.heading_hold_gain * error))
 
 
@@ -485,19 +506,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.heading_hold < 0:
         ap.error("--heading-hold must be >= 0")
 
-    def on_term(_signum: int, _frame: object) -> None:
-        raise _Stop()
-
-    signal.signal(signal.SIGTERM, on_term)
     trials: list[TrialResult] = []
-    error: str | None = None
-    code = 0
-    try:
-        run_walk_test(cfg, trials)
-    except (KeyboardInterrupt, _Stop):
-        error, code = "interrupted", 130
-    except (AgentConnectionError, ServerDisconnected, ServerStartError, RuntimeError, OSError, ValueError) as exc:
-        error, code = f"failed: {exc}", 1
+    error, code = run_measurement(lambda: run_walk_test(cfg, trials))
     summary = summarize(trials)
     if trials:
         print(format_table(trials, summary, cfg))

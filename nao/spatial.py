@@ -132,6 +132,11 @@ def model_yaw_rad(quat_xyzw: Sequence[float] | np.ndarray) -> float:
 # --- angles and team frames ----------------------------------------------------------------------
 
 
+def normalize_rad(angle_rad: float) -> float:
+    """Angle wrapped to [-pi, pi) radians (vectorised callers use the same formula on arrays)."""
+    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
+
+
 def normalize_deg(angle_deg: float) -> float:
     """Angle wrapped to (-180, 180] degrees."""
     a = math.fmod(angle_deg, 360.0)

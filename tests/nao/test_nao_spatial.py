@@ -131,3 +131,14 @@ def test_beam_model_yaw_offset_faces_each_team_toward_the_opponent_goal() -> Non
             assert to_team_heading_deg(normalize_deg(field_heading_deg), side) == pytest.approx(normalize_deg(rot_deg))
     assert beam_model_yaw_offset_deg("left") == -90.0
     assert beam_model_yaw_offset_deg("right") == 90.0
+
+
+def test_normalize_rad_wraps_into_minus_pi_to_pi() -> None:
+    from nao.spatial import normalize_rad
+
+    for a in (0.0, 3.0, -3.0, 7.0, -7.0, 100.0):
+        w = normalize_rad(a)
+        assert -math.pi <= w < math.pi
+        assert math.isclose(math.cos(w), math.cos(a), abs_tol=1e-12)
+        assert math.isclose(math.sin(w), math.sin(a), abs_tol=1e-12)
+    assert normalize_rad(math.pi) == -math.pi
