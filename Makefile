@@ -38,7 +38,7 @@ bench: $(STAMP)
 server: $(STAMP)
 	$(PY) -m server
 
-# Optimize the walk with CMA-ES (~2-4 min on 2 cores), then the 15 m test of best vs default.
+# Optimize the walk with CMA-ES (~5 min on 2 cores), then the 15 m test of best vs default.
 # More options: make demo DEMO_ARGS="--budget 300 --trials 20"
 demo: $(STAMP)
 	$(PY) scripts/demo.py $(DEMO_ARGS)
