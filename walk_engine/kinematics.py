@@ -31,7 +31,9 @@ from nao.spatial import rot_x, rot_y
 
 Side = Literal["left", "right"]
 
-_EYE3 = np.eye(3)
+#: Secant steps and residual tolerance of the foot-yaw search in LegIK.solve.
+_YAW_ITERATIONS = 8
+_YAW_TOLERANCE = 1e-13
 
 
 def rotation_matrix(axis: np.ndarray, angle_rad: float) -> np.ndarray:
@@ -226,9 +228,37 @@ class LegIK:
     def solve(self, ankle_point_m: np.ndarray, foot_rot: np.ndarray, hip_yaw_pitch_rad: float) -> IKResult:
         """Leg angles for a foot at ``ankle_point_m`` (3,) with rotation ``foot_rot`` (3, 3).
 
-        Both in the torso frame. The foot yaw is set by ``hip_yaw_pitch_rad``;
-        any other yaw in ``foot_rot`` cannot be realised and is dropped.
+        Both in the torso frame. With lj1 fixed at ``hip_yaw_pitch_rad`` the
+        leg has five free joints for a six-number pose: the foot's yaw (about
+        its sole normal) is the one the chain reaches, not the one asked; the
+        ankle point and the sole normal ``foot_rot[:, 2]`` are met exactly.
         Unreachable distances straighten (or fully fold) the knee.
+        """
+        # Rotating the request about its own sole normal keeps what must hold (the
+        # sole's tilt) and changes only the yaw; the chain can take the pose when
+        # the residual after hip and knee is Rot_x(q5) Rot_y(q6), i.e. its [0, 1]
+        # entry is 0. A secant search on that yaw (1-4 closed-form solves) finds it.
+        normal = foot_rot[:, 2]
+        yaw0, yaw1 = 0.0, 1e-3
+        q, reachable, r0 = self._solve_fixed_rot(ankle_point_m, foot_rot, hip_yaw_pitch_rad)
+        for _ in range(_YAW_ITERATIONS):
+            if abs(r0) < _YAW_TOLERANCE:
+                break
+            rot1 = rotation_matrix(normal, yaw1) @ foot_rot
+            q1, reachable1, r1 = self._solve_fixed_rot(ankle_point_m, rot1, hip_yaw_pitch_rad)
+            if abs(r1) < _YAW_TOLERANCE or r1 == r0:
+                q, reachable = q1, reachable1
+                break
+            yaw0, yaw1, r0 = yaw1, yaw1 - r1 * (yaw1 - yaw0) / (r1 - r0), r1
+            q, reachable = q1, reachable1
+        return IKResult(q, reachable)
+
+    def _solve_fixed_rot(self, ankle_point_m: np.ndarray, foot_rot: np.ndarray,
+                         hip_yaw_pitch_rad: float) -> tuple[np.ndarray, bool, float]:
+        """(angles (6,), reachable, yaw residual) for ``foot_rot`` taken as asked.
+
+        The residual is 0 when the chain reaches ``foot_rot`` itself; otherwise
+        the angles miss the sole's tilt and (via the ankle offsets) the ankle point.
         """
         q1 = hip_yaw_pitch_rad
         r1 = rotation_matrix(self.axis1, q1)
@@ -257,7 +287,7 @@ class LegIK:
         q3 = _wrap(math.atan2(wz, wy) - math.atan2(uz, uy))
         m = (r1 @ rot_y(q2) @ rot_x(q3 + q4)).T @ foot_rot  # = Rot_x(q5) Rot_y(q6) when reachable
         q5 = math.atan2(m[2, 1], m[1, 1])
-        return IKResult(np.array([q1, q2, q3, q4, q5, q6]), reachable)
+        return np.array([q1, q2, q3, q4, q5, q6]), reachable, float(m[0, 1])
 
 
 def _wrap(angle_rad: float) -> float:

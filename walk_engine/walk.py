@@ -95,6 +95,20 @@ def _to_walk_mm(v_m: np.ndarray) -> np.ndarray:
     return np.array([v_m[1], -v_m[0], v_m[2]]) * 1e3
 
 
+def trackable_groin_rad(p: WalkParams, hip_yaw_pitch_speed_rps: float) -> float:
+    """Groin amplitude (rad) the hip yaw-pitch reaches within one step's moving window at its top speed.
+
+    The groin opens (or closes) by the turn step size over ``fraction_moving``
+    of the phase with a half-cosine, whose peak speed is ``pi A / (2 fm T)``.
+    A larger turn step asks the joint for more than it can do; with a fast
+    shuffle (type 0's set: T = 0.054 s, limit 0.185 rad against UT's 1.22)
+    the walk then slows under UT's CoM-error brake and falls (docs/walk_engine.md,
+    "Turning").
+    """
+    window_s = max(p.fraction_moving, CYCLE_S / p.phase_length) * p.phase_length
+    return 2.0 * window_s * hip_yaw_pitch_speed_rps / math.pi
+
+
 class WalkEngine:
     """UT-style walk for SimSpark Nao type ``robot_type`` with parameter set ``params``.
 
@@ -115,6 +129,9 @@ class WalkEngine:
         self._half_sep_mm = hip_half_m * 1e3 + 0.5 * self.params.foot_spread_mm
         self._limits = {j.perceptor: (j.min_deg, j.max_deg) for j in self._model.joints}
         self._axis1_z = {s: float(leg.axis1[2]) for s, leg in self._legs.items()}
+        #: Largest turn step (groin amplitude, rad) the hip yaw-pitch can follow (see max_turn_rad).
+        self.max_turn_rad = min(self.params.max_step_size_angle, trackable_groin_rad(
+            self.params, self._model.joint("llj1").max_speed_rps))
         self.reset()
 
     # -- state ------------------------------------------------------------------
@@ -287,7 +304,7 @@ class WalkEngine:
         self._step = StepSize(
             smooth(s.x_mm, tx, p.pid_step_size_x, p.max_step_size_x),
             smooth(s.y_mm, ty, p.pid_step_size_y, p.max_step_size_y),
-            smooth(s.turn_rad, tr, p.pid_step_size_rot, p.max_step_size_angle),
+            smooth(s.turn_rad, tr, p.pid_step_size_rot, self.max_turn_rad),
         )
 
     def _advance_phase(self) -> None:

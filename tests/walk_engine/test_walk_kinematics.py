@@ -98,3 +98,46 @@ def test_body_transforms_follow_the_joint_axes():
 def test_lowest_sole_in_build_pose():
     com, sole = kinematics(0).com_and_lowest_sole_m({})
     assert sole == pytest.approx(nao_model(0).sole_z_m)
+
+
+def _sole_normal(rot):
+    return rot[:, 2]
+
+
+@pytest.mark.parametrize("robot_type", ROBOT_TYPES)
+@pytest.mark.parametrize("side", SIDES)
+def test_ik_with_hip_yaw_pitch_keeps_the_sole_and_the_position(robot_type, side):
+    """A turning step: the groin yaws the foot; FK(IK) must still reach the ankle point and the sole's tilt.
+
+    Only the yaw is the chain's to choose (one DOF short of a full pose); it
+    must not leak into roll or pitch. The request carries a yaw guess of 0 to
+    1.5 x the first-order ``axis_z * groin`` (the engine's), off by degrees
+    from the yaw the chain reaches. (Before the fix the IK took the asked yaw
+    as given: soles tilted by up to 4 deg and ankle points moved 0.2 mm.)
+    """
+    kin = kinematics(robot_type)
+    leg = leg_ik(robot_type, side)
+    rng = np.random.default_rng(11 + robot_type)
+    for _ in range(100):
+        groin = rng.uniform(-1.2, 0.0)
+        target = leg.hip_m + np.array([rng.uniform(-0.04, 0.04), rng.uniform(-0.06, 0.06), -rng.uniform(0.15, 0.19)])
+        tilt = rotation_matrix(np.array([1.0, 0.0, 0.0]), rng.uniform(-0.1, 0.1)) @ rotation_matrix(
+            np.array([0.0, 1.0, 0.0]), rng.uniform(-0.1, 0.1))
+        yaw_guess = rotation_matrix(np.array([0.0, 0.0, 1.0]), leg.axis1[2] * groin * rng.uniform(0.0, 1.5))
+        res = leg.solve(target, tilt @ yaw_guess, groin)
+        assert res.reachable
+        assert res.angles_rad[0] == groin
+        pos, rot = kin.foot_pose({n: math.degrees(a) for n, a in zip(leg.names, res.angles_rad)}, side)
+        np.testing.assert_allclose(pos, target, atol=1e-9)
+        np.testing.assert_allclose(_sole_normal(rot), _sole_normal(tilt), atol=1e-9)
+
+
+def test_opening_the_groin_turns_each_foot_outwards():
+    """Hip yaw-pitch < 0 yaws the left foot counter-clockwise and the right foot clockwise (seen from above)."""
+    kin = kinematics(0)
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        leg = leg_ik(0, side)
+        res = leg.solve(leg.hip_m + np.array([0.0, 0.02, -0.17]), np.eye(3), -0.3)
+        _, rot = kin.foot_pose({n: math.degrees(a) for n, a in zip(leg.names, res.angles_rad)}, side)
+        yaw = math.atan2(rot[1, 0], rot[0, 0])
+        assert sign * yaw == pytest.approx(0.3 * 0.7071, abs=0.02)  # first order: |axis_z| x groin
