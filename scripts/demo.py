@@ -2,8 +2,10 @@
 
 1. Trains CMA-ES on the gait-parameter task (``configs/cmaes.toml``, starting at the default
    walk parameters) with a short budget: local servers and agent workers, one per robot, are
-   started by the gym bridge and stopped at the end. About 10 minutes on a 2-core machine with
-   the defaults below.
+   started by the gym bridge and stopped at the end. Each candidate is scored as the 15 m test
+   will judge it: a 17 s walk from a noisy beam, steered back onto the start line with a
+   jittery turn command (the config's ``env.settings``), so the best set found is one that
+   stays up under that steering. About 6 minutes on a 2-core machine with the defaults below.
 2. Runs the 15 m straight-walk test (``agent_client.walk_test``, a fresh robot per trial,
    seeded beam noise) for the best parameter set found and for the default parameters, and
    prints the two Table 2 rows.
@@ -50,7 +52,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("demo")
 
-#: Defaults sized for ~10 minutes on 2 cores: ~6 min of CMA-ES, ~3 min of 15 m walks.
+#: Defaults sized for under 10 minutes on 2 cores: ~5 min of CMA-ES, ~1 min of 15 m walks.
 DEFAULT_BUDGET = 130  # evaluations: 10 generations of 13 candidates (27 parameters)
 DEFAULT_TRIALS = 5
 DEFAULT_ROBOTS = 2
@@ -128,7 +130,8 @@ def _demo(args: argparse.Namespace, cfg: RunConfig, run_dir: Path, handler: logg
                   f"(continue: python -m experiments.train --out {run_dir} --resume)", file=sys.stderr)
             return EXIT_INTERRUPTED
         train_s = time.monotonic() - started
-        print(f"training done in {train_s / 60:.1f} min: best 10 s walk {result.best_score:.2f} m; now "
+        walk_s = float(cfg.env.settings.get("walk_time_s", 10.0))
+        print(f"training done in {train_s / 60:.1f} min: best {walk_s:g} s walk {result.best_score:.2f} m; now "
               f"{args.trials} x {args.distance:g} m for the best and the default parameters", file=sys.stderr)
         rows, files = evaluate_run(run_dir, distance_m=args.distance, trials=args.trials, seed=args.seed,
                                    baseline=True)

@@ -225,3 +225,43 @@ def test_every_registered_id_makes_its_env_and_task() -> None:
         env.close()
     with pytest.raises(KeyError, match="known"):
         gym_bridge.make_vector_env("gaitforge/Nothing-v0", 1)
+
+
+def test_gait_params_robust_scoring_is_seeded_and_steers_back() -> None:
+    """Beam noise and turn noise come from the seed; the line hold turns against the start's yaw error."""
+    def walk(seed: int, **settings: object) -> tuple[dict, list[float]]:
+        world = FakeWorld()
+        env = gym_bridge.GaitParamsEnv(world=world, settle_s=0.2, walk_time_s=1.0, **settings)
+        obs, _ = env.reset(seed=seed)
+        _, _, _, _, info = env.step(obs)
+        env.close()
+        return info, [p["command"][2] for m, p in world.calls if m == "Step"]
+
+    noisy = {"beam_noise": (0.05, 10.0), "heading_hold_gain": 1.0, "turn_noise": 0.05, "steer_period_s": 0.1}
+    a, turns_a = walk(3, **noisy)
+    b, turns_b = walk(3, **noisy)
+    c, turns_c = walk(4, **noisy)
+    assert a["beam"] == b["beam"] and turns_a == turns_b and a["distance_m"] == b["distance_m"]
+    assert a["beam"] != c["beam"] and turns_a != turns_c
+    assert len(turns_a) == 10 and len(set(turns_a)) == 10  # one Step per 0.1 s, each with its own turn
+    dx, dy, drot = np.subtract(a["beam"], (-12.0, 0.0, 0.0))
+    assert max(abs(dx), abs(dy)) <= 0.05 and 0 < abs(drot) <= 10.0 and not a["fell"]
+    # Without turn noise the hold alone: the start's yaw error, turned back (the fake does not turn).
+    info, turns = walk(3, beam_noise=(0.0, 10.0), heading_hold_gain=1.0)
+    assert turns[0] == pytest.approx(-np.radians(info["beam"][2]), abs=1e-6)
+    assert all(np.sign(t) == -np.sign(info["beam"][2]) for t in turns)
+    # The defaults stay the UT setting: the exact beam and one fixed command.
+    exact, fixed = walk(3)
+    assert exact["beam"] == (-12.0, 0.0, 0.0) and fixed == [0.0]
+    env = gym_bridge.make_env(GAIT_PARAMS_ID, world=FakeWorld(), settle_s=0.2, walk_time_s=0.5, **noisy)
+    try:
+        check_env(env.unwrapped, skip_render_check=True)
+    finally:
+        env.close()
+
+
+def test_gait_params_rejects_bad_noise_settings() -> None:
+    with pytest.raises(ValueError, match="beam_noise"):
+        gym_bridge.GaitParamsEnv(world=FakeWorld(), beam_noise=(-0.1, 0.0))
+    with pytest.raises(ValueError, match="turn_noise"):
+        gym_bridge.GaitParamsEnv(world=FakeWorld(), turn_noise=-1.0)
