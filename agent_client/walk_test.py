@@ -67,8 +67,8 @@ from agent_client.position import (
     leg_odometry,
 )
 from nao.model import CAMERA_REL_TORSO_M, CYCLE_S
-from nao.spatial import normalize_rad
 from simwire.framing import encode_frame
+from walk_engine import steering
 
 log = logging.getLogger("agent_client.walk_test")
 
@@ -196,13 +196,13 @@ def _choose_steering(seen: list[Perception], robot_type: int) -> PositionSource:
 def line_hold_turn(pose: TorsoPose, line_y_m: float, cfg: WalkTestConfig) -> float:
     """Turn command that steers back onto the line y = ``line_y_m`` heading +x, in [-1, 1].
 
-    Heading target ``-clip(line_gain * (y - line_y), +-line_max_heading)``, then
-    ``turn = turn0 + heading_hold_gain * (target - heading)``.
+    The law is :func:`walk_engine.steering.line_hold_turn` (heading target
+    ``-clip(line_gain * (y - line_y), +-line_max_heading)``, gain ``heading_hold_gain``).
     """
-    offset_m = float(pose.pos_m[1]) - line_y_m
-    target = -max(-cfg.line_max_heading_rad, min(cfg.line_max_heading_rad, cfg.line_gain_rad_per_m * offset_m))
-    error = normalize_rad(target - math.radians(pose.heading_deg))
-    return max(-1.0, min(1.0, cfg.command[2] + cfg.heading_hold_gain * error))
+    return steering.line_hold_turn(
+        float(pose.pos_m[1]) - line_y_m, math.radians(pose.heading_deg), 0.0, heading_gain=cfg.heading_hold_gain,
+        line_gain_rad_per_m=cfg.line_gain_rad_per_m, max_correction_rad=cfg.line_max_heading_rad,
+        turn0=cfg.command[2])
 
 
 def run_trial(cfg: WalkTestConfig, host: str, port: int, trial: int, trace: TextIO | None = None) -> TrialResult:

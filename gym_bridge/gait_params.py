@@ -31,9 +31,10 @@ from gym_bridge.config import RobotConfig
 from gym_bridge.state import has_fallen, team_heading_rad
 from gym_bridge.task import Calls, ResetReturn, StepReturn
 from nao.model import CYCLE_S
-from nao.spatial import heading_rad, normalize_rad
+from nao.spatial import heading_rad
 from walk_engine import load_params
 from walk_engine.params import param_bounds
+from walk_engine.steering import line_hold_turn
 
 #: The walk parameters UT Austin Villa optimised for walking (ut-walk.md 2.2; toe/ankle and balance left out).
 UT_OPTIMIZED_PARAMS = (
@@ -163,11 +164,9 @@ class GaitParamsTask:
             line_heading = team_heading_rad(self.side, cfg.beam[2])
             delta = np.asarray(now["torso_pos_m"], float) - np.asarray(start["torso_pos_m"], float)
             offset_m = float(-delta[0] * math.sin(line_heading) + delta[1] * math.cos(line_heading))
-            limit = math.radians(cfg.line_max_heading_deg)
-            target = line_heading - max(-limit, min(limit, cfg.line_gain_rad_per_m * offset_m))
-            error = normalize_rad(target - heading_rad(now["torso_quat_xyzw"]))
-            if math.isfinite(error):
-                turn += cfg.heading_hold_gain * error
+            return line_hold_turn(offset_m, heading_rad(now["torso_quat_xyzw"]), line_heading,
+                                  heading_gain=cfg.heading_hold_gain, line_gain_rad_per_m=cfg.line_gain_rad_per_m,
+                                  max_correction_rad=math.radians(cfg.line_max_heading_deg), turn0=turn)
         return max(-1.0, min(1.0, turn))
 
     def step_calls(self, action: np.ndarray) -> Calls[StepReturn]:

@@ -199,3 +199,21 @@ def test_non_finite_sensors_do_not_poison_the_targets():
     bad["rlj3"] = math.nan
     out = engine.step(WalkCommand(0.5, 0.0, 0.0), SensorInput(bad, torso_pitch_rad=math.nan))
     assert all(math.isfinite(v) for v in out.values())
+
+
+def test_line_hold_turn_steers_back_onto_the_line() -> None:
+    """The one line-hold law of the walk test and the gait task: toward the line, clipped, NaN-safe."""
+    import math
+
+    from walk_engine.steering import line_hold_turn
+
+    kw = {"heading_gain": 1.0, "line_gain_rad_per_m": 0.5, "max_correction_rad": math.radians(20.0)}
+    assert line_hold_turn(0.0, 0.0, 0.0, **kw) == 0.0
+    assert line_hold_turn(0.2, 0.0, 0.0, **kw) < 0.0  # left of a +x line: turn right
+    assert line_hold_turn(-0.2, 0.0, 0.0, **kw) > 0.0
+    far = line_hold_turn(10.0, 0.0, 0.0, **kw)
+    assert far == pytest.approx(-math.radians(20.0))  # the correction is clipped
+    assert line_hold_turn(0.0, 0.0, 3.0, **kw) == 1.0  # a big heading error saturates the command
+    assert line_hold_turn(0.0, float("nan"), 0.0, turn0=0.3, **kw) == 0.3
+    # A line heading +y, robot on it facing +x: turn left by the 90 deg error, saturated.
+    assert line_hold_turn(0.0, 0.0, math.pi / 2, **kw) == 1.0
