@@ -265,7 +265,8 @@ def _pose(text: str, count: tuple[int, ...], what: str) -> tuple[float, ...]:
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m agent_client.target_test", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--type", dest="robot_type", type=int, choices=range(5), default=0, metavar="{0..4}")
+    ap.add_argument("--type", dest="robot_type", type=int, choices=range(5), default=0, metavar="{0..4}",
+                    help="Nao robot type (default 0); the walk applies its per-type overrides")
     ap.add_argument("--case", action="append", choices=[c.name for c in DEFAULT_CASES], default=None,
                     help="run only this default case (repeatable; default: all ten)")
     ap.add_argument("--start", type=lambda s: _pose(s, (3,), "--start X,Y,HEADING"), default=None,

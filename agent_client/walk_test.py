@@ -449,7 +449,8 @@ def _pair(text: str) -> tuple[float, float]:
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m agent_client.walk_test", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--type", dest="robot_type", type=int, choices=range(5), default=0, metavar="{0..4}")
+    ap.add_argument("--type", dest="robot_type", type=int, choices=range(5), default=0, metavar="{0..4}",
+                    help="Nao robot type (default 0); the walk applies its per-type overrides")
     ap.add_argument("--distance", type=float, default=15.0, help="metres along +x (default %(default)s)")
     ap.add_argument("--trials", type=int, default=1, help="number of trials (default %(default)s)")
     ap.add_argument("--params", metavar="FILE", default=None, help="walk parameter file (default: engine default)")
