@@ -27,7 +27,6 @@ import json
 import logging
 import math
 import sys
-import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -37,12 +36,10 @@ import numpy as np
 
 from agent_client.__main__ import join_signed_values
 from agent_client.agent import AgentConfig, NaoAgent
-from agent_client.connection import ServerDisconnected
-from agent_client.local_server import LocalServer
 from agent_client.localization import VisionLocalizationSource
 from agent_client.position import GroundTruthSource, TorsoPose
 from agent_client.target_walk import TargetPose, TargetWalkController, TargetWalker
-from agent_client.walk_test import run_measurement
+from agent_client.walk_test import before_next_robot, measurement_server, run_measurement
 from nao.model import CYCLE_S
 from nao.spatial import normalize_deg
 
@@ -193,24 +190,11 @@ def run_target_test(cfg: TargetTestConfig, results: list[TargetResult] | None = 
     Finished cases are appended to ``results`` as they end (kept when a later one fails).
     """
     results = [] if results is None else results
-    server: LocalServer | None = None
-    try:
-        if cfg.host is None:
-            server = LocalServer(sync=True, real_time=False, seed=cfg.seed,
-                                 extra_args=["--ground-truth", "--beam-noise" if cfg.beam_noise else "--no-beam-noise"])
-            server.start()
-            host, port = server.host, server.agent_port
-        else:
-            host, port = cfg.host, cfg.port
+    with measurement_server(cfg.host, cfg.port, cfg.seed, cfg.beam_noise) as (host, port, server):
         for case in cfg.cases:
             results.append(run_case(cfg, host, port, case))
-            if server is not None and not server.running:
-                raise ServerDisconnected(f"the server process died:\n{server.log_tail()}")
-            time.sleep(0.05)  # lets the server remove the previous robot before the next init
-        return results
-    finally:
-        if server is not None:
-            server.stop()
+            before_next_robot(server)
+    return results
 
 
 def summarize(results: list[TargetResult]) -> dict[str, Any]:

@@ -45,7 +45,8 @@ import socket
 import statistics
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -402,6 +403,31 @@ def format_table(trials: list[TrialResult], summary: dict[str, Any], cfg: WalkTe
     return "\n".join(lines)
 
 
+@contextmanager
+def measurement_server(host: str | None, port: int, seed: int,
+                       beam_noise: bool) -> Iterator[tuple[str, int, LocalServer | None]]:
+    """``(host, port, server)`` of the server a measurement CLI runs against.
+
+    The given ``host:port`` (server None), or, when ``host`` is None, a local sync server with
+    ground truth (which only measures) and SimSpark's seeded beam noise, started here and always
+    stopped.
+    """
+    if host is not None:
+        yield host, port, None
+        return
+    with LocalServer(sync=True, real_time=False, seed=seed,
+                     extra_args=["--ground-truth", "--beam-noise" if beam_noise else "--no-beam-noise"]) as server:
+        log.info("started server: %s", server.ready_line)
+        yield server.host, server.agent_port, server
+
+
+def before_next_robot(server: LocalServer | None) -> None:
+    """Between two runs on one server: fail if the local server died, then let it remove the last robot."""
+    if server is not None and not server.running:
+        raise ServerDisconnected(f"the server process died:\n{server.log_tail()}")
+    time.sleep(0.05)  # lets the server remove the previous robot before the next init
+
+
 def run_walk_test(
     cfg: WalkTestConfig, trials: list[TrialResult] | None = None
 ) -> tuple[list[TrialResult], dict[str, Any]]:
@@ -411,32 +437,18 @@ def run_walk_test(
     when a later trial fails or the run is interrupted.
     """
     trials = [] if trials is None else trials
-    server: LocalServer | None = None
-    try:
-        if cfg.host is None:
-            server = LocalServer(sync=True, real_time=False, seed=cfg.seed,
-                                 extra_args=["--ground-truth", "--beam-noise" if cfg.beam_noise else "--no-beam-noise"])
-            server.start()
-            log.info("started server: %s", server.ready_line)
-            host, port = server.host, server.agent_port
-        else:
-            host, port = cfg.host, cfg.port
+    with measurement_server(cfg.host, cfg.port, cfg.seed, cfg.beam_noise) as (host, port, server):
         trace = open(cfg.trace_path, "w") if cfg.trace_path else None
         if trace is not None:
             trace.write("trial,time_s,x_m,y_m,z_m,heading_deg,tilt_deg,turn,steer_x_m,steer_y_m,steer_heading_deg\n")
         try:
             for k in range(cfg.trials):
                 trials.append(run_trial(cfg, host, port, k + 1, trace))
-                if server is not None and not server.running:
-                    raise ServerDisconnected(f"the server process died:\n{server.log_tail()}")
-                time.sleep(0.05)  # lets the server remove the previous robot before the next init
+                before_next_robot(server)
         finally:
             if trace is not None:
                 trace.close()
         return trials, summarize(trials)
-    finally:
-        if server is not None:
-            server.stop()
 
 
 def _pair(text: str) -> tuple[float, float]:
