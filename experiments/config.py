@@ -7,6 +7,8 @@ A run config names the algorithm, the environment and the training budget::
     [env]
     id = "gaitforge/WalkControl-v0"       # any registered Gymnasium id
     robots = 4                           # parallel robots (vector env when > 1)
+    # backend = "ray"                    # robots as Ray actors on a Ray cluster (default "local")
+    # address = "auto"                   # ... that cluster ("": a private local Ray instance)
     # servers = ["10.0.0.5:3100"]        # attach to running servers ...
     # workers = ["tcp://10.0.0.6:5600"]  # ... and agent workers (nothing is started then)
     [env.settings]                       # keyword arguments of the env
@@ -53,7 +55,9 @@ class ConfigError(ValueError):
 
 #: The top-level keys and tables of a run config.
 TOP_LEVEL_KEYS = ("algorithm", "env", "train", "algo")
-ENV_KEYS = ("id", "robots", "servers", "workers", "settings")
+ENV_KEYS = ("id", "robots", "backend", "address", "cpus_per_robot", "restart_failed", "servers", "workers", "settings")
+#: Where the robots of a gaitforge env run (``env.backend``).
+ENV_BACKENDS = ("local", "ray")
 TRAIN_KEYS = ("budget", "seed", "checkpoint_every", "progress", "x0_from_env")
 
 
@@ -68,6 +72,15 @@ class EnvConfig:
 
     id: str
     robots: int = 1
+    #: "local": servers and workers started on this machine (or attached, see ``workers``);
+    #: "ray": one Ray actor per robot, placed on a Ray cluster's nodes (gym_bridge.ray_backend).
+    backend: str = "local"
+    #: Ray cluster address for backend "ray" ("auto", "ray://head:10001"); "": a private local instance.
+    address: str = ""
+    #: CPU resource each robot's Ray actor holds (Ray places robots on nodes by it).
+    cpus_per_robot: float = 0.5
+    #: Replace a robot whose worker died or hung and go on (its episode is cut short).
+    restart_failed: bool = True
     servers: tuple[str, ...] = ()
     workers: tuple[str, ...] = ()
     settings: Mapping[str, Any] = field(default_factory=dict)
@@ -242,6 +255,19 @@ def validate(doc: Mapping[str, Any], source: str = "<config>") -> RunConfig:
         raise ConfigError(f"{source}: env.robots: expected an integer >= 1, got {robots}")
     settings = _typed(env_doc.get("settings", {}), dict, "env.settings", source)
     servers, workers = _addresses(env_doc, "servers", source), _addresses(env_doc, "workers", source)
+    backend = _typed(env_doc.get("backend", "local"), str, "env.backend", source)
+    if backend not in ENV_BACKENDS:
+        raise ConfigError(f"{source}: env.backend: expected one of {', '.join(ENV_BACKENDS)}, got {backend!r}")
+    address = _typed(env_doc.get("address", ""), str, "env.address", source)
+    if address and backend != "ray":
+        raise ConfigError(f"{source}: env.address is the Ray cluster's address; it needs env.backend = \"ray\"")
+    cpus_per_robot = float(_typed(env_doc.get("cpus_per_robot", 0.5), (int, float), "env.cpus_per_robot", source))
+    if not (cpus_per_robot > 0 and math.isfinite(cpus_per_robot)):
+        raise ConfigError(f"{source}: env.cpus_per_robot: expected a number > 0, got {cpus_per_robot}")
+    restart_failed = _typed(env_doc.get("restart_failed", True), bool, "env.restart_failed", source)
+    if backend == "ray" and (servers or workers):
+        raise ConfigError(f"{source}: env.backend = \"ray\" starts its own robots; env.servers and env.workers "
+                          "are for attaching with the local backend")
     if workers and len(workers) != robots and not any(w.startswith("dns+") for w in workers):
         raise ConfigError(f"{source}: env.workers: {len(workers)} addresses for env.robots = {robots}; "
                           "give one worker per robot")
@@ -263,7 +289,8 @@ def validate(doc: Mapping[str, Any], source: str = "<config>") -> RunConfig:
     algo = _typed(doc.get("algo", {}), dict, "algo", source)
     return RunConfig(
         algorithm=algorithm,
-        env=EnvConfig(id=env_id, robots=robots, servers=servers, workers=workers, settings=dict(settings)),
+        env=EnvConfig(id=env_id, robots=robots, backend=backend, address=address, cpus_per_robot=cpus_per_robot,
+                      restart_failed=restart_failed, servers=servers, workers=workers, settings=dict(settings)),
         train=TrainConfig(budget=budget, seed=seed, checkpoint_every=every, progress=progress,
                           x0_from_env=x0_from_env),
         algo=dict(algo),

@@ -156,8 +156,10 @@ def gym_bridge_env(cfg: RunConfig, robots: int, settings: dict[str, Any], *, fac
     """The gym bridge's env for ``cfg`` (the one place that knows its factory's arguments).
 
     ``env.workers`` (one ``tcp://host:port`` per robot) attaches to running agent
-    workers and starts nothing; without it the bridge starts a server and a worker
-    per robot on localhost.
+    workers and starts nothing; ``env.backend = "ray"`` places each robot as a Ray actor on
+    the cluster at ``env.address``; otherwise the bridge starts a server and a worker per
+    robot on localhost. Several robots make a vector env, which replaces a failed robot
+    (``env.restart_failed``).
     """
     import gymnasium as gym
 
@@ -168,23 +170,40 @@ def gym_bridge_env(cfg: RunConfig, robots: int, settings: dict[str, Any], *, fac
         raise ConfigError(f"{cfg.source}: env.workers: {len(workers)} worker addresses ({', '.join(workers)}) "
                           f"for env.robots = {robots}; give one worker per robot")
     _check_env_id(cfg)
+    on_ray = cfg.env.backend == "ray"
 
-    def one(index: int) -> Any:
+    def task_config(index: int) -> Any:
         extra = {"worker_address": workers[index]} if workers else {}
         # Settings go in as the task's config object: gym.make would take max_episode_steps for
         # its own TimeLimit wrapper instead of handing it to the task.
         _task_cls, config_cls = gym_bridge.TASKS[cfg.env.id]
         try:
-            task_config: Any = gym_bridge.with_overrides(None, config_cls, {**settings, **extra})
+            return gym_bridge.with_overrides(None, config_cls, {**settings, **extra})
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"{cfg.source}: env.settings: {exc}") from None
-        return gym.make(cfg.env.id, config=task_config)
+
+    def one(index: int) -> Any:
+        config = task_config(index)
+        if not on_ray:
+            return gym.make(cfg.env.id, config=config)
+        from gym_bridge.ray_backend import RayRobots
+
+        world = RayRobots(config, 1, address=cfg.env.address, cpus_per_robot=cfg.env.cpus_per_robot).worlds[0]
+        try:
+            return gym.make(cfg.env.id, config=config, world=world)  # closing the env ends the robot's actor
+        except BaseException:
+            world.close()
+            raise
 
     if factory:
         return EnvFactory(one)
     if robots == 1:
         return one(0)
-    return gym_bridge.make_vector_env(cfg.env.id, num_envs=robots, worker_addresses=workers or None, **settings)
+    task_config(0)  # the settings' errors as ConfigError, before anything starts
+    return gym_bridge.make_vector_env(cfg.env.id, num_envs=robots, worker_addresses=workers or None,
+                                      backend=cfg.env.backend, ray_address=cfg.env.address or None,
+                                      cpus_per_robot=cfg.env.cpus_per_robot, restart_failed=cfg.env.restart_failed,
+                                      **settings)
 
 
 def expand_worker_addresses(addresses: Sequence[str]) -> list[str]:
@@ -357,7 +376,7 @@ def train(cfg: RunConfig, run_dir: str | Path, *, resume: bool = False,
         run.write_config(resolved_document(cfg, algo_config))
         if is_gaitforge_env(cfg.env.id) and not run.default_params_path.exists():
             snapshot_default_params(run)
-        result = _learn_loop(cfg, run, algo, wall_before_s, start_wall,
+        result = _learn_loop(cfg, run, algo, env, wall_before_s, start_wall,
                              cfg.train.progress if progress is None else progress)
     finally:
         close_env(env)
@@ -383,7 +402,7 @@ class _LoopState:
     why: str | None = None  # why learn() returned: "checkpoint", "interrupt" or None (budget reached)
 
 
-def _learn_loop(cfg: RunConfig, run: RunFolder, algo: Algorithm, wall_before_s: float, start_wall: float,
+def _learn_loop(cfg: RunConfig, run: RunFolder, algo: Algorithm, env: Any, wall_before_s: float, start_wall: float,
                 progress: bool) -> TrainResult:
     from tqdm import tqdm
 
@@ -401,6 +420,9 @@ def _learn_loop(cfg: RunConfig, run: RunFolder, algo: Algorithm, wall_before_s: 
             state.episodes, state.reward = now.num_episodes, now.last_reward
             row = dict(metrics)
             row["wall_s"] = wall_before_s + time.monotonic() - start_wall
+            failures = getattr(env, "robot_failures", None)
+            if failures is not None:
+                row["robot_failures"] = failures  # robots replaced so far (gym_bridge.vector)
             run.append_metrics(row)
             bar.update(max(0, min(now.budget_used, budget) - bar.n))
             bar.set_postfix(reward=f"{state.reward:.3g}", ep=state.episodes)

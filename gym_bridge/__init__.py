@@ -27,6 +27,7 @@ from gym_bridge.config import RobotConfig, with_overrides
 from gym_bridge.env import GaitforgeEnv, GaitParamsEnv, WalkControlEnv
 from gym_bridge.gait_params import UT_OPTIMIZED_PARAMS, GaitParamsConfig, GaitParamsTask
 from gym_bridge.rewards import RewardConfig
+from gym_bridge.robots import BACKENDS, RobotPool
 from gym_bridge.task import Task, World
 from gym_bridge.vector import GaitforgeVectorEnv
 from gym_bridge.walk_control import OBS_LAYOUT, WalkControlConfig, WalkControlTask
@@ -70,16 +71,36 @@ def make_env(env_id: str, *, config: RobotConfig | None = None, world: World | N
 
 def make_vector_env(env_id: str, num_envs: int, *, config: RobotConfig | None = None,
                     worker_addresses: Sequence[str] | None = None, worlds: Sequence[World] | None = None,
-                    autoreset_mode: str = "NextStep", **overrides: Any) -> GaitforgeVectorEnv:
+                    autoreset_mode: str = "NextStep", backend: str = "local", ray_address: str | None = None,
+                    cpus_per_robot: float = 0.5, restart_failed: bool = True, **overrides: Any) -> GaitforgeVectorEnv:
     """N robots of task ``env_id`` as one :class:`~gym_bridge.vector.GaitforgeVectorEnv`.
 
     ``config`` and/or keyword ``overrides`` (fields of the task's config dataclass) apply
-    to every robot. Without ``worker_addresses`` or ``worlds`` N servers and workers start on localhost.
+    to every robot. Where the robots run: ``backend="local"`` (default) starts N servers and
+    workers on localhost; ``backend="ray"`` places them as Ray actors on the cluster at
+    ``ray_address`` (None: a private local Ray instance), each holding ``cpus_per_robot`` CPUs
+    (:mod:`gym_bridge.ray_backend`); ``worker_addresses`` or ``worlds`` attach to running
+    workers or given worlds instead. ``restart_failed``: replace a robot that dies and go on
+    (see :mod:`gym_bridge.vector`).
     """
     task_cls, config_cls = _entry(env_id)
     cfg = with_overrides(config, config_cls, overrides)
-    return GaitforgeVectorEnv(task_cls, cfg, num_envs, worker_addresses=worker_addresses, worlds=worlds,
-                              autoreset_mode=autoreset_mode)
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    robots = None
+    if backend == "ray":
+        if worker_addresses is not None or worlds is not None:
+            raise ValueError("backend 'ray' starts its own robots; worker_addresses and worlds are for backend 'local'")
+        from gym_bridge.ray_backend import RayRobots
+
+        robots = RayRobots(cfg, num_envs, address=ray_address, cpus_per_robot=cpus_per_robot)
+    try:
+        return GaitforgeVectorEnv(task_cls, cfg, num_envs, worker_addresses=worker_addresses, worlds=worlds,
+                                  robots=robots, autoreset_mode=autoreset_mode, restart_failed=restart_failed)
+    except BaseException:
+        if robots is not None:
+            robots.close()
+        raise
 
 
 def _make_vec_entry(env_id: str) -> Any:
@@ -99,7 +120,7 @@ def _register() -> None:
 _register()
 
 __all__ = [
-    "GAIT_PARAMS_ID", "OBS_LAYOUT", "TASKS", "UT_OPTIMIZED_PARAMS", "WALK_CONTROL_ID", "GaitParamsConfig",
-    "GaitParamsEnv", "GaitforgeEnv", "GaitforgeVectorEnv", "RewardConfig", "Task", "TaskEntry", "WalkControlConfig",
+    "BACKENDS", "GAIT_PARAMS_ID", "OBS_LAYOUT", "TASKS", "UT_OPTIMIZED_PARAMS", "WALK_CONTROL_ID", "GaitParamsConfig",
+    "GaitParamsEnv", "GaitforgeEnv", "GaitforgeVectorEnv", "RewardConfig", "RobotPool", "Task", "TaskEntry", "WalkControlConfig",
     "WalkControlEnv", "World", "make_env", "make_vector_env", "with_overrides",
 ]

@@ -13,7 +13,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any, TypeVar
 
-from control_protocol import ControlError
+from control_protocol import ControlError, RemoteError, WorkerTimeout
+from control_protocol.schema import ErrorKind
 from gym_bridge.task import Call, Calls, World
 
 T = TypeVar("T")
@@ -29,11 +30,14 @@ def run_one(world: World, calls: Calls[T]) -> T:
         return stop.value
 
 
-def run_many(worlds: Sequence[World], calls: Sequence[Calls[Any] | None]) -> list[Any]:
+def run_many(worlds: Sequence[World], calls: Sequence[Calls[Any] | None], *,
+             failures: dict[int, ControlError] | None = None) -> list[Any]:
     """Drive ``calls[i]`` over ``worlds[i]`` concurrently; ``None`` entries are skipped (result None).
 
     The first worker error is raised after every reply of that round was collected
     (so no REQ socket is left half-way), with its ``robot_index`` set and a note naming the worker.
+    With ``failures`` given, a robot whose world failed (:func:`is_robot_failure`) is put there
+    instead (index -> error, result None) and the others run to their end; any other error still raises.
     """
     results: list[Any] = [None] * len(worlds)
     pending: dict[int, Call] = {}
@@ -46,24 +50,31 @@ def run_many(worlds: Sequence[World], calls: Sequence[Calls[Any] | None]) -> lis
             results[i] = stop.value
     while pending:
         sent: list[int] = []
-        error: tuple[int, ControlError] | None = None
+        errors: dict[int, ControlError] = {}
         for i, (method, params) in pending.items():
             try:
                 worlds[i].send(method, params)
                 sent.append(i)
             except ControlError as exc:
-                error = error or (i, exc)
+                errors[i] = exc
         replies: dict[int, Any] = {}
         for i in sent:
             try:
                 replies[i] = worlds[i].receive()
             except ControlError as exc:
-                error = error or (i, exc)
-        if error is not None:
-            index, failure = error
+                errors[i] = exc
+        for index, failure in errors.items():
             failure.robot_index = index
             failure.add_note(f"(robot {index} of {len(worlds)}, worker {worlds[index].name})")
-            raise failure
+        for failure in errors.values():
+            if failures is None or not is_robot_failure(failure):
+                raise failure
+        if failures is not None:
+            failures.update(errors)
+            for index in errors:
+                gen = calls[index]
+                assert gen is not None
+                gen.close()
         next_pending: dict[int, Call] = {}
         for i, reply in replies.items():
             gen = calls[i]
@@ -74,3 +85,12 @@ def run_many(worlds: Sequence[World], calls: Sequence[Calls[Any] | None]) -> lis
                 results[i] = stop.value
         pending = next_pending
     return results
+
+
+def is_robot_failure(error: ControlError) -> bool:
+    """The robot itself is gone (its worker died, hangs, or lost its server), not the request at fault.
+
+    Such a robot can be replaced and its episode cut short; a refused request (bad params, a
+    method before Connect) is the caller's bug and replacing the robot would not help.
+    """
+    return isinstance(error, WorkerTimeout) or (isinstance(error, RemoteError) and error.kind == ErrorKind.SIM_ERROR)

@@ -54,12 +54,13 @@ class WorkerEndpoint:
 
 
 class _WorkerProcess:
-    def __init__(self, server: LocalServer, robot_type: int, reset_mode: str, start_timeout_s: float) -> None:
+    def __init__(self, server: LocalServer, robot_type: int, reset_mode: str, start_timeout_s: float,
+                 control_host: str) -> None:
         self._log = tempfile.NamedTemporaryFile("w+", prefix="gaitforge-worker-", suffix=".log", delete=False)
         self.log_path = Path(self._log.name)
         cmd = [sys.executable, "-m", "agent_client", "--host", server.host, "--port", str(server.agent_port),
                "--monitor-port", str(server.monitor_port), "--type", str(robot_type), "--reset-mode", reset_mode,
-               "--control", f"tcp://{server.host}:0"]
+               "--control", f"tcp://{control_host}:0"]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._log, text=True,
                                      preexec_fn=die_with_parent)
         self.address = self._wait_ready(start_timeout_s)
@@ -110,12 +111,14 @@ class LocalStack:
     """``num_robots`` servers and workers on localhost; :attr:`endpoints` lists the workers.
 
     ``robot_types``: one type for all, or one per robot. ``seed`` seeds server ``i`` with
-    ``seed + i``. Robot ``i`` lives on server ``i // robots_per_server``.
+    ``seed + i``. Robot ``i`` lives on server ``i // robots_per_server``. Servers and workers
+    bind ``host``; ``control_host`` (default ``host``) is where the workers' control endpoints
+    listen instead, e.g. a cluster node's address while its servers stay on 127.0.0.1.
     """
 
     def __init__(self, num_robots: int, *, robot_types: int | Sequence[int] = 0, seed: int = 0,
                  reset_mode: str = "auto", server_args: Sequence[str] = (), start_timeout_s: float = 60.0,
-                 robots_per_server: int = 1, host: str = "127.0.0.1") -> None:
+                 robots_per_server: int = 1, host: str = "127.0.0.1", control_host: str | None = None) -> None:
         if num_robots < 1:
             raise ValueError(f"num_robots must be >= 1, got {num_robots}")
         if not 1 <= robots_per_server <= 11:
@@ -123,6 +126,7 @@ class LocalStack:
         types = [robot_types] * num_robots if isinstance(robot_types, int) else list(robot_types)
         if len(types) != num_robots:
             raise ValueError(f"robot_types needs {num_robots} entries, got {len(types)}")
+        self._robots_per_server = robots_per_server
         self.servers: list[LocalServer] = []
         self.workers: list[_WorkerProcess] = []
         self.endpoints: list[WorkerEndpoint] = []
@@ -134,7 +138,7 @@ class LocalStack:
                                          start_timeout_s=start_timeout_s)
                     server.start()
                     self.servers.append(server)
-                worker = _WorkerProcess(server, robot_type, reset_mode, start_timeout_s)
+                worker = _WorkerProcess(server, robot_type, reset_mode, start_timeout_s, control_host or host)
                 self.workers.append(worker)
                 self.endpoints.append(WorkerEndpoint(worker.address, worker.alive, worker.proc.pid))
         except BaseException:
@@ -146,6 +150,22 @@ class LocalStack:
         """Process ids of the running ``servers`` and ``workers`` (for CPU accounting)."""
         servers = [s.pid for s in self.servers if s.pid is not None]
         return {"servers": servers, "workers": [w.proc.pid for w in self.workers]}
+
+    def alive(self, robot: int) -> bool:
+        """Robot ``robot``'s worker and its server are both running."""
+        server = self.servers[robot // self._robots_per_server]
+        return self.workers[robot].alive() and server.running
+
+    def retire(self, robot: int) -> None:
+        """Stop robot ``robot``'s worker, and its server once no running worker is left on it.
+
+        The other robots go on; the retired robot's endpoint stays listed (a replacement
+        lives in a stack of its own, see :class:`gym_bridge.robots.LocalRobots`).
+        """
+        self.workers[robot].stop()
+        first = robot - robot % self._robots_per_server
+        if not any(w.alive() for w in self.workers[first:first + self._robots_per_server]):
+            self.servers[robot // self._robots_per_server].stop()
 
     def close(self) -> None:
         """Stop every worker, then every server (safe to call twice)."""

@@ -102,8 +102,31 @@ def test_vector_env_same_step_autoreset_keeps_the_final_observation() -> None:
         venv.close()
 
 
-def test_killed_worker_gives_a_clear_error_not_a_hang() -> None:
+def test_killed_worker_is_replaced_and_the_other_robot_steps_on() -> None:
     venv = gym_bridge.make_vector_env(gym_bridge.WALK_CONTROL_ID, 2, settle_s=0.2, request_timeout_s=30.0)
+    try:
+        venv.reset(seed=0)
+        for _ in range(3):
+            venv.step(np.zeros((2, 8), np.float32))
+        stack = venv.local_stack
+        assert stack is not None
+        os.kill(stack.endpoints[1].pid, signal.SIGKILL)  # mid-episode
+        start = time.monotonic()
+        _, reward, terminated, truncated, info = venv.step(np.zeros((2, 8), np.float32))
+        assert time.monotonic() - start < 30.0
+        assert truncated.tolist() == [False, True] and not terminated.any() and reward[1] == 0.0
+        assert "exited" in info["robot_failed"][1] and venv.robot_failures == 1
+        assert not stack.servers[1].running  # the dead robot's server went with it
+        for _ in range(5):  # the replacement starts its episode; robot 0 never stopped
+            _, _, terminated, truncated, _ = venv.step(np.zeros((2, 8), np.float32))
+        assert not (terminated | truncated).any()
+    finally:
+        venv.close()
+
+
+def test_killed_worker_gives_a_clear_error_not_a_hang_without_restarts() -> None:
+    venv = gym_bridge.make_vector_env(gym_bridge.WALK_CONTROL_ID, 2, settle_s=0.2, request_timeout_s=30.0,
+                                      restart_failed=False)
     try:
         venv.reset(seed=0)
         venv.step(np.zeros((2, 8), np.float32))
