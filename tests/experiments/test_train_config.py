@@ -103,6 +103,13 @@ def test_bad_overrides_name_the_key(override: str, words: list[str]) -> None:
         assert w in str(err.value)
 
 
+def test_the_ray_backend_is_two_overrides() -> None:
+    cfg = validate(apply_overrides(BASE, ["env.backend=ray", "env.address=auto", "env.cpus_per_robot=1"]), "my.toml")
+    assert (cfg.env.backend, cfg.env.address, cfg.env.cpus_per_robot, cfg.env.restart_failed) == ("ray", "auto", 1.0, True)
+    local = validate(apply_overrides(BASE, []), "my.toml").env
+    assert (local.backend, local.address, local.restart_failed) == ("local", "", True)
+
+
 def test_int_is_accepted_for_a_float() -> None:
     assert apply_overrides(BASE, ["algo.gamma=1"])["algo"]["gamma"] == 1
 
@@ -118,6 +125,11 @@ def test_int_is_accepted_for_a_float() -> None:
     (lambda d: d["env"].update(servers="h:1"), ["env.servers", "list"]),
     (lambda d: d.update(extra=1), ["unknown key extra"]),
     (lambda d: d["env"].pop("id"), ["env.id is missing"]),
+    (lambda d: d["env"].update(backend="k8s"), ["env.backend", "local, ray"]),
+    (lambda d: d["env"].update(address="auto"), ["env.address", "env.backend"]),
+    (lambda d: d["env"].update(backend="ray", cpus_per_robot=0), ["env.cpus_per_robot", "> 0"]),
+    (lambda d: d["env"].update(backend="ray", workers=["tcp://a:1"]), ["env.workers", "ray"]),
+    (lambda d: d["env"].update(restart_failed="yes"), ["env.restart_failed", "boolean"]),
 ])
 def test_broken_configs_name_the_key(change, words: list[str]) -> None:
     doc = apply_overrides(BASE, [])
