@@ -161,8 +161,9 @@ class _RaySession:
                 if address:
                     ray.init(address=address, logging_level=logging.WARNING)
                 else:
-                    # A private instance on this machine: loopback only, no dashboard.
-                    ray.init(num_cpus=os.cpu_count(), include_dashboard=False, _node_ip_address="127.0.0.1",
+                    # A new private instance on this machine, no dashboard ("local": never join a
+                    # cluster that `ray start` left running here).
+                    ray.init(address="local", num_cpus=os.cpu_count(), include_dashboard=False,
                              logging_level=logging.WARNING)
                 cls._connected_here = True
                 cls.private = not address

@@ -2,12 +2,12 @@
 
 Each example runs as a subprocess with its smallest settings and a tag in its environment;
 every process it starts (Ray's, the env runners', gaitforge's servers and agent workers)
-inherits the tag, so after the example exits no process may carry it. Needs ``pip install -e '.[ray]'``.
+inherits the tag, so after the example exits no process may carry it. Ray, RLlib and Tune come
+with the dev install (the ``[ray]`` extra).
 """
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import os
@@ -22,12 +22,6 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 RUN_TIMEOUT_S = 540.0
-
-
-def needs(module: str) -> None:
-    """Skip unless ``module`` is installed (found, not imported: importing ray.rllib takes seconds)."""
-    if importlib.util.find_spec(module.partition(".")[0]) is None or importlib.util.find_spec(module) is None:
-        pytest.skip(f"{module} not installed (pip install -e '.[ray]')")
 
 
 def tagged_processes(tag: str) -> list[str]:
@@ -73,7 +67,6 @@ def output_of(proc: subprocess.CompletedProcess[str]) -> str:
 
 @pytest.mark.timeout(600)
 def test_rllib_ppo_trains_on_walk_control(tmp_path: Path) -> None:
-    needs("ray.rllib")
     proc, wall_s = run_example("rllib_ppo.py", "--iterations", "1", "--env-runners", "2", "--train-batch-size", "200",
                                "--max-episode-steps", "100", "--out", str(tmp_path / "checkpoint"))
     assert proc.returncode == 0, output_of(proc)
@@ -92,7 +85,6 @@ def test_rllib_ppo_trains_on_walk_control(tmp_path: Path) -> None:
 
 @pytest.mark.timeout(600)
 def test_tune_sweeps_cmaes_runs(tmp_path: Path) -> None:
-    needs("ray.tune")
     proc, wall_s = run_example("tune_cmaes.py", "--sigma0", "0.05", "0.1", "--budget", "4", "--popsize", "4",
                                "--walk-time-s", "0.5", "--out", str(tmp_path))
     assert proc.returncode == 0, output_of(proc)
