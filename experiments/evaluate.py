@@ -372,7 +372,8 @@ def evaluate_policy_run(run: RunFolder, *, distance_m: float, trials: int, seed:
     if run.checkpoint_info() is None:
         raise RunFolderError(f"{run.path}: no checkpoint to evaluate")
     doc = run.read_config_doc()
-    doc.get("env", {}).pop("workers", None)
+    for key in ("workers", "servers", "backend", "address"):  # evaluation runs its own local robot
+        doc.get("env", {}).pop(key, None)
     cfg = validate(doc, str(run.config_path))
     cycles_per_step = int(cfg.env.settings.get("cycles_per_step", 1))
     # The training episodes' length (the task's default time limit unless the run set one), s.
