@@ -162,9 +162,10 @@ class _RaySession:
                     ray.init(address=address, logging_level=logging.WARNING)
                 else:
                     # A new private instance on this machine, no dashboard ("local": never join a
-                    # cluster that `ray start` left running here).
+                    # cluster that `ray start` left running here). Ray runs its workers at nice 15
+                    # by default; the robots are this run's workload, so they keep the trainer's priority.
                     ray.init(address="local", num_cpus=os.cpu_count(), include_dashboard=False,
-                             logging_level=logging.WARNING)
+                             logging_level=logging.WARNING, _system_config={"worker_niceness": 0})
                 cls._connected_here = True
                 cls.private = not address
             cls._users += 1
