@@ -21,10 +21,12 @@ command?: [vx, vy, turn], action_joints?: [names], settle_cycles?: int, reset_mo
     ``settle_cycles`` cycles standing (base pose, no offsets).
     -> :class:`~control_protocol.types.WorkerState`.
 ``Step {cycles?: int = 1, offsets_deg?: (k,) for action_joints, command?: [vx, vy, turn],
-stop_below_torso_z_m?: float}``
+walk_params?: {name: value}, stop_below_torso_z_m?: float}``
     Targets = base (the walk engine's output for ``command``, or the fixed bias pose)
     + offsets; servoed for ``cycles`` cycles (stops early once the ground-truth torso
-    is lower than ``stop_below_torso_z_m``). -> :class:`~control_protocol.types.StepResult`.
+    is lower than ``stop_below_torso_z_m``). ``walk_params`` changes the walk's set (over the
+    newest one) from the next walk-step boundary on (:meth:`walk_engine.WalkEngine.change_params`).
+    -> :class:`~control_protocol.types.StepResult`.
 ``GetState {}`` -> :class:`~control_protocol.types.WorkerState` (the last one, no cycle run).
 ``GetReward {}`` -> :class:`~control_protocol.types.RewardIngredients` since the last Reset.
 ``Close {exit?: bool}``
@@ -105,6 +107,21 @@ def _command(value: Any) -> WalkCommand:
         return WalkCommand(vx, vy, turn)
     except ValueError as exc:
         raise _bad(str(exc)) from None
+
+
+def _walk_params(value: Any, over: WalkParams) -> WalkParams:
+    """A request's ``walk_params`` map applied over the set ``over``; bad names or values: BAD_PARAMS."""
+    if not isinstance(value, dict):
+        raise _bad("walk_params must be a map name -> value")
+    unknown = set(value) - _PARAM_NAMES
+    if unknown:
+        raise _bad(f"unknown walk parameters {sorted(map(str, unknown))}")
+    try:
+        changes = {k: (float(v) if k != "swing_profile" and isinstance(v, (int, float))
+                       and not isinstance(v, bool) else v) for k, v in value.items()}
+        return over.replace(**changes)
+    except (TypeError, ValueError) as exc:
+        raise _bad(f"walk_params: {exc}") from None
 
 
 def _check_keys(params: dict[str, Any], allowed: set[str], method: str) -> None:
@@ -304,19 +321,8 @@ class RobotWorker:
             raise _bad(f"unknown joint {exc.args[0]!r} for robot type {model.robot_type}") from None
         if len(set(joints)) != len(joints):
             raise _bad(f"action_joints must not repeat a joint: {joints}")
-        walk_params = params.get("walk_params", {})
-        if not isinstance(walk_params, dict):
-            raise _bad("walk_params must be a map name -> value")
-        unknown = set(walk_params) - _PARAM_NAMES
-        if unknown:
-            raise _bad(f"unknown walk parameters {sorted(map(str, unknown))}")
-        try:
-            # Resolved for this robot type first, so the given values win over the set's type overrides.
-            changes = {k: (float(v) if k != "swing_profile" and isinstance(v, (int, float))
-                           and not isinstance(v, bool) else v) for k, v in walk_params.items()}
-            wp = self._base_params.for_type(model.robot_type).replace(**changes)
-        except (TypeError, ValueError) as exc:
-            raise _bad(f"walk_params: {exc}") from None
+        # Resolved for this robot type first, so the given values win over the set's type overrides.
+        wp = _walk_params(params.get("walk_params", {}), self._base_params.for_type(model.robot_type))
         mode = params.get("reset_mode", self.settings.reset_mode)
         if mode not in RESET_MODES:
             raise _bad(f"reset_mode must be one of {RESET_MODES}, got {mode!r}")
@@ -428,9 +434,12 @@ class RobotWorker:
     # -- Step ----------------------------------------------------------------------------------
 
     def step(self, params: dict[str, Any]) -> StepResult:
-        _check_keys(params, {"cycles", "offsets_deg", "command", "stop_below_torso_z_m"}, "Step")
+        _check_keys(params, {"cycles", "offsets_deg", "command", "walk_params", "stop_below_torso_z_m"}, "Step")
         assert self.engine is not None
         cycles = _int(params.get("cycles", 1), "cycles", 1, MAX_STEP_CYCLES)
+        next_params = (_walk_params(params["walk_params"], self.engine.engine.next_params)
+                       if "walk_params" in params else None)
+        offsets_deg = self.engine.offsets_deg
         if "offsets_deg" in params:
             try:
                 offsets = np.asarray(params["offsets_deg"])
@@ -441,12 +450,15 @@ class RobotWorker:
                            f"got shape {offsets.shape} dtype {offsets.dtype}")
             if not np.isfinite(offsets).all():
                 raise _bad("offsets_deg must be finite")
-            self.engine.offsets_deg = dict(zip(self._action_joints, offsets.astype(float).tolist()))
-        if "command" in params:
-            self._command = _command(params["command"])
+            offsets_deg = dict(zip(self._action_joints, offsets.astype(float).tolist()))
+        command = _command(params["command"]) if "command" in params else self._command
         stop_z = params.get("stop_below_torso_z_m")
         if stop_z is not None:
             stop_z = _finite_float(stop_z, "stop_below_torso_z_m")
+        # Every param checked: a refused Step changes nothing.
+        self.engine.offsets_deg, self._command = offsets_deg, command
+        if next_params is not None:
+            self.engine.engine.change_params(next_params)
         run = 0
         for _ in range(cycles):
             self._cycle_once()

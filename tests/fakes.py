@@ -151,7 +151,9 @@ class FakeWorld:
         return self._state()
 
     def _step(self, params: dict[str, Any]) -> StepResult:
-        self._check_keys("Step", params, {"cycles", "offsets_deg", "command", "stop_below_torso_z_m"})
+        self._check_keys("Step", params, {"cycles", "offsets_deg", "command", "walk_params", "stop_below_torso_z_m"})
+        if "walk_params" in params:  # at once: the toy walk has no steps to finish
+            self._walk_params.update(params["walk_params"])
         if "offsets_deg" in params:
             offsets = np.asarray(params["offsets_deg"], float)
             if offsets.shape != (len(self._action_index),):

@@ -119,24 +119,48 @@ class WalkEngine:
 
     def __init__(self, robot_type: int = 0, params: WalkParams | None = None) -> None:
         self.robot_type = robot_type
-        #: The set in use, with this type's overrides applied (WalkParams.for_type).
-        self.params = (params if params is not None else load_params()).for_type(robot_type)
         self._kin = kinematics(robot_type)
         self._model = self._kin.model
         self._legs = {"left": leg_ik(robot_type, "left"), "right": leg_ik(robot_type, "right")}
         self._hip_centre_m = self._kin.hip_centre_m
-        hip_half_m = abs(float(self._model.joint("rlj1").anchor_m[0]))
-        self._half_sep_mm = hip_half_m * 1e3 + 0.5 * self.params.foot_spread_mm
+        self._hip_half_mm = abs(float(self._model.joint("rlj1").anchor_m[0])) * 1e3
         self._limits = {j.perceptor: (j.min_deg, j.max_deg) for j in self._model.joints}
         self._axis1_z = {s: float(leg.axis1[2]) for s, leg in self._legs.items()}
-        #: Largest turn step (groin amplitude, rad) the hip yaw-pitch can follow (see max_turn_rad).
+        self._use_params(params if params is not None else load_params())
+        self.reset()
+
+    def _use_params(self, params: WalkParams) -> None:
+        #: The set in use, with this type's overrides applied (WalkParams.for_type).
+        self.params = params.for_type(self.robot_type)
+        self._next_params: WalkParams | None = None
+        self._half_sep_mm = self._hip_half_mm + 0.5 * self.params.foot_spread_mm
+        #: Largest turn step (groin amplitude, rad) the hip yaw-pitch can follow (see trackable_groin_rad).
         self.max_turn_rad = min(self.params.max_step_size_angle, trackable_groin_rad(
             self.params, self._model.joint("llj1").max_speed_rps))
-        self.reset()
+
+    def change_params(self, params: WalkParams) -> None:
+        """Walk with ``params`` (this type's overrides applied) from the next walk-step boundary on.
+
+        Standing, the set is used at once. Walking, the step in progress ends with the set it
+        started with and the new one takes over at the phase switch (feet, phase clock, step
+        sizes and filters carry on), so the trajectories stay continuous; another call before
+        that switch replaces the waiting set. :meth:`reset` uses a waiting set at once.
+        """
+        if self._walking:
+            self._next_params = params.for_type(self.robot_type)
+        else:
+            self._use_params(params)
+
+    @property
+    def next_params(self) -> WalkParams:
+        """The set the next walk step uses: the one waiting for the phase switch, else the one in use."""
+        return self._next_params if self._next_params is not None else self.params
 
     # -- state ------------------------------------------------------------------
     def reset(self) -> None:
         """Back to standing: phase at the start of a left swing, step sizes 0, filters cleared."""
+        if self._next_params is not None:
+            self._use_params(self._next_params)
         self._walking = False
         self._t = -0.5
         self._phase_start = -0.5
@@ -185,6 +209,8 @@ class WalkEngine:
     # -- one cycle --------------------------------------------------------------
     def step(self, command: WalkCommand, sensors: SensorInput) -> dict[str, float]:
         """Advance one 20 ms cycle; returns perceptor name -> target angle (deg) for every joint."""
+        if self._next_params is not None and not self._walking:  # the walk stopped: no step to finish
+            self._use_params(self._next_params)
         p = self.params
         self.time_s += CYCLE_S
         # Non-finite sensor values (a bad perception) disable that feedback for this cycle.
@@ -214,6 +240,7 @@ class WalkEngine:
             self._com_err.append((sensed[0] - desired[0], sensed[1] - desired[1]))
             self._update_step_size(command)
             self._advance_phase()
+            p = self.params  # a new step may have taken a waiting set (change_params)
             lead = p.target_lead_s / p.phase_length
             t = min(self._t + lead, self._phase_end)
             span = self._phase_end - self._phase_start
@@ -320,6 +347,8 @@ class WalkEngine:
                 self._phase_end = 0.5 * (self._phase_end - t_new)
             self._t = self._phase_start = t_new
             self._left_swing = not self._left_swing
+            if self._next_params is not None:  # the new step starts with the waiting set
+                self._use_params(self._next_params)
 
     def _level_com_mm(self, joint_deg: Mapping[str, float], lean: np.ndarray | None) -> np.ndarray:
         """CoM in the walk frame (mm): x, y relative to the hip centre, z above the lowest sole corner."""

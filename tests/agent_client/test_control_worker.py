@@ -86,6 +86,9 @@ def test_offsets_move_the_joints(worker: tuple[LocalStack, ControlClient]) -> No
     ("Step", {"cycles": 0}, "bad_params"),
     ("Step", {"cycles": "ten"}, "bad_params"),
     ("Step", {"speed": 1}, "bad_params"),
+    ("Step", {"walk_params": {"no_such_param": 1.0}}, "bad_params"),
+    ("Step", {"walk_params": {"phase_length": 0.0}}, "bad_params"),
+    ("Step", {"walk_params": [0.1, 0.2]}, "bad_params"),
     ("Reset", {"walk_params": {"no_such_param": 1.0}}, "bad_params"),
     ("Reset", {"walk_params": {"phase_length": -1.0}}, "bad_params"),
     ("Reset", {"beam": [0, "x", 0]}, "bad_params"),
@@ -127,6 +130,41 @@ def test_trainer_reset_is_exact_whatever_happened_before(worker: tuple[LocalStac
         for key in keys:
             np.testing.assert_array_equal(sa[key], sb[key], err_msg=key)
             np.testing.assert_array_equal(sa[key], sc[key], err_msg=key)
+
+
+def test_step_walk_params_take_over_at_the_next_walk_step(worker: tuple[LocalStack, ControlClient]) -> None:
+    _, client = worker
+    client.call("Connect")
+    change = {"max_step_size_x": 40.0, "phase_length": 0.1}
+
+    def episode(change_at: int | None = None, refused_first: bool = False) -> list[dict]:
+        """30 one-cycle Steps walking; the one at ``change_at`` carries ``change``."""
+        client.call("Reset", {"reset_mode": "trainer", "command": [1.0, 0.0, 0.0], "settle_cycles": 20})
+        if refused_first:  # a refused Step changes nothing, not even its valid parts
+            with pytest.raises(RemoteError) as info:
+                client.call("Step", {"offsets_deg": np.full(8, 5.0), "walk_params": {"phase_length": -1.0}})
+            assert info.value.kind == "bad_params"
+        return [client.call("Step", {"cycles": 1, "walk_params": change} if k == change_at else {"cycles": 1})
+                for k in range(30)]
+
+    def half(state: dict) -> int:
+        return int(2 * state["phase"])  # 0: left swing, 1: right swing
+
+    same = episode()
+    # Change in the second cycle of a walk step: that step still ends with the old set.
+    start = next(k for k in range(15, 30) if half(same[k]) != half(same[k - 1]))
+    changed = episode(change_at=start + 1)
+    switch = next(k for k in range(start + 1, 30) if half(same[k]) != half(same[k - 1]))
+    for k in range(switch):
+        np.testing.assert_array_equal(changed[k]["targets_deg"], same[k]["targets_deg"], err_msg=f"cycle {k}")
+        assert changed[k]["phase"] == same[k]["phase"]
+    assert not np.array_equal(changed[switch + 1]["targets_deg"], same[switch + 1]["targets_deg"])
+    # the new set's slower phase clock: fewer step switches in the same time
+    switches = [sum(half(a) != half(b) for a, b in zip(ep[switch:], ep[switch + 1:])) for ep in (same, changed)]
+    assert switches[1] < switches[0]
+    for a, b in zip(episode(refused_first=True), same):
+        np.testing.assert_array_equal(a["targets_deg"], b["targets_deg"])
+        np.testing.assert_array_equal(a["joint_deg"], b["joint_deg"])
 
 
 def test_a_failed_connect_keeps_the_settings_that_worked(worker: tuple[LocalStack, ControlClient]) -> None:

@@ -161,6 +161,33 @@ def test_engine_is_deterministic_and_reset_restores_the_start():
     assert _run(e, cmds) == a
 
 
+def test_changed_params_take_over_at_the_next_step_switch():
+    faster = UT_DEFAULT.replace(max_step_size_x=80.0, step_height=35.0, phase_length=0.3)
+    ref, changed = WalkEngine(0, UT_DEFAULT), WalkEngine(0, UT_DEFAULT)
+    walk = [WalkCommand(1.0, 0.0, 0.0)] * 5
+    assert _run(ref, walk) == _run(changed, walk)
+    changed.change_params(faster)
+    assert changed.params == UT_DEFAULT and changed.next_params == faster  # the step in progress keeps its set
+    meas_ref = meas_new = dict.fromkeys(nao_model(0).joint_names, 0.0)
+    switched_at = None
+    for k in range(40):
+        out_ref = ref.step(WalkCommand(1.0, 0.0, 0.0), SensorInput(meas_ref))
+        out_new = changed.step(WalkCommand(1.0, 0.0, 0.0), SensorInput(meas_new))
+        meas_ref, meas_new = out_ref, out_new
+        if switched_at is None and not ref._left_swing:  # the first (left) step has ended
+            switched_at = k
+        if switched_at is None:
+            assert out_new == out_ref and changed.params == UT_DEFAULT
+        elif k == switched_at:
+            assert changed.params == faster  # the new step took the waiting set
+        elif k > switched_at + 2:
+            assert out_new != out_ref
+    assert switched_at is not None and switched_at > 0
+    standing = WalkEngine(0, UT_DEFAULT)
+    standing.change_params(faster)  # standing: at once
+    assert standing.params == faster and standing.next_params == faster
+
+
 def test_tilt_feedback_moves_the_feet_forward_when_leaning_forward():
     engine = WalkEngine(0, UT_DEFAULT.replace(pid_tilt=0.5, pid_com_x=0.0, pid_com_y=0.0))
     meas = {j.perceptor: 0.0 for j in nao_model(0).joints}
