@@ -8,6 +8,9 @@ or the ``gym_bridge:`` prefix):
   walk-parameter vector; reward = forward distance (m) + fall penalty.
 - ``gaitforge/WalkControl-v0`` (:class:`~gym_bridge.env.WalkControlEnv`, config
   :class:`~gym_bridge.walk_control.WalkControlConfig`): per-cycle joint offsets, reward eq. 22.
+- ``gaitforge/GaitPolicy-v0`` (:class:`~gym_bridge.env.GaitPolicyEnv`, config
+  :class:`~gym_bridge.gait_policy.GaitPolicyConfig`): the paper's literal setting, the 27 walk
+  parameters every 0.1 s from a 24-dim state; reward eq. 22 + forward progress.
 
 :func:`make_env` gives one robot (``gymnasium.make`` with the settings in the task's config),
 :func:`make_vector_env` N robots stepped concurrently (:mod:`gym_bridge.vector`). Settings go
@@ -24,8 +27,9 @@ from typing import Any, NamedTuple
 import gymnasium as gym
 
 from gym_bridge.config import RobotConfig, with_overrides
-from gym_bridge.env import GaitforgeEnv, GaitParamsEnv, WalkControlEnv
+from gym_bridge.env import GaitforgeEnv, GaitParamsEnv, GaitPolicyEnv, WalkControlEnv
 from gym_bridge.gait_params import UT_OPTIMIZED_PARAMS, GaitParamsConfig, GaitParamsTask
+from gym_bridge.gait_policy import GaitPolicyConfig, GaitPolicyTask
 from gym_bridge.rewards import RewardConfig
 from gym_bridge.robots import BACKENDS, RobotPool
 from gym_bridge.task import Task, World
@@ -34,6 +38,7 @@ from gym_bridge.walk_control import OBS_LAYOUT, WalkControlConfig, WalkControlTa
 
 GAIT_PARAMS_ID = "gaitforge/GaitParams-v0"
 WALK_CONTROL_ID = "gaitforge/WalkControl-v0"
+GAIT_POLICY_ID = "gaitforge/GaitPolicy-v0"
 
 
 class TaskEntry(NamedTuple):
@@ -47,6 +52,7 @@ class TaskEntry(NamedTuple):
 TASKS: dict[str, TaskEntry] = {
     GAIT_PARAMS_ID: TaskEntry(GaitParamsTask, GaitParamsConfig),
     WALK_CONTROL_ID: TaskEntry(WalkControlTask, WalkControlConfig),
+    GAIT_POLICY_ID: TaskEntry(GaitPolicyTask, GaitPolicyConfig),
 }
 
 
@@ -111,7 +117,8 @@ def _make_vec_entry(env_id: str) -> Any:
 
 def _register() -> None:
     for env_id, entry in ((GAIT_PARAMS_ID, "gym_bridge.env:GaitParamsEnv"),
-                          (WALK_CONTROL_ID, "gym_bridge.env:WalkControlEnv")):
+                          (WALK_CONTROL_ID, "gym_bridge.env:WalkControlEnv"),
+                          (GAIT_POLICY_ID, "gym_bridge.env:GaitPolicyEnv")):
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point=entry, vector_entry_point=_make_vec_entry(env_id),
                          disable_env_checker=False)
@@ -120,7 +127,8 @@ def _register() -> None:
 _register()
 
 __all__ = [
-    "BACKENDS", "GAIT_PARAMS_ID", "OBS_LAYOUT", "TASKS", "UT_OPTIMIZED_PARAMS", "WALK_CONTROL_ID", "GaitParamsConfig",
-    "GaitParamsEnv", "GaitforgeEnv", "GaitforgeVectorEnv", "RewardConfig", "RobotPool", "Task", "TaskEntry", "WalkControlConfig",
-    "WalkControlEnv", "World", "make_env", "make_vector_env", "with_overrides",
+    "BACKENDS", "GAIT_PARAMS_ID", "GAIT_POLICY_ID", "OBS_LAYOUT", "TASKS", "UT_OPTIMIZED_PARAMS", "WALK_CONTROL_ID",
+    "GaitParamsConfig", "GaitParamsEnv", "GaitPolicyConfig", "GaitPolicyEnv", "GaitforgeEnv", "GaitforgeVectorEnv",
+    "RewardConfig", "RobotPool", "Task", "TaskEntry", "WalkControlConfig", "WalkControlEnv", "World", "make_env",
+    "make_vector_env", "with_overrides",
 ]

@@ -1,7 +1,8 @@
 """The single-robot Gymnasium environments, with the paper's method names as well.
 
-:class:`GaitParamsEnv` (``gaitforge/GaitParams-v0``) and :class:`WalkControlEnv`
-(``gaitforge/WalkControl-v0``) take a config dataclass and/or keyword overrides of its fields::
+:class:`GaitParamsEnv` (``gaitforge/GaitParams-v0``), :class:`WalkControlEnv`
+(``gaitforge/WalkControl-v0``) and :class:`GaitPolicyEnv` (``gaitforge/GaitPolicy-v0``) take a
+config dataclass and/or keyword overrides of its fields::
 
     from gym_bridge import WalkControlConfig
     env = gymnasium.make("gaitforge/WalkControl-v0", config=WalkControlConfig(base="bias", max_episode_steps=200))
@@ -26,6 +27,7 @@ from control_protocol.types import ConnectInfo, RewardIngredients, WorkerState
 from gym_bridge.config import RobotConfig, with_overrides
 from gym_bridge.driver import run_one
 from gym_bridge.gait_params import GaitParamsConfig, GaitParamsTask
+from gym_bridge.gait_policy import GaitPolicyConfig, GaitPolicyTask
 from gym_bridge.launch import LocalStack
 from gym_bridge.task import ResetReturn, StepReturn, Task, World
 from gym_bridge.walk_control import WalkControlConfig, WalkControlTask
@@ -172,3 +174,11 @@ class WalkControlEnv(GaitforgeEnv[WalkControlTask]):
     def __init__(self, config: WalkControlConfig | None = None, *, world: World | None = None,
                  **overrides: Any) -> None:
         super().__init__(WalkControlTask(with_overrides(config, WalkControlConfig, overrides)), world)
+
+
+class GaitPolicyEnv(GaitforgeEnv[GaitPolicyTask]):
+    """``gaitforge/GaitPolicy-v0``: the 27 walk parameters every 0.1 s from the 24-dim state (see gait_policy.py)."""
+
+    def __init__(self, config: GaitPolicyConfig | None = None, *, world: World | None = None,
+                 **overrides: Any) -> None:
+        super().__init__(GaitPolicyTask(with_overrides(config, GaitPolicyConfig, overrides)), world)

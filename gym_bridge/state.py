@@ -26,6 +26,25 @@ def team_heading_rad(side: str | None, beam_rot_deg: float) -> float:
     return base + math.radians(beam_rot_deg)
 
 
+def heading_frame(vec_m: np.ndarray, frame_heading_rad: float) -> np.ndarray:
+    """A field-frame vector (3,) turned into the frame of ``frame_heading_rad`` (x forward, y left, z up)."""
+    c, s = math.cos(frame_heading_rad), math.sin(frame_heading_rad)
+    v = np.asarray(vec_m, float)
+    return np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]])
+
+
+def com_from_feet_m(state: State, frame_heading_rad: float) -> np.ndarray:
+    """CoM minus the midpoint of the two foot centres (3,), m, in the frame of ``frame_heading_rad``."""
+    mid = 0.5 * (np.asarray(state["left_foot_m"], float) + np.asarray(state["right_foot_m"], float))
+    return heading_frame(np.asarray(state["com_m"], float) - mid, frame_heading_rad)
+
+
+def foot_forces_n(state: State, frp_names: list[str]) -> np.ndarray:
+    """Vertical contact force per foot ``[left, right]`` (2,), N: the FRPs named ``l*`` / ``r*`` (toes included)."""
+    frp = np.asarray(state["frp_force_n"], float)
+    return np.array([sum(frp[k, 2] for k, n in enumerate(frp_names) if n.startswith(side)) for side in "lr"])
+
+
 def has_fallen(state: State, min_torso_z_m: float, max_tilt_deg: float) -> bool:
     """Torso lower than ``min_torso_z_m`` or tilted more than ``max_tilt_deg`` (ground truth; NaN: not fallen)."""
     z = float(state["torso_pos_m"][2])

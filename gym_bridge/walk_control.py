@@ -23,6 +23,10 @@ Reward: eq. 22 (:mod:`gym_bridge.rewards`), every term in ``info``. Terminated o
 truncated after ``max_episode_steps`` steps: the env's own time limit (how to set it:
 :class:`~gym_bridge.env.GaitforgeEnv`).
 
+Seeds: every reset draws a start noise from the env's seed (``reset_noise_deg``, default 0.5 deg
+of joint offsets for the walk's first 10 cycles), so different seeds give different episodes and
+the same seed the same one; ``reset_noise_deg=0`` makes every seed the same episode.
+
 Base walk: by default the worker's own parameter set (``walk_engine/params/default.toml``
 as it is when the worker starts). ``walk_params`` (a parameter file, or a map in the form of
 a TOML ``[walk]`` table) pins it: the set is read once when the task is built, resolved for
@@ -45,7 +49,7 @@ from control_protocol.schema import DEFAULT_ACTION_JOINTS
 from control_protocol.types import ConnectInfo, StepResult, WorkerState
 from gym_bridge.config import RobotConfig
 from gym_bridge.rewards import RewardConfig, compute_reward
-from gym_bridge.state import has_fallen, reward_inputs, team_heading_rad
+from gym_bridge.state import com_from_feet_m, foot_forces_n, has_fallen, reward_inputs, team_heading_rad
 from gym_bridge.task import Calls, ResetReturn, StepReturn
 from nao.model import CYCLE_S, nao_model
 from walk_engine import WalkParams, load_params
@@ -84,9 +88,12 @@ class WalkControlConfig(RobotConfig):
     #: Gait period of the clock phase, s; None: two steps of the engine's default phase_length.
     gait_period_s: float | None = None
     reward: RewardConfig = field(default_factory=RewardConfig)
-    #: Start-state randomisation drawn from the reset seed: after settling, random offsets
-    #: (normal, this std, deg) on the action joints for ``reset_noise_cycles``; 0 = none.
-    reset_noise_deg: float = 0.0
+    #: Start-state randomisation drawn from the reset seed, so different seeds give different
+    #: episodes and the same seed the same one: after settling, random offsets (normal, this std,
+    #: deg) on the action joints for ``reset_noise_cycles`` cycles of the walk's start; 0 = none
+    #: (every seed the same episode). 0.5 deg: 40 of 40 seeds walk 10 s with zero offsets, 8.34-8.68 m
+    #: (``bench/gait_policy_noise.py --noise zero --seeds 40``); 1 deg: 1 of 20 fell, 2 deg: 1 of 6.
+    reset_noise_deg: float = 0.5
     reset_noise_cycles: int = 10
     #: The base walk's parameter set, pinned for the run: a file path (``.toml`` or UT ``.txt``,
     #: as :func:`walk_engine.load_params` reads it) or a map like a TOML ``[walk]`` table
@@ -107,23 +114,49 @@ class WalkControlConfig(RobotConfig):
             raise ValueError(f"phase_source must be one of {PHASE_SOURCES}, got {self.phase_source!r}")
         if self.cycles_per_step < 1 or self.max_episode_steps < 1:
             raise ValueError("cycles_per_step and max_episode_steps must be >= 1")
+        check_reset_noise(self.reset_noise_deg, self.reset_noise_cycles)
         self.pinned_walk_params()  # a bad file or map is an error here, not at the first Reset
 
     def pinned_walk_params(self) -> WalkParams | None:
-        """``walk_params`` read and resolved for ``robot_type`` (no type overrides left); None if unset.
+        """``walk_params`` read and resolved for ``robot_type`` (:func:`read_walk_params`); None if unset."""
+        return read_walk_params(self.walk_params, self.robot_type)
 
-        Raises ValueError naming the problem for an unreadable file or a bad map.
-        """
-        source = self.walk_params
-        if source is None:
-            return None
-        if isinstance(source, (str, Path)):
-            params = load_params(source)
-        elif isinstance(source, Mapping):
-            params = _walk_params_from_map(source)
-        else:
-            raise ValueError(f"walk_params must be a file path or a map name -> value, got {type(source).__name__}")
-        return params.for_type(self.robot_type)
+
+def read_walk_params(source: str | Path | Mapping[str, Any] | None, robot_type: int) -> WalkParams | None:
+    """A task's ``walk_params`` setting (a file path or a TOML-``[walk]``-like map) read and resolved
+    for ``robot_type`` (no type overrides left); None for None.
+
+    Raises ValueError naming the problem for an unreadable file or a bad map.
+    """
+    if source is None:
+        return None
+    if isinstance(source, (str, Path)):
+        params = load_params(source)
+    elif isinstance(source, Mapping):
+        params = _walk_params_from_map(source)
+    else:
+        raise ValueError(f"walk_params must be a file path or a map name -> value, got {type(source).__name__}")
+    return params.for_type(robot_type)
+
+
+def check_reset_noise(std_deg: float, cycles: int) -> None:
+    """ValueError unless the reset-noise settings are a std >= 0 (deg) and cycles >= 0."""
+    if not (math.isfinite(std_deg) and std_deg >= 0.0) or isinstance(cycles, bool) or not cycles >= 0:
+        raise ValueError(f"reset_noise_deg must be >= 0 and reset_noise_cycles >= 0, got {std_deg}, {cycles}")
+
+
+def reset_noise_calls(rng: np.random.Generator, std_deg: float, cycles: int, state: WorkerState) -> Calls[WorkerState]:
+    """The start randomisation after a Reset (``state``: its result): ``cycles`` cycles with random joint
+    offsets (normal, ``std_deg``, on the 8 action joints, drawn from ``rng``: the env's seeded generator),
+    then one cycle with none. Returns the state the episode starts from; with 0 std or cycles, ``state``.
+
+    It is what makes seeds matter: without it every seed starts from the same exact (trainer) reset.
+    """
+    if std_deg > 0.0 and cycles > 0:
+        noise = rng.normal(0.0, std_deg, 8)
+        yield ("Step", {"cycles": cycles, "offsets_deg": noise})
+        state = yield ("Step", {"cycles": 1, "offsets_deg": np.zeros(8)})
+    return state
 
 
 def _walk_params_from_map(table: Mapping[str, Any]) -> WalkParams:
@@ -164,6 +197,7 @@ class WalkControlTask:
         model = nao_model(config.robot_type)
         self._joints = tuple(model.joint(j).perceptor for j in config.action_joints)
         self._joint_index = [model.joint_names.index(j) for j in self._joints]
+        self._frp_names = list(model.frp_bodies)
         pinned = config.pinned_walk_params()
         self._walk_params = walk_params_message(pinned) if pinned is not None else None
         # The engine walks with its type's overrides, so the clock phase must use the same period.
@@ -173,6 +207,7 @@ class WalkControlTask:
         self._clock_phase = source == "clock" or (source == "auto" and config.base == "bias")
         self.side: str | None = None
         self._steps = 0
+        self._start_cycle = 0
         self._heading = 0.0
         self.last_reward: dict[str, Any] = {}
 
@@ -197,22 +232,12 @@ class WalkControlTask:
         cfg = self.config
         q = np.radians(np.asarray(state["joint_deg"], float)[self._joint_index])
         qd = np.radians(np.asarray(state["joint_vel_dps"], float)[self._joint_index])
-        mid = 0.5 * (np.asarray(state["left_foot_m"], float) + np.asarray(state["right_foot_m"], float))
-        rel = np.asarray(state["com_m"], float) - mid
-        c, s = math.cos(self._heading), math.sin(self._heading)
-        com_rel = np.array([c * rel[0] + s * rel[1], -s * rel[0] + c * rel[1], rel[2]])
-        frp = np.asarray(state["frp_force_n"], float)
-        names = self._frp_names
-        forces = np.array([sum(frp[k, 2] for k, n in enumerate(names) if n.startswith(side)) for side in "lr"])
         a = 2.0 * math.pi * self.phase(state)
-        obs = np.concatenate([q, qd, com_rel, np.radians(np.asarray(state["gyro_dps"], float)),
-                              np.asarray(state["acc_mps2"], float), forces, [math.sin(a), math.cos(a)],
+        obs = np.concatenate([q, qd, com_from_feet_m(state, self._heading),
+                              np.radians(np.asarray(state["gyro_dps"], float)), np.asarray(state["acc_mps2"], float),
+                              foot_forces_n(state, self._frp_names), [math.sin(a), math.cos(a)],
                               [cfg.command_speed_mps]])
         return np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
-
-    @property
-    def _frp_names(self) -> list[str]:
-        return list(nao_model(self.config.robot_type).frp_bodies)
 
     def reset_calls(self, rng: np.random.Generator, options: dict[str, Any] | None) -> Calls[ResetReturn]:
         cfg = self.config
@@ -222,11 +247,9 @@ class WalkControlTask:
         if self._walk_params is not None:
             reset["walk_params"] = dict(self._walk_params)
         state: WorkerState = yield ("Reset", reset)
-        if cfg.reset_noise_deg > 0.0 and cfg.reset_noise_cycles > 0:
-            noise = rng.normal(0.0, cfg.reset_noise_deg, 8)
-            state = yield ("Step", {"cycles": cfg.reset_noise_cycles, "offsets_deg": noise})
-            state = yield ("Step", {"cycles": 1, "offsets_deg": np.zeros(8)})
+        state = yield from reset_noise_calls(rng, cfg.reset_noise_deg, cfg.reset_noise_cycles, state)
         self._steps = 0
+        self._start_cycle = int(state["cycle"])  # after the start noise: episode_s counts this episode's steps
         self._heading = team_heading_rad(self.side, cfg.beam[2])
         self.last_reward = {}
         return self.observe(state), {"episode_s": 0.0}
@@ -246,9 +269,10 @@ class WalkControlTask:
             raise RuntimeError("reward is not finite: does the server send ground truth (--ground-truth)?")
         fell = has_fallen(state, cfg.fall_torso_z_m, cfg.fall_tilt_deg)
         truncated = not fell and self._steps >= self.max_episode_steps
-        info = {**terms, "fell": fell, "episode_s": state["cycle"] * CYCLE_S, "step": self._steps}
+        info = {**terms, "fell": fell, "episode_s": (state["cycle"] - self._start_cycle) * CYCLE_S, "step": self._steps}
         self.last_reward = {"reward": reward, **terms}
         return self.observe(state), float(reward), fell, truncated, info
 
 
-__all__ = ["OBS_LAYOUT", "WalkControlConfig", "WalkControlTask", "walk_params_message"]
+__all__ = ["OBS_LAYOUT", "WalkControlConfig", "WalkControlTask", "read_walk_params", "reset_noise_calls",
+           "walk_params_message"]

@@ -3,6 +3,7 @@ both make: the same behaviour asserted over either world."""
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 
 from gym_bridge import GaitforgeVectorEnv
@@ -32,3 +33,19 @@ def check_same_step_autoreset(venv: GaitforgeVectorEnv) -> dict:
     obs, rew, term, trunc, info = venv.step(np.zeros((1, 8), np.float32))
     assert trunc[0] and info["final_obs"][0].shape == (30,) and info["final_info"]["step"][0] == 2
     return info
+
+
+def check_seeds_matter(env: gym.Env, steps: int) -> None:
+    """Episodes of ``steps`` zero actions: seeds 1 and 2 differ (start and rewards), seed 1 twice is identical."""
+    zero = np.zeros(env.action_space.shape, np.float32)
+
+    def episode(seed: int) -> tuple[list[np.ndarray], list[float]]:
+        obs, _ = env.reset(seed=seed)
+        results = [env.step(zero) for _ in range(steps)]
+        return [obs] + [r[0] for r in results], [float(r[1]) for r in results]
+
+    one, two, again = episode(1), episode(2), episode(1)
+    for a, b in zip(one[0], again[0]):
+        np.testing.assert_array_equal(a, b)
+    assert one[1] == again[1]
+    assert not np.array_equal(one[0][0], two[0][0]) and one[1] != two[1]

@@ -11,7 +11,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from helpers_gym import check_next_step_autoreset, check_same_step_autoreset
+from helpers_gym import check_next_step_autoreset, check_same_step_autoreset, check_seeds_matter
 
 import gym_bridge
 from control_protocol import ControlError, WorkerDied
@@ -147,7 +147,7 @@ def test_robots_sharing_a_server_are_isolated_and_identical() -> None:
     venv = gym_bridge.make_vector_env(gym_bridge.WALK_CONTROL_ID, 2, settle_s=0.3, robots_per_server=2)
     try:
         assert len(venv.local_stack.servers) == 1
-        obs, _ = venv.reset(seed=0)
+        obs, _ = venv.reset(seed=[0, 0])  # the same seed: the same start noise
         np.testing.assert_array_equal(obs[0], obs[1])
         actions = np.random.default_rng(0).uniform(-0.5, 0.5, (1, 8)).astype(np.float32).repeat(2, axis=0)
         for _ in range(10):
@@ -158,14 +158,10 @@ def test_robots_sharing_a_server_are_isolated_and_identical() -> None:
         venv.close()
 
 
-def test_seed_drives_the_start_noise_reproducibly() -> None:
-    env = gym_bridge.WalkControlEnv(settle_s=0.2, reset_noise_deg=4.0)
+def test_seeds_give_different_episodes_by_default_and_the_same_seed_the_same() -> None:
+    env = gym_bridge.WalkControlEnv(settle_s=0.2)  # the default start noise (reset_noise_deg)
     try:
-        one, _ = env.reset(seed=1)
-        two, _ = env.reset(seed=2)
-        again, _ = env.reset(seed=1)
-        np.testing.assert_array_equal(one, again)
-        assert not np.array_equal(one, two)
+        check_seeds_matter(env, 20)
     finally:
         env.close()
 
