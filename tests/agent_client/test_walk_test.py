@@ -105,7 +105,8 @@ def test_interrupt_stops_its_server():
         assert server_pid is not None
         time.sleep(1.0)
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=30) == 130
+        out, err = proc.communicate(timeout=30)
+        assert proc.returncode == 130, f"exit {proc.returncode}; stdout:\n{out[-1500:]}\nstderr:\n{err[-3000:]}"
         assert not Path(f"/proc/{server_pid}").exists(), "the walk test left its server running"
     finally:
         if proc.poll() is None:

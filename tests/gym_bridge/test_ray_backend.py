@@ -89,6 +89,15 @@ def test_a_killed_ray_robot_is_replaced_by_a_new_actor() -> None:
         for _ in range(3):
             _, _, terminated, truncated, _ = venv.step(np.zeros((2, 8), np.float32))
         assert not (terminated | truncated).any()
+        # The actor itself dies (its node went away, say): its processes go with it, the env notices.
+        gone = venv.worlds[0]
+        assert isinstance(gone, RayWorld)
+        ray.kill(gone.actor, no_restart=True)  # asynchronous: the worker answers until the actor is gone
+        end = time.monotonic() + 20.0
+        while venv.robot_failures < 2 and time.monotonic() < end:
+            _, _, _, truncated, info = venv.step(np.zeros((2, 8), np.float32))
+        assert venv.robot_failures == 2 and truncated[0] and info["_robot_failed"].tolist() == [True, False]
+        venv.step(np.zeros((2, 8), np.float32))
     finally:
         venv.close()
     assert wait_gone() == []
