@@ -28,6 +28,7 @@ import os
 import re
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -264,6 +265,43 @@ def plot_curves(curves: Iterable[tuple[str, Sequence[float], Sequence[float]]], 
         ax.plot(steps, rewards, ".", color=color, alpha=0.25, markersize=3)
         ax.plot(steps, moving_average(rewards, window), "-", color=color,
                 label=label if window <= 1 else f"{label} (mean of {window})")
+    ax.set_xlabel(x_label)
+    ax.set_ylabel(y_label)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+@dataclass(frozen=True)
+class SeedBand:
+    """One algorithm's learning curve over several seeds: the mean and the min-max band per step bin."""
+
+    label: str
+    steps: list[float]
+    mean: list[float]
+    low: list[float]
+    high: list[float]
+    seeds: int
+
+
+def plot_bands(bands: Iterable[SeedBand], path: Path, *, x_label: str = "env steps", y_label: str = "reward",
+               title: str = "learning curves") -> Path:
+    """One PNG with each band's mean (solid) and its min-max across seeds (shaded), as the paper's Fig. 5."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.5, 4.5), dpi=110)
+    for k, band in enumerate(bands):
+        color = f"C{k % 10}"
+        ax.fill_between(band.steps, band.low, band.high, color=color, alpha=0.2, linewidth=0)
+        ax.plot(band.steps, band.mean, "-", color=color, label=f"{band.label} (mean of {band.seeds} seeds, min-max)")
     ax.set_xlabel(x_label)
     ax.set_ylabel(y_label)
     ax.set_title(title)

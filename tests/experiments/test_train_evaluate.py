@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from experiments.compare import binned_means, compare
+from experiments.compare import SeedSummary, binned_means, compare, final_reward, format_ranking, seed_band
 from experiments.config import load_config
 from experiments.evaluate import (
     Table2Row,
@@ -20,7 +20,7 @@ from experiments.evaluate import (
     make_sample,
     row_from_summary,
 )
-from experiments.run_folder import moving_average
+from experiments.run_folder import RunFolder, moving_average
 from experiments.train import train
 
 REPO = Path(__file__).resolve().parents[2]
@@ -101,6 +101,24 @@ def test_compare_plots_several_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPa
                       "[train]\nbudget = 300\nprogress = false\n")
     runs = [train(load_config(config, [f"train.seed={s}"]), tmp_path / f"r{s}", progress=False).run_dir
             for s in (1, 2)]
-    plot, rows = compare(runs, tmp_path / "cmp", bin_steps=100)
+    plot, rows, _ = compare(runs, tmp_path / "cmp", bin_steps=100)
     assert plot.read_bytes()[:4] == b"\x89PNG" and rows == []
     assert json.loads((tmp_path / "cmp" / "table.json").read_text())["runs"] == [str(r) for r in runs]
+
+    # The two runs as seeds of one experiment: a band, and the final reward of each seed.
+    plot, _, (summary,) = compare(runs, tmp_path / "seeds", bin_steps=100, by_seed=True, final_steps=100)
+    assert plot.read_bytes()[:4] == b"\x89PNG" and summary.seeds == [1, 2] and len(summary.final_rewards) == 2
+    for run, final in zip(runs, summary.final_rewards):
+        steps, means = binned_means(*zip(*[(m["step"], m["reward"]) for m in RunFolder(run).read_metrics()]), 100)
+        assert final == pytest.approx(means[-1])  # the last bin: the last 100 steps
+    saved = json.loads((tmp_path / "seeds" / "seeds.json").read_text())["algorithms"]
+    assert saved[0]["mean"] == pytest.approx(sum(summary.final_rewards) / 2)
+
+
+def test_seed_band_is_the_mean_and_range_on_the_common_bins() -> None:
+    band = seed_band("a", [([300.0, 600.0, 900.0], [1.0, 2.0, 5.0]), ([300.0, 600.0], [3.0, -2.0])])
+    assert band.steps == [300.0, 600.0] and band.mean == [2.0, 0.0]
+    assert band.low == [1.0, -2.0] and band.high == [3.0, 2.0] and band.seeds == 2
+    assert final_reward([300.0, 600.0, 900.0], [1.0, 2.0, 5.0], 600) == pytest.approx(3.5)
+    ranking = format_ranking([SeedSummary("ppo", [0, 1], [1.0, 3.0]), SeedSummary("ddpg", [0, 1], [5.0, 7.0])], 600)
+    assert ranking.index("ddpg") < ranking.index("ppo") and "2.000" in ranking and "1.414" in ranking
