@@ -151,6 +151,8 @@ def run_measurement(run: Callable[[], object]) -> tuple[str | None, int]:
         raise _Stop()
 
     signal.signal(signal.SIGTERM, on_term)
+    # Ctrl-C as KeyboardInterrupt even when started with SIGINT ignored (a `cmd &` of a script does that).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         run()
     except (KeyboardInterrupt, _Stop):
