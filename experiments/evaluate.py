@@ -12,8 +12,9 @@ For a **policy run** (the per-cycle task) the policy (the best episode's weights
 ``--policy last``: the last checkpoint's) drives one robot of the run's env until it
 covered ``--distance`` metres along its start heading (ground truth from the
 worker's ``GetState``), fell, or timed out; ``--baseline`` adds the same walk
-with zero offsets (the walk engine alone for ``base = "walk"``). That env resets
-the robot exactly, so its trials repeat each other. Trials that do not reach
+with zero offsets (the walk engine alone for ``base = "walk"``). Trial ``k`` resets
+the env with seed ``--seed + k``, so the task's start noise (``reset_noise_deg``) differs
+from trial to trial and repeats run to run. Trials that do not reach
 the distance are summarized below the table (distance covered, time walked).
 
 Besides the table (stdout, and ``--json``; default ``RUN/eval/table.json``) it
@@ -383,7 +384,7 @@ def evaluate_policy_run(run: RunFolder, *, distance_m: float, trials: int, seed:
                                            getattr(TASKS[cfg.env.id][1](), "max_episode_steps", 0)))
     horizon_s = train_steps * cycles_per_step * CYCLE_S
     max_steps = int(math.ceil(timeout_s / (CYCLE_S * cycles_per_step))) + 1
-    # The per-cycle env resets the robot exactly (no beam noise): its trials repeat each other.
+    # Each trial resets with its own seed (the task's start noise); the server's seed is fixed.
     overrides = ["env.robots=1", f"env.settings.max_episode_steps={max_steps}", f"env.settings.server_seed={seed}"]
     cfg = validate(apply_overrides(doc, overrides, str(run.config_path)), str(run.config_path))
     cls = algorithm_class(cfg.algorithm)
