@@ -250,6 +250,22 @@ def moving_average(values: Sequence[float], window: int) -> list[float]:
     return out
 
 
+def _finish_plot(fig: Any, ax: Any, path: Path, x_label: str, y_label: str, title: str) -> Path:
+    """Labels, grid, legend; save the figure to ``path`` and close it."""
+    import matplotlib.pyplot as plt
+
+    ax.set_xlabel(x_label)
+    ax.set_ylabel(y_label)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def plot_curves(curves: Iterable[tuple[str, Sequence[float], Sequence[float]]], path: Path, *,
                 x_label: str = "env steps", y_label: str = "reward", title: str = "learning curve",
                 window: int = 10) -> Path:
@@ -265,16 +281,7 @@ def plot_curves(curves: Iterable[tuple[str, Sequence[float], Sequence[float]]], 
         ax.plot(steps, rewards, ".", color=color, alpha=0.25, markersize=3)
         ax.plot(steps, moving_average(rewards, window), "-", color=color,
                 label=label if window <= 1 else f"{label} (mean of {window})")
-    ax.set_xlabel(x_label)
-    ax.set_ylabel(y_label)
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _finish_plot(fig, ax, path, x_label, y_label, title)
 
 
 @dataclass(frozen=True)
@@ -302,13 +309,4 @@ def plot_bands(bands: Iterable[SeedBand], path: Path, *, x_label: str = "env ste
         color = f"C{k % 10}"
         ax.fill_between(band.steps, band.low, band.high, color=color, alpha=0.2, linewidth=0)
         ax.plot(band.steps, band.mean, "-", color=color, label=f"{band.label} (mean of {band.seeds} seeds, min-max)")
-    ax.set_xlabel(x_label)
-    ax.set_ylabel(y_label)
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _finish_plot(fig, ax, path, x_label, y_label, title)
