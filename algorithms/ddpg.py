@@ -6,11 +6,23 @@ Per update (paper eqs. 5-9, Algorithm 1 lines 15-18), on a mini-batch (s, a, r, 
     y      = r + gamma * (1 - terminated) * Q'(s', mu'(s'))        # target, eq. (6)
     L_Q    = mean((y - Q(s, a))^2)                                   # critic MSE, eq. (5)
     L_mu   = -mean(Q(s, mu(s)))                                      # deterministic PG, eq. (7)
+           = -mean(Q(s, mu(s))) / mean|Q| + action_l2 * mean(|mu(s)|^2)  with action_l2 > 0
     theta' <- tau * theta + (1 - tau) * theta'                       # soft target update, eq. (9)
 
+``action_l2`` (default 0: eq. 7 as it is) pulls the actor towards action 0 (for WalkControl: the
+base walk) where the critic's slope does not tell it otherwise: with Adam the actor's weights move
+at about the learning rate whatever the size of dQ/da, so an untrained critic's meaningless slope
+alone drives an actor from mu ~ 0 to |mu| ~ 1 within ~75 updates (WalkControl, docs/results.md
+section 4). Q is divided by its batch mean magnitude (no gradient through it; TD3+BC, Fujimoto & Gu
+2021), so the pull keeps its weight while Q grows to ~r / (1 - gamma) and its slope errors with it.
+
 Exploration: a = mu(s) + N (eq. 10), N an Ornstein-Uhlenbeck process re-initialized each
-episode (Algorithm 1 line 5) or Gaussian noise, in normalized action units. A single env or a
-vector env (N robots sharing the networks) both work; every robot's transition goes to replay.
+episode (Algorithm 1 line 5) or Gaussian noise, in normalized action units. The first
+``learning_starts`` steps are warm-up, before any update: a ~ U(-1, 1) (CleanRL, SB3), or
+a ~ N(0, warmup_std^2) for a task whose action 0 already works (WalkControl's base walk: full-scale
+random offsets topple it within ~2 s, see configs/ddpg.toml). The actor's output layer starts
+near zero (``networks.init_small_output``), so the untrained policy is mu(s) ~ 0. A single env or
+a vector env (N robots sharing the networks) both work; every robot's transition goes to replay.
 """
 
 from __future__ import annotations
@@ -52,7 +64,9 @@ class DDPGConfig:
     tau: float = 0.01
     batch_size: int = 64
     buffer_size: int = 100_000  # transitions (the common pool in Parallel DDPG)
-    learning_starts: int = 1_000  # env steps of uniform-random actions before the first update
+    learning_starts: int = 1_000  # env steps of warm-up actions (``warmup``) before the first update
+    warmup: str = "uniform"  # warm-up actions: "uniform" in [-1, 1], or "gaussian": N(0, warmup_std^2), clipped
+    warmup_std: float = 0.1  # "gaussian" warm-up, normalized action units
     train_every: int = 1  # vector steps between update rounds
     gradient_steps: int = 1  # updates per member per round (per member: 1 update per vector step)
     update_at: str = "step"  # "step": as due; "episode_end": the due updates when an episode ends
@@ -60,6 +74,7 @@ class DDPGConfig:
     noise_std: float = 0.2  # in normalized action units ([-1, 1])
     ou_theta: float = 0.15
     max_grad_norm: float = 0.0  # 0 = no gradient clipping
+    action_l2: float = 0.0  # weight of mean |mu(s)|^2 (normalized units) against Q / mean|Q| in the actor loss; 0 = eq. 7
     normalize_obs: bool = True  # running mean/std of observations (inputs mix rad, m/s^2, N)
 
     def __post_init__(self) -> None:
@@ -67,6 +82,11 @@ class DDPGConfig:
             raise ValueError(f"update_at must be 'step' or 'episode_end', got {self.update_at!r}")
         if self.noise not in ("ou", "gaussian", "none"):
             raise ValueError(f"noise must be 'ou', 'gaussian' or 'none', got {self.noise!r}")
+        if self.warmup not in ("uniform", "gaussian"):
+            raise ValueError(f"warmup must be 'uniform' or 'gaussian', got {self.warmup!r}")
+        for name in ("noise_std", "warmup_std", "action_l2"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         require_positive(self, ("batch_size", "buffer_size", "train_every", "gradient_steps"))
         if not 0.0 < self.tau <= 1.0:
             raise ValueError(f"tau must be in (0, 1], got {self.tau}")
@@ -153,6 +173,13 @@ class DDPG(Algorithm):
 
     # ------------------------------------------------------------------ exploration
 
+    def _warmup_action(self) -> np.ndarray:
+        """Warm-up action ``(num_envs, act_dim)`` in [-1, 1]: uniform, or N(0, warmup_std^2) clipped."""
+        shape = (self.num_envs, self.act_dim)
+        if self.config.warmup == "uniform":
+            return self.rng.uniform(-1.0, 1.0, shape)
+        return np.clip(self.config.warmup_std * self.rng.standard_normal(shape), -1.0, 1.0)
+
     def _noise(self) -> np.ndarray:
         """Exploration noise ``(num_envs, act_dim)`` for this step."""
         c = self.config
@@ -184,7 +211,12 @@ class DDPG(Algorithm):
             torch.nn.utils.clip_grad_norm_(member.critic.parameters(), c.max_grad_norm)
         member.critic_opt.step()
 
-        actor_loss = -member.critic(obs, member.actor(obs)).mean()
+        mu = member.actor(obs)
+        q = member.critic(obs, mu)
+        if c.action_l2 > 0.0:  # Q over its batch scale (TD3+BC's): the pull to 0 keeps its weight as Q grows
+            actor_loss = -(q / q.abs().mean().detach().clamp_min(1e-6)).mean() + c.action_l2 * mu.pow(2).sum(-1).mean()
+        else:
+            actor_loss = -q.mean()
         member.actor_opt.zero_grad()
         actor_loss.backward()
         if c.max_grad_norm > 0:
@@ -213,7 +245,7 @@ class DDPG(Algorithm):
             while self.num_timesteps < budget:
                 obs = self.stepper.current_obs()
                 if self.num_timesteps < c.learning_starts:
-                    action_norm = self.rng.uniform(-1.0, 1.0, (self.num_envs, self.act_dim))
+                    action_norm = self._warmup_action()
                 else:
                     action_norm = np.clip(self._propose(obs) + self._noise(), -1.0, 1.0)
                 res = self.stepper.step(self.scaler.to_env(action_norm))

@@ -288,6 +288,18 @@ def test_rl_learns_a_contextual_bandit(name: str, built: Callable[..., Any]) -> 
     assert error < BANDIT_MAX_ERROR, error
 
 
+def test_ddpg_action_l2_pulls_the_actor_towards_action_0(built: Callable[..., Any]) -> None:
+    """Reward -|a - g|^2: the actor loss |a - g|^2 / m + action_l2 |a|^2 (m = mean|Q|) has its optimum at
+    a = g / (1 + action_l2 m): the actor still points at the goal, shrunk towards 0 (eq. 7 alone: a ~ g)."""
+    algo = built("ddpg", config=small_config("ddpg", action_l2=10.0), kind=Bandit)
+    run(algo, BANDIT_BUDGET)
+    goals = np.random.default_rng(7).uniform(-0.8, 0.8, (200, 2)).astype(np.float32)
+    actions = algo.predict(goals)
+    shrink = float(np.sum(actions * goals) / np.sum(goals * goals))  # least squares a ~ shrink * g
+    assert 0.1 < shrink < 0.5, shrink  # action_l2 = 0 learns shrink ~0.86 here
+    assert float(np.mean(np.sum((actions - shrink * goals) ** 2, axis=1))) < 0.01  # along the goal
+
+
 def test_cmaes_finds_the_optimum_of_the_parameter_task(built: Callable[..., Any]) -> None:
     algo = built("cmaes")
     log = run(algo, 400)
@@ -432,6 +444,47 @@ def test_ddpg_episode_end_schedule_does_the_same_updates_later(built: Callable[.
     log_step, log_end = run(per_step, 400), run(at_end, 400)  # both robots finish at step 400
     assert at_end.updates == per_step.updates
     assert [m["updates"] for m in log_end] == [m["updates"] for m in log_step]
+
+
+class ActionLog(Bandit):
+    """The bandit, keeping every action it is given."""
+
+    actions: list[np.ndarray] = []
+
+    def step(self, action):
+        ActionLog.actions.append(np.asarray(action, dtype=np.float64).copy())
+        return super().step(action)
+
+
+@pytest.mark.parametrize("warmup, std", [("uniform", 0.1), ("gaussian", 0.02), ("gaussian", 0.3)])
+def test_ddpg_warmup_actions_are_uniform_or_a_gaussian_around_action_0(warmup: str, std: float,
+                                                                        built: Callable[..., Any]) -> None:
+    ActionLog.actions = []
+    algo = built("ddpg", config=small_config("ddpg", warmup=warmup, warmup_std=std, learning_starts=1000), kind=ActionLog)
+    run(algo, 400)
+    a = np.stack(ActionLog.actions)
+    assert a.shape == (400, 2) and algo.updates == 0  # all warm-up
+    if warmup == "uniform":
+        assert a.min() < -0.95 and a.max() > 0.95 and abs(a.std() - 1 / math.sqrt(3)) < 0.05
+    else:  # N(0, std^2): a walk whose action 0 works is not thrown about at full scale
+        assert abs(a.mean()) < 0.2 * std and abs(a.std() - std) < 0.1 * std and np.abs(a).max() < 5 * std
+
+
+def test_ddpg_rejects_an_unknown_warmup_or_a_negative_std() -> None:
+    with pytest.raises(ValueError, match="warmup"):
+        algorithms.DDPGConfig(warmup="random")
+    with pytest.raises(ValueError, match="noise_std"):
+        algorithms.DDPGConfig(noise_std=-0.1)
+    with pytest.raises(ValueError, match="warmup_std"):
+        algorithms.ParallelDDPGConfig(warmup_std=float("nan"))
+
+
+def test_untrained_ddpg_actor_is_near_action_0(built: Callable[..., Any]) -> None:
+    """The actor's output layer starts near zero, so an untrained policy leaves a working base (the walk) alone."""
+    algo = built("ddpg", config=algorithms.DDPGConfig(), kind=Bandit)
+    algo.obs_norm.update(np.random.default_rng(1).normal(0.0, 3.0, (100, algo.obs_dim)))
+    obs = np.random.default_rng(2).normal(0.0, 3.0, (200, algo.obs_dim)).astype(np.float32)
+    assert np.abs(algo.scaler.to_norm(algo.predict(obs))).max() < 0.05
 
 
 def test_cmaes_eval_repeats_average_and_count_every_walk() -> None:
