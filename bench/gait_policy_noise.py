@@ -72,7 +72,7 @@ def _sampler(noise: str, n: int, rng: np.random.Generator) -> Callable[[], np.nd
     raise ValueError(f"unknown noise {noise!r} (zero, uniform, gauss:STD or ou:SIGMA)")
 
 
-def _settings(pairs: list[str]) -> dict[str, Any]:
+def task_settings(pairs: list[str]) -> dict[str, Any]:
     """``NAME=VALUE`` pairs (JSON values; ``reward.NAME`` nests) -> env overrides."""
     out: dict[str, Any] = {}
     for pair in pairs:
@@ -102,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="a task setting, e.g. command_speed_mps=0.85 or reward.spe_stance_coef=0")
     args = parser.parse_args(argv)
     warnings.filterwarnings("ignore", message=".*infinity.*")
-    settings = _settings(args.settings)
+    settings = task_settings(args.settings)
     env: gym_bridge.GaitforgeEnv
     if args.task == "gait_policy":
         steps = args.steps or 100
