@@ -59,10 +59,13 @@ def test_every_shipped_config_loads_and_names_its_algorithm_config() -> None:
 
 
 def test_per_cycle_configs_share_the_paper_budget_and_network() -> None:
-    for name in ("parallel_ddpg", "ddpg"):
+    settings = None
+    for name in ("parallel_ddpg", "ddpg", "ppo", "a3c"):
         cfg = load_config(REPO / "configs" / f"{name}.toml")
         assert cfg.train.budget == 21000
         assert cfg.algo[name]["hidden_sizes"] == [300, 300, 300]
+        settings = settings or dict(cfg.env.settings)
+        assert dict(cfg.env.settings) == settings, f"{name} learns another task than parallel_ddpg"
 
 
 def test_swapping_the_algorithm_is_one_line() -> None:
