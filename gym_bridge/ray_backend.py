@@ -216,20 +216,22 @@ class RayRobots:
         control_host = "127.0.0.1" if _RaySession.private else None
         actors = [remote.remote(self._types[i], cfg.server_seed + i, cfg.reset_mode, tuple(cfg.server_args),
                                 control_host) for i in indexes]
-        try:
-            addresses = ray.get([a.endpoint.remote() for a in actors], timeout=self.start_timeout_s)
-        except ray.exceptions.GetTimeoutError:
+
+        def abandon() -> None:
             for actor, session in zip(actors, sessions):
                 ray.kill(actor, no_restart=True)
                 session.release()
+
+        try:
+            addresses = ray.get([a.endpoint.remote() for a in actors], timeout=self.start_timeout_s)
+        except ray.exceptions.GetTimeoutError:
+            abandon()
             raise LaunchError(
                 f"Ray did not place and start {len(indexes)} robot(s) within {self.start_timeout_s:g} s; each asks "
                 f"for {self.cpus_per_robot:g} CPU and the cluster has {ray.cluster_resources().get('CPU', 0):g} "
                 f"({ray.available_resources().get('CPU', 0):g} free): lower env.cpus_per_robot or add nodes") from None
         except ray.exceptions.RayError as exc:
-            for actor, session in zip(actors, sessions):
-                ray.kill(actor, no_restart=True)
-                session.release()
+            abandon()
             raise LaunchError(f"a robot's Ray actor failed to start its server and worker: {exc}") from None
         return [RayWorld(a, addr, cfg.request_timeout_s, s) for a, addr, s in zip(actors, addresses, sessions)]
 

@@ -73,15 +73,6 @@ class LocalRobots:
     def _client(self, address: str, is_alive: Callable[[], bool] | None) -> ControlClient:
         return ControlClient(address, timeout_s=self.config.request_timeout_s, is_alive=is_alive)
 
-    @property
-    def pids(self) -> dict[str, list[int]]:
-        """Process ids of the running servers and workers, replacements included (for CPU accounting)."""
-        out = self.stack.pids
-        for stack in self._replacements.values():
-            for key, ids in stack.pids.items():
-                out[key] = out[key] + ids
-        return out
-
     def replace(self, index: int) -> World:
         self.worlds[index].close()
         if index in self._replacements:

@@ -56,6 +56,14 @@ def _connect_calls(task: Task) -> Calls[ConnectInfo]:
     return info
 
 
+def _robot_failure(exc: ControlError, i: int) -> ControlError:
+    """``exc`` as robot ``i``'s failure, to replace it again; anything else (a refused request) is raised."""
+    if not is_robot_failure(exc):
+        raise exc
+    exc.robot_index = i
+    return exc
+
+
 class GaitforgeVectorEnv(VectorEnv):
     """``num_envs`` copies of one task, one robot (worker) each.
 
@@ -217,10 +225,7 @@ class GaitforgeVectorEnv(VectorEnv):
                 self.connect_infos[i] = run_one(world, _connect_calls(self.tasks[i]))
                 return
             except ControlError as exc:
-                if not is_robot_failure(exc):
-                    raise
-                exc.robot_index = i
-                error = exc
+                error = _robot_failure(exc, i)
 
     def _reset_new_robot(self, i: int, error: ControlError, options: dict[str, Any] | None) -> ResetReturn:
         """Replace robot ``i`` after ``error`` and reset the new one (again while replacements fail)."""
@@ -229,10 +234,7 @@ class GaitforgeVectorEnv(VectorEnv):
             try:
                 return run_one(self.worlds[i], self.tasks[i].reset_calls(self._rngs[i], options))
             except ControlError as exc:
-                if not is_robot_failure(exc):
-                    raise
-                exc.robot_index = i
-                error = exc
+                error = _robot_failure(exc, i)
 
     def _cut_short(self, i: int, error: ControlError) -> StepReturn:
         """Robot ``i`` failed during a step: its episode ends here, truncated; the replacement starts the next."""
