@@ -64,16 +64,11 @@ def run_state(run: RunFolder, budget: int) -> str:
 
 def check_config(cfg: RunConfig) -> None:
     """The algorithm's ``[algo]`` settings and the env's ``env.settings``, checked without starting anything."""
-    from experiments.train import algorithm_class
+    from experiments.train import algorithm_class, gaitforge_task_config, is_gaitforge_env
 
     build_algo_config(algorithm_class(cfg.algorithm).Config, cfg.algo, cfg.source, cfg.algorithm)
-    if cfg.env.id.startswith("gaitforge/"):
-        import gym_bridge
-
-        try:
-            gym_bridge.with_overrides(None, gym_bridge.TASKS[cfg.env.id].config_cls, dict(cfg.env.settings))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ConfigError(f"{cfg.source}: env: {exc}") from None
+    if is_gaitforge_env(cfg.env.id):
+        gaitforge_task_config(cfg)
 
 
 def train_all(out: Path, algorithms: Sequence[str], seeds: Sequence[int], overrides: Sequence[str],

@@ -173,14 +173,9 @@ def gym_bridge_env(cfg: RunConfig, robots: int, settings: dict[str, Any], *, fac
     on_ray = cfg.env.backend == "ray"
 
     def task_config(index: int) -> Any:
-        extra = {"worker_address": workers[index]} if workers else {}
         # Settings go in as the task's config object: gym.make would take max_episode_steps for
         # its own TimeLimit wrapper instead of handing it to the task.
-        _task_cls, config_cls = gym_bridge.TASKS[cfg.env.id]
-        try:
-            return gym_bridge.with_overrides(None, config_cls, {**settings, **extra})
-        except (TypeError, ValueError) as exc:
-            raise ConfigError(f"{cfg.source}: env.settings: {exc}") from None
+        return gaitforge_task_config(cfg, {**settings, **({"worker_address": workers[index]} if workers else {})})
 
     def one(index: int) -> Any:
         config = task_config(index)
@@ -204,6 +199,19 @@ def gym_bridge_env(cfg: RunConfig, robots: int, settings: dict[str, Any], *, fac
                                       backend=cfg.env.backend, ray_address=cfg.env.address or None,
                                       cpus_per_robot=cfg.env.cpus_per_robot, restart_failed=cfg.env.restart_failed,
                                       **settings)
+
+
+def gaitforge_task_config(cfg: RunConfig, settings: dict[str, Any] | None = None) -> Any:
+    """The gaitforge task's config dataclass from ``settings`` (default ``env.settings``); bad ones are a ConfigError."""
+    import gym_bridge
+
+    if cfg.env.id not in gym_bridge.TASKS:
+        raise ConfigError(f"{cfg.source}: env.id: unknown gaitforge env {cfg.env.id!r}; known: {sorted(gym_bridge.TASKS)}")
+    _task_cls, config_cls = gym_bridge.TASKS[cfg.env.id]
+    try:
+        return gym_bridge.with_overrides(None, config_cls, dict(cfg.env.settings) if settings is None else settings)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{cfg.source}: env.settings: {exc}") from None
 
 
 def expand_worker_addresses(addresses: Sequence[str]) -> list[str]:
