@@ -90,7 +90,7 @@ class NullWorld:
     def remove_robot(self, robot_id: int) -> None:
         self._types.pop(robot_id, None)
 
-    def set_joint_velocity(self, robot_id: int, effector: str, velocity_rps: float) -> None:
+    def set_joint_velocities(self, robot_id: int, commands) -> None:
         pass
 
     def teleport(self, robot_id: int, torso_pos_m, model_yaw_deg: float) -> None:

@@ -649,12 +649,16 @@ class SimServer:
                                   max_tokens=AGENT_MAX_TOKENS)
         for problem in msg.problems:
             a.report(problem)
+        velocities = [(action.effector, action.velocity_rps) for action in msg.actions
+                      if isinstance(action, JointVelocity)]
+        if velocities:
+            if robot is None:
+                a.report(Problem("no-robot", f"({velocities[0][0]} ...) before the robot exists (send scene first)"))
+            else:
+                robot.world.set_joint_velocities(robot.robot_id, velocities)
         for action in msg.actions:
             if isinstance(action, JointVelocity):
-                if robot is None:
-                    a.report(Problem("no-robot", f"({action.effector} ...) before the robot exists (send scene first)"))
-                else:
-                    robot.world.set_joint_velocity(robot.robot_id, action.effector, action.velocity_rps)
+                continue  # applied above, all in one call
             elif isinstance(action, SynRequest):
                 a.sync.synced_once = True
                 a.sync.awaiting_syn_since = None

@@ -123,6 +123,12 @@ def parse_agent_message(text: str, hinge_effectors: Collection[str] | None = Non
     ``max_tokens`` bounds the tokens read (None: all); the server passes its per-message limit.
     """
     hinges = all_hinge_effectors() if hinge_effectors is None else hinge_effectors
+    fast = _parse_flat_message(text, hinges, max_tokens)
+    return fast if fast is not None else _parse_any_message(text, hinges, max_tokens)
+
+
+def _parse_any_message(text: str, hinges: Collection[str], max_tokens: int | None) -> ParsedMessage:
+    """:func:`parse_agent_message` for any text: the general S-expression path, with every problem."""
     out = ParsedMessage()
     exprs, error = parse_sexp_tolerant(text, max_tokens=max_tokens)
     if error is not None:
@@ -164,6 +170,43 @@ def parse_agent_message(text: str, hinge_effectors: Collection[str] | None = Non
         except _BadPredicate as exc:
             out.problems.append(Problem(f"bad:{name}", f"bad ({name} ...) ignored: {exc}: {_show(expr)}"))
     return out
+
+
+#: An agent's every-cycle message as its own code writes it: ``(name decimal)`` and ``(syn)``
+#: predicates, one space inside, none between (flat two-atom lists to the general parser).
+_DECIMAL = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
+_FLAT_MESSAGE = re.compile(rf"(?:\([^()\s]+ {_DECIMAL}\)|\(syn\))+")
+_FLAT_PREDICATE = re.compile(r"\(([^()\s]+)(?: ([^()\s]+))?\)")
+
+
+def _parse_flat_message(text: str, hinges: Collection[str], max_tokens: int | None) -> ParsedMessage | None:
+    """The common case without the general parser: only hinge velocities and ``(syn)``.
+
+    Returns None for anything else (another effector, nan or inf, other spacing, too many tokens
+    or predicates): the general path then reads it and reports its problems. Where it returns a
+    message, it is the one the general path would give.
+    """
+    if _FLAT_MESSAGE.fullmatch(text) is None:
+        return None
+    pairs = _FLAT_PREDICATE.findall(text)
+    if len(pairs) > MAX_PREDICATES:
+        return None
+    actions: list[Action] = []
+    syns = 0
+    for name, value in pairs:
+        if not value:  # (syn): the message pattern lets no other one-atom predicate through
+            actions.append(SynRequest())
+            syns += 1
+        elif name in hinges:
+            actions.append(JointVelocity(name, float(value)))
+        else:
+            return None
+    # Tokens: "(", name, value, ")" per hinge and "(", "syn", ")" per syn.
+    if max_tokens is not None and 4 * len(pairs) - syns > max_tokens:
+        return None
+    if not all(math.isfinite(a.velocity_rps) for a in actions if isinstance(a, JointVelocity)):
+        return None  # a decimal too large for a float ("1e999")
+    return ParsedMessage(actions)
 
 
 class _BadPredicate(ValueError):

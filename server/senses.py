@@ -126,18 +126,24 @@ class AgentSenses:
         head_pos, head_quat = world.body_pose(a.robot.robot_id, "head")
         ball_pos, _ = world.ball_state()
         robots = self._markers(world, world_agents, cycle)
-        return perceptor.percept(head_pos, head_quat, _side(a), ball_pos, robots).sexp(self.decimals)
+        return perceptor.percept_sexp(head_pos, head_quat, _side(a), ball_pos, robots, self.decimals)
 
     def _markers(self, world: Any, world_agents: Iterable[AgentLike], cycle: int) -> list[RobotMarkers]:
         cached = self._marker_cache.get(world)
         if cached is not None and cached[0] == cycle:
             return cached[1]
         robots: list[RobotMarkers] = []
+        # One query for all marker bodies of a robot where the world has it (server.world.World does).
+        positions = getattr(world, "body_positions", None)
         for other in world_agents:
             if other.robot is None or other.uniform is None:
                 continue  # team-less robots are never seen
             rid = other.robot.robot_id
-            parts = tuple((name, _xyz(world.body_pose(rid, name)[0])) for name in ROBOT_MARKERS)
+            if positions is not None:
+                xyz = [tuple(p) for p in positions(rid, ROBOT_MARKERS).tolist()]
+            else:
+                xyz = [_xyz(world.body_pose(rid, name)[0]) for name in ROBOT_MARKERS]
+            parts = tuple(zip(ROBOT_MARKERS, xyz))
             robots.append(RobotMarkers(other.id, other.uniform.team_name, other.uniform.unum, parts))
         self._marker_cache[world] = (cycle, robots)
         return robots

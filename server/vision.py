@@ -135,12 +135,7 @@ class VisionPercept:
         for p in self.players:
             body = " ".join(f"({part} {pol.sexp(d)})" for part, pol in p.parts)
             parts.append(f"(P (team {p.team_name}) (id {p.unum}) {body})")
-        if self.my_pos_m is not None:
-            parts.append("(mypos " + " ".join(fmt_fixed(c, d) for c in self.my_pos_m) + ")")
-        if self.my_orien_deg is not None:
-            parts.append(f"(myorien {fmt_fixed(self.my_orien_deg, d)})")
-        if self.ball_pos_m is not None:
-            parts.append("(ballpos " + " ".join(fmt_fixed(c, d) for c in self.ball_pos_m) + ")")
+        parts += _training_fields(self.my_pos_m, self.my_orien_deg, self.ball_pos_m, d)
         parts += [f"(L {a.sexp(d)} {b.sexp(d)})" for a, b in self.lines]
         return "(See" + "".join(" " + p for p in parts) + ")"
 
@@ -150,6 +145,65 @@ class VisionPercept:
             if n == name:
                 return pol
         return None
+
+
+def _training_fields(my_pos_m: Vec3 | None, my_orien_deg: float | None, ball_pos_m: Vec3 | None,
+                     decimals: int) -> list[str]:
+    """``(mypos x y z)``, ``(myorien deg)``, ``(ballpos x y z)``: those that are set."""
+    d = decimals
+    parts = []
+    if my_pos_m is not None:
+        parts.append("(mypos " + " ".join(fmt_fixed(c, d) for c in my_pos_m) + ")")
+    if my_orien_deg is not None:
+        parts.append(f"(myorien {fmt_fixed(my_orien_deg, d)})")
+    if ball_pos_m is not None:
+        parts.append("(ballpos " + " ".join(fmt_fixed(c, d) for c in ball_pos_m) + ")")
+    return parts
+
+
+@dataclass
+class _SeenPoints:
+    """One ``See`` as the perceptor computes it: names in output order and every point's noisy polar.
+
+    ``polar``: (distance m, horizontal and vertical angle deg) of every reported
+    point in this order: ``object_names``, then each player's ``part names``, then two rows (start,
+    end) per line. :meth:`sexp` writes the wire text straight from it (the server's path, every
+    vision cycle of every robot); :meth:`percept` builds the :class:`VisionPercept` objects.
+    """
+
+    object_names: list[str]
+    #: (team name, unum, part names) of every robot with at least one part seen.
+    players: list[tuple[str, int, list[str]]]
+    n_lines: int
+    polar: list[tuple[float, float, float]]
+    my_pos_m: Vec3 | None = None
+    my_orien_deg: float | None = None
+    ball_pos_m: Vec3 | None = None
+
+    def sexp(self, decimals: int = 2) -> str:
+        """The same text as ``self.percept().sexp(decimals)``, written with one ``%`` per point."""
+        pol = "(pol %.{0}f %.{0}f %.{0}f)".format(int(decimals))
+        texts = [pol % p for p in self.polar]
+        parts = [f"({name} {texts[k]})" for k, name in enumerate(self.object_names)]
+        k = len(self.object_names)
+        for team_name, unum, names in self.players:
+            body = " ".join(f"({part} {texts[k + i]})" for i, part in enumerate(names))
+            k += len(names)
+            parts.append(f"(P (team {team_name}) (id {unum}) {body})")
+        parts += _training_fields(self.my_pos_m, self.my_orien_deg, self.ball_pos_m, decimals)
+        parts += [f"(L {texts[k + 2 * i]} {texts[k + 2 * i + 1]})" for i in range(self.n_lines)]
+        return "(See" + "".join(" " + p for p in parts) + ")"
+
+    def percept(self) -> VisionPercept:
+        polars = [Polar(d, h, v) for d, h, v in self.polar]
+        out = VisionPercept(my_pos_m=self.my_pos_m, my_orien_deg=self.my_orien_deg, ball_pos_m=self.ball_pos_m)
+        out.objects = list(zip(self.object_names, polars))
+        k = len(self.object_names)
+        for team_name, unum, names in self.players:
+            out.players.append(SeenPlayer(team_name, unum, list(zip(names, polars[k:k + len(names)]))))
+            k += len(names)
+        out.lines = [(polars[k + 2 * i], polars[k + 2 * i + 1]) for i in range(self.n_lines)]
+        return out
 
 
 def polar_of(rel: np.ndarray) -> Polar:
@@ -249,7 +303,7 @@ class VisionPerceptor:
         self.calibration_error_m: np.ndarray = (
             rng.uniform(-e, e, size=3) if config.add_noise else np.zeros(3)
         )
-        self._static_names = [lm.name for lm in fld.STATIC_LANDMARKS]
+        self._static_names_and_ball = [lm.name for lm in fld.STATIC_LANDMARKS] + [fld.BALL_PERCEPT_NAME]
         self._static_pos = np.array([lm.pos_m for lm in fld.STATIC_LANDMARKS], dtype=float)
         self._line_begin = np.array([ln.begin_m for ln in fld.FIELD_LINES], dtype=float)
         self._line_end = np.array([ln.end_m for ln in fld.FIELD_LINES], dtype=float)
@@ -270,6 +324,30 @@ class VisionPerceptor:
         ``"none"`` (flips the training fields for the right team). ``robots``: every
         robot in the observer's world, the observer included (its own parts are seen).
         """
+        return self._see(head_pos_m, head_rot, team_side, ball_pos_m, robots).percept()
+
+    def percept_sexp(
+        self,
+        head_pos_m: Sequence[float],
+        head_rot: np.ndarray | Sequence[float],
+        team_side: str,
+        ball_pos_m: Sequence[float],
+        robots: Sequence[RobotMarkers] = (),
+        decimals: int = 2,
+    ) -> str:
+        """``self.percept(...).sexp(decimals)``, the same text and noise draws, without the objects.
+
+        The server's path: it runs every vision cycle for every robot.
+        """
+        return self._see(head_pos_m, head_rot, team_side, ball_pos_m, robots).sexp(decimals)
+
+    def _see(self, head_pos_m: Sequence[float], head_rot: np.ndarray | Sequence[float], team_side: str,
+             ball_pos_m: Sequence[float], robots: Sequence[RobotMarkers]) -> _SeenPoints:
+        """The geometry, cone tests and noise of one ``See`` (arguments as :meth:`percept`).
+
+        Plain float arithmetic per point after one array transform into the camera frame: with
+        about 60 points numpy's per-call cost outweighed its vector speed.
+        """
         cfg = self.config
         head = np.asarray(head_pos_m, dtype=float)
         rot = np.asarray(head_rot, dtype=float)
@@ -278,111 +356,90 @@ class VisionPerceptor:
         if rot.shape != (3, 3):
             raise ValueError(f"head_rot must be a (3, 3) matrix or an xyzw quaternion, got shape {rot.shape}")
         ball = np.asarray(ball_pos_m, dtype=float)
-        out = VisionPercept()
+        seen_robots = [r for r in sorted(robots, key=lambda r: r.robot_id) if r.team_name is not None and r.markers]
+        world_points = [self._static_pos, ball[None, :]]
+        if seen_robots:
+            world_points.append(np.array([pos for r in seen_robots for _, pos in r.markers], dtype=float))
+        n_points = sum(len(w) for w in world_points)
+        if cfg.sense_lines:
+            world_points += [self._line_begin, self._line_end]
+        # Row-vector form of R^T (p - head) for all points at once, plus the calibration offset.
+        rel = ((np.vstack(world_points) - head) @ rot + self.calibration_error_m).tolist()
 
-        def to_camera(points: np.ndarray) -> np.ndarray:
-            # Row-vector form of R^T (p - head) for an (n, 3) array, plus the calibration offset.
-            return (points - head) @ rot + self.calibration_error_m
+        half_h, half_v, min_d = cfg.half_h_deg, cfg.half_v_deg, cfg.min_dist_m
+        polar: list[tuple[float, float, float]] = []  # every reported point, in output order
+        object_names = []
+        for name, (x, y, z) in zip(self._static_names_and_ball, rel):
+            d, h, v = pol = _polar(x, y, z)
+            if d > min_d and abs(h) <= half_h and abs(v) <= half_v:
+                object_names.append(name)
+                polar.append(pol)
+        players: list[tuple[str, int, list[str]]] = []
+        k = len(self._static_names_and_ball)
+        for robot in seen_robots:
+            names = []
+            for part, _ in robot.markers:
+                d, h, v = pol = _polar(*rel[k])
+                k += 1
+                if d > min_d and abs(h) <= half_h and abs(v) <= half_v:
+                    names.append(part)
+                    polar.append(pol)
+            if names:
+                players.append((robot.team_name, robot.unum, names))  # type: ignore[arg-type]
 
-        # Every reported point is collected first (camera-frame vectors, in output order) so the
-        # polar coordinates and the noise are computed in one vectorised pass.
-        points: list[np.ndarray] = []
+        n_lines = 0
+        if cfg.sense_lines:
+            n = len(self._line_begin)
+            inner_h, inner_v = half_h - _INSIDE_MARGIN_DEG, half_v - _INSIDE_MARGIN_DEG
+            narrow = half_h < 90.0
+            sin_h, cos_h = math.sin(math.radians(half_h)), math.cos(math.radians(half_h))
+            for a, b in zip(rel[n_points:n_points + n], rel[n_points + n:]):
+                # Cheap reject: |h| <= half_h <=> sin(half_h) y +- cos(half_h) x >= 0; a line with both
+                # ends beyond the same side plane of a narrow cone is out of sight.
+                if narrow and ((sin_h * a[1] + cos_h * a[0] < 0 and sin_h * b[1] + cos_h * b[0] < 0)
+                               or (sin_h * a[1] - cos_h * a[0] < 0 and sin_h * b[1] - cos_h * b[0] < 0)):
+                    continue
+                pa, pb = _polar(*a), _polar(*b)
+                if abs(pa[1]) < inner_h and abs(pa[2]) < inner_v and abs(pb[1]) < inner_h and abs(pb[2]) < inner_v:
+                    # Both ends well inside: the first and the last visible points are the ends
+                    # (the cone's |v| part is not convex, but the ends' pieces are visible).
+                    polar += (pa, pb)
+                    n_lines += 1
+                    continue
+                clip = clip_segment_to_cone(a, b, half_h, half_v)
+                if clip is None:
+                    continue
+                t0, t1 = clip
+                ax, ay, az = a
+                dx, dy, dz = b[0] - ax, b[1] - ay, b[2] - az
+                polar.append(_polar(ax + t0 * dx, ay + t0 * dy, az + t0 * dz))
+                polar.append(pb if t1 == 1.0 else _polar(ax + t1 * dx, ay + t1 * dy, az + t1 * dz))
+                n_lines += 1
 
-        static_rel = to_camera(np.vstack([self._static_pos, ball[None, :]]))
-        for name, rel, seen in zip(self._static_names + [fld.BALL_PERCEPT_NAME], static_rel,
-                                   self._visible(static_rel)):
-            if seen:
-                out.objects.append((name, _PENDING))
-                points.append(rel)
-
-        players = [r for r in sorted(robots, key=lambda r: r.robot_id) if r.team_name is not None and r.markers]
-        if players:
-            marker_rel = to_camera(np.array([pos for r in players for _, pos in r.markers], dtype=float))
-            marker_seen = self._visible(marker_rel)
-            k = 0
-            for robot in players:
-                player = SeenPlayer(robot.team_name, robot.unum)  # type: ignore[arg-type]
-                for part, _ in robot.markers:
-                    if marker_seen[k]:
-                        player.parts.append((part, _PENDING))
-                        points.append(marker_rel[k])
-                    k += 1
-                if player.parts:
-                    out.players.append(player)
-
+        if cfg.add_noise and polar:
+            sd, sh, sv = cfg.sigma_dist_pct, cfg.sigma_h_deg, cfg.sigma_v_deg
+            noise = self._rng.standard_normal((len(polar), 3)).tolist()
+            polar = [(d + nd * sd * d / 100.0, h + nh * sh, v + nv * sv)
+                     for (d, h, v), (nd, nh, nv) in zip(polar, noise)]
+        out = _SeenPoints(object_names, players, n_lines, polar)
         if cfg.sense_my_pos:
             out.my_pos_m = _vec3(to_team_frame(head, team_side))
         if cfg.sense_my_orien:
             out.my_orien_deg = to_team_heading_deg(math.degrees(matrix_heading_rad(rot)), team_side)
         if cfg.sense_ball_pos:
             out.ball_pos_m = _vec3(to_team_frame(ball, team_side))
-
-        n_lines = 0
-        if cfg.sense_lines:
-            begins = to_camera(self._line_begin)
-            ends = to_camera(self._line_end)
-            candidates = self._may_see_lines(begins, ends)
-            for a, b in zip(begins[candidates], ends[candidates]):
-                clip = clip_segment_to_cone(a, b, cfg.half_h_deg, cfg.half_v_deg)
-                if clip is None:
-                    continue
-                t0, t1 = clip
-                points += [a + t0 * (b - a), b if t1 == 1.0 else a + t1 * (b - a)]
-                n_lines += 1
-
-        if not points:
-            return out
-        d, h, v = _polar_arrays(np.array(points))
-        if cfg.add_noise:
-            noise = self._rng.standard_normal((len(d), 3))
-            d = d + noise[:, 0] * cfg.sigma_dist_pct * d / 100.0
-            h = h + noise[:, 1] * cfg.sigma_h_deg
-            v = v + noise[:, 2] * cfg.sigma_v_deg
-        polars = [Polar(float(dd), float(hh), float(vv)) for dd, hh, vv in zip(d, h, v)]
-        k = 0
-        for i, (name, _) in enumerate(out.objects):
-            out.objects[i] = (name, polars[k])
-            k += 1
-        for player in out.players:
-            for i, (part, _) in enumerate(player.parts):
-                player.parts[i] = (part, polars[k])
-                k += 1
-        for _ in range(n_lines):
-            out.lines.append((polars[k], polars[k + 1]))
-            k += 2
         return out
 
-    def _visible(self, rel: np.ndarray) -> np.ndarray:
-        """Boolean mask ``(n,)``: which camera-frame points ``(n, 3)`` are reported (cone and distance)."""
-        d, h, v = _polar_arrays(rel)
-        cfg = self.config
-        return (d > cfg.min_dist_m) & (np.abs(h) <= cfg.half_h_deg) & (np.abs(v) <= cfg.half_v_deg)
 
-    def _may_see_lines(self, begins: np.ndarray, ends: np.ndarray) -> np.ndarray:
-        """Cheap reject ``(n,)``: False for lines with both ends beyond the same side plane of a narrow cone."""
-        half_h = self.config.half_h_deg
-        keep = np.ones(len(begins), dtype=bool)
-        if half_h < 90.0:
-            sin_h, cos_h = math.sin(math.radians(half_h)), math.cos(math.radians(half_h))
-            for sign in (1.0, -1.0):
-                # |h| <= half_h  <=>  sin(half_h) y + sign cos(half_h) x >= 0 for both signs.
-                fb = sin_h * begins[:, 1] + sign * cos_h * begins[:, 0]
-                fe = sin_h * ends[:, 1] + sign * cos_h * ends[:, 0]
-                keep &= ~((fb < 0) & (fe < 0))
-        return keep
+#: A line end this far inside the cone's borders, deg, is inside however its segment is clipped.
+_INSIDE_MARGIN_DEG = 1e-6
 
 
-_PENDING = Polar(math.nan, math.nan, math.nan)
-
-
-def _polar_arrays(rel: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Distance (m), horizontal and vertical angle (deg) of camera-frame points ``(n, 3)``; arrays ``(n,)``."""
-    x, y, z = rel[:, 0], rel[:, 1], rel[:, 2]
-    d = np.sqrt(x * x + y * y + z * z)
-    h = np.degrees(np.arctan2(y, x)) - 90.0  # in (-270, 90]
-    h = np.where(h <= -180.0, h + 360.0, h)
-    v = np.degrees(np.arctan2(z, np.hypot(x, y)))
-    return d, h, v
+def _polar(x: float, y: float, z: float) -> tuple[float, float, float]:
+    """Distance m, horizontal and vertical angle deg of one camera-frame point (as :func:`polar_of`)."""
+    h = math.degrees(math.atan2(y, x)) - 90.0  # in (-270, 90]
+    return (math.sqrt(x * x + y * y + z * z), h + 360.0 if h <= -180.0 else h,
+            math.degrees(math.atan2(z, math.hypot(x, y))))
 
 
 def _vec3(v: np.ndarray) -> Vec3:

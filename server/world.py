@@ -155,6 +155,10 @@ class _Robot:
         self.position_gains = [settings.motor_position_gain] * n
         self.velocity_gains = [1.0] * n
         self.max_torques_nm = [MAX_MOTOR_TORQUE_NM] * n
+        # Plain-float copies for the per-command checks (numpy scalars are slow one at a time).
+        self.joint_min_rad: list[float] = built.joint_min_rad.tolist()
+        self.joint_max_rad: list[float] = built.joint_max_rad.tolist()
+        self.joint_max_speed_rps: list[float] = built.joint_max_speed_rps.tolist()
 
 
 class World:
@@ -267,19 +271,26 @@ class World:
         command is applied only when the current angle is strictly inside the joint's
         (min, max); otherwise the previous velocity stays. Unknown effector -> KeyError.
         """
+        self.set_joint_velocities(robot_id, ((effector, velocity_rps),))
+
+    def set_joint_velocities(self, robot_id: int, commands: Iterable[tuple[str, float]]) -> None:
+        """:meth:`set_joint_velocity` for each ``(effector, velocity rad/s)`` in order (one agent message).
+
+        An unknown effector raises KeyError there; the commands before it stay applied.
+        """
         robot = self._robot(robot_id)
-        try:
-            k = robot.effector_index[effector]
-        except KeyError:
-            raise KeyError(f"unknown effector {effector!r} for robot type {robot.built.model.robot_type}") from None
-        v = float(velocity_rps)
-        if not math.isfinite(v):
-            return
-        q = self._joint_rad(robot)[k]
-        if not (robot.built.joint_min_rad[k] < q < robot.built.joint_max_rad[k]):
-            return
-        vmax = robot.built.joint_max_speed_rps[k]
-        robot.cmd_rps[k] = min(max(v, -vmax), vmax)
+        index = robot.effector_index
+        q = self._joint_rad(robot).tolist()
+        lo, hi, vmax_rps, cmd = robot.joint_min_rad, robot.joint_max_rad, robot.joint_max_speed_rps, robot.cmd_rps
+        for effector, velocity_rps in commands:
+            k = index.get(effector)
+            if k is None:
+                raise KeyError(f"unknown effector {effector!r} for robot type {robot.built.model.robot_type}")
+            v = float(velocity_rps)
+            if not math.isfinite(v) or not (lo[k] < q[k] < hi[k]):
+                continue
+            vmax = vmax_rps[k]
+            cmd[k] = min(max(v, -vmax), vmax)
 
     def joint_velocity_command(self, robot_id: int) -> dict[str, float]:
         """Effector name -> the sticky velocity command currently applied, rad/s."""
@@ -625,6 +636,31 @@ class World:
             return self.torso_pose(robot_id)
         st = pb.getLinkState(robot.built.body_id, link, computeForwardKinematics=1, physicsClientId=self._cid)
         return np.asarray(st[0]), np.asarray(st[1])
+
+    def body_positions(self, robot_id: int, body_names: Sequence[str]) -> np.ndarray:
+        """Centres, world m ``(n, 3)``, of the named bodies, in one pybullet query (vision's markers).
+
+        The same values as ``body_pose(robot_id, name)[0]`` for each name.
+        """
+        robot = self._robot(robot_id)
+        try:
+            links = [robot.built.link_of_body[name] for name in body_names]
+        except KeyError as exc:
+            raise KeyError(f"unknown body {exc.args[0]!r} for robot type {robot.built.model.robot_type}") from None
+        c = self._cid
+        b = robot.built.body_id
+        out = np.empty((len(links), 3))
+        moving = [k for k, link in enumerate(links) if link != TORSO_LINK]
+        if moving:
+            states = pb.getLinkStates(b, [links[k] for k in moving], computeForwardKinematics=1, physicsClientId=c)
+            for k, st in zip(moving, states):
+                out[k] = st[0]
+        if len(moving) < len(links):
+            base, _ = pb.getBasePositionAndOrientation(b, physicsClientId=c)
+            for k, link in enumerate(links):
+                if link == TORSO_LINK:
+                    out[k] = base
+        return out
 
     def center_of_mass(self, robot_id: int) -> np.ndarray:
         """Whole-robot centre of mass, world m (3,)."""

@@ -57,6 +57,13 @@ class HealthReport:
 
 def _bad_vector(values: Any, what: str, check_place: bool) -> tuple[str | None, bool]:
     """``(reason, non-finite)`` for a position (``check_place``) or a velocity; ``(None, False)`` if fine."""
+    x, y, z = values
+    # The every-cycle case first: a comparison with nan is False, so nan and inf take the long way.
+    if check_place:
+        if -MAX_XY_M <= x <= MAX_XY_M and -MAX_XY_M <= y <= MAX_XY_M and MIN_Z_M <= z <= MAX_Z_M:
+            return None, False
+    elif x * x + y * y + z * z <= MAX_SPEED_MPS * MAX_SPEED_MPS:
+        return None, False
     v = [float(c) for c in values]
     if not all(math.isfinite(c) for c in v):
         return f"{what} is {tuple(v)}", True

@@ -40,8 +40,9 @@ class FakeWorld:
     def remove_robot(self, rid) -> None:
         del self.robots[rid]
 
-    def set_joint_velocity(self, rid, effector, velocity_rps) -> None:
-        self.robots[rid]["v"][effector] = velocity_rps
+    def set_joint_velocities(self, rid, commands) -> None:
+        for effector, velocity_rps in commands:
+            self.robots[rid]["v"][effector] = velocity_rps
 
     def teleport(self, rid, torso_pos_m, model_yaw_deg) -> None:
         self.teleports.append((rid, tuple(torso_pos_m), model_yaw_deg))

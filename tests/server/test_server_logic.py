@@ -73,6 +73,32 @@ def test_robot_specific_hinges():
     assert parse_agent_message("(lle7 1)").actions == [JointVelocity("lle7", 1.0)]
 
 
+def test_fast_path_reads_every_message_as_the_general_parser_does():
+    """The every-cycle fast path (hinges + syn) gives exactly the general parser's result, or defers to it."""
+    from server.effectors import MAX_PREDICATES, _parse_any_message, _parse_flat_message
+
+    rng = random.Random(3)
+    type0 = frozenset(nao_model(0).effector_names)
+    atoms = ["0.5", "-1.25", "+3", ".5", "1e-3", "2E+2", "7.", "1e999", "nan", "-inf", "0x1", "1_0", "", "1 2"]
+    names = [*sorted(type0), "lle7", "syn", "beam", "he1x"]
+    fast_taken = 0
+    for _ in range(3000):
+        parts = []
+        for _ in range(rng.choice([1, 3, 22, 23, MAX_PREDICATES + 1])):
+            name = rng.choice(names)
+            parts.append("(syn)" if name == "syn" and rng.random() < 0.8 else f"({name} {rng.choice(atoms)})")
+        text = rng.choice(["", " "]).join(parts) if rng.random() < 0.9 else "".join(parts) + rng.choice([" ", ")", "("])
+        max_tokens = rng.choice([None, 2000, 60])
+        general = _parse_any_message(text, type0, max_tokens)
+        fast = _parse_flat_message(text, type0, max_tokens)
+        if fast is not None:
+            fast_taken += 1
+            assert fast == general, text
+            assert general.problems == []
+        assert parse_agent_message(text, type0, max_tokens) == general, text
+    assert fast_taken > 200  # the fast path is really exercised
+
+
 # -- game state ------------------------------------------------------------------------------------
 
 

@@ -217,3 +217,61 @@ def test_quaternion_head_rotation_is_accepted() -> None:
     a = vp.percept([0, 0, 0.55], yaw_quat_xyzw(30.0), "left", (0, 0, 0.042)).sexp()
     b = vp.percept([0, 0, 0.55], facing(30.0), "left", (0, 0, 0.042)).sexp()
     assert a == b
+
+
+def reference_see(head: np.ndarray, rot: np.ndarray, cfg: VisionConfig, ball: tuple[float, float, float],
+                  robots: list[RobotMarkers]) -> str:
+    """A noise-free See written the plain way: every point through polar_of, every line through
+    clip_segment_to_cone (the perceptor takes shortcuts for speed; this is what they must equal)."""
+    def seen(p: np.ndarray):
+        pol = polar_of((p - head) @ rot)
+        ok = pol.dist_m > cfg.min_dist_m and abs(pol.h_deg) <= cfg.half_h_deg and abs(pol.v_deg) <= cfg.half_v_deg
+        return pol if ok else None
+
+    def text(pol) -> str:
+        return f"(pol {pol.dist_m:.2f} {pol.h_deg:.2f} {pol.v_deg:.2f})"
+
+    parts = []
+    for name, pos in [*((lm.name, lm.pos_m) for lm in fld.STATIC_LANDMARKS), ("B", ball)]:
+        pol = seen(np.asarray(pos, dtype=float))
+        if pol is not None:
+            parts.append(f"({name} {text(pol)})")
+    for r in sorted(robots, key=lambda r: r.robot_id):
+        body = [f"({n} {text(pol)})" for n, p in r.markers if (pol := seen(np.asarray(p, dtype=float))) is not None]
+        if body and r.team_name is not None:
+            parts.append(f"(P (team {r.team_name}) (id {r.unum}) {' '.join(body)})")
+    for ln in fld.FIELD_LINES:
+        a, b = (np.asarray(ln.begin_m) - head) @ rot, (np.asarray(ln.end_m) - head) @ rot
+        clip = clip_segment_to_cone(a, b, cfg.half_h_deg, cfg.half_v_deg)
+        if clip is not None:
+            parts.append(f"(L {text(polar_of(a + clip[0] * (b - a)))} {text(polar_of(a + clip[1] * (b - a)))})")
+    return "(See" + "".join(" " + p for p in parts) + ")"
+
+
+@pytest.mark.parametrize("cone_deg", [120.0, 60.0, 180.0, 360.0])
+def test_see_text_matches_the_plain_computation(cone_deg):
+    """Random poses all over the field: the perceptor's text equals the plain per-point computation."""
+    rng = np.random.default_rng(int(cone_deg))
+    cfg = VisionConfig(add_noise=False, view_cone_h_deg=cone_deg, view_cone_v_deg=min(cone_deg, 179.0))
+    vp = VisionPerceptor(cfg, np.random.default_rng(0))
+    for _ in range(150):
+        head = np.array([rng.uniform(-16, 16), rng.uniform(-11, 11), rng.uniform(0.05, 0.6)])
+        q = rng.normal(size=4)
+        rot = quat_xyzw_to_matrix(q / np.linalg.norm(q))
+        ball = (rng.uniform(-15, 15), rng.uniform(-10, 10), 0.042)
+        robots = [markers_of(k, "T", k + 1, (rng.uniform(-15, 15), rng.uniform(-10, 10), 0.35), rng.uniform(-180, 180))
+                  for k in range(3)]
+        expected = reference_see(head, rot, cfg, ball, robots)
+        assert vp.percept_sexp(head, rot, "left", ball, robots) == expected
+        assert vp.percept(head, rot, "left", ball, robots).sexp() == expected
+
+
+def test_see_text_and_percept_draw_the_same_noise():
+    """percept_sexp (the server's path) and percept().sexp() give the same noisy text from the same seed."""
+    head, rot = np.array([-3.0, 1.0, 0.5]), facing(-70.0)
+    robots = [markers_of(1, "T", 1, (-1.0, 1.5, 0.35), 10.0)]
+    a = VisionPerceptor(VisionConfig(), np.random.default_rng(9))
+    b = VisionPerceptor(VisionConfig(), np.random.default_rng(9))
+    for _ in range(5):
+        assert a.percept_sexp(head, rot, "left", (0.0, 0.0, 0.042), robots, 3) == \
+            b.percept(head, rot, "left", (0.0, 0.0, 0.042), robots).sexp(3)
