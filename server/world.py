@@ -125,6 +125,50 @@ def _rot(orn_xyzw: Sequence[float], client: int) -> np.ndarray:
     return np.asarray(pb.getMatrixFromQuaternion(orn_xyzw, physicsClientId=client)).reshape(3, 3)
 
 
+def _foot_force(points: list, foot_pos_m: Sequence[float], foot_orn_xyzw: Sequence[float]
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """(c_m (3,), f_n (3,)) of one FRP body in its own frame from its contact points (pybullet tuples).
+
+    ``foot_pos_m`` / ``foot_orn_xyzw``: the body's world frame. Plain float arithmetic: with 1-8
+    points per foot, numpy's per-call overhead dominated.
+    """
+    # Force on A (the foot): normal along contactNormalOnB (B -> A); pybullet's friction
+    # directions are those of the force on B, hence the minus (checked by a test on a tilted gravity).
+    fx = fy = fz = 0.0
+    wx = wy = wz = 0.0
+    mx = my = mz = 0.0
+    total = 0.0
+    for cp in points:
+        n, f1, f2 = cp[7], cp[11], cp[13]
+        pn, p1, p2 = cp[9], cp[10], cp[12]
+        ix = pn * n[0] - p1 * f1[0] - p2 * f2[0]
+        iy = pn * n[1] - p1 * f1[1] - p2 * f2[1]
+        iz = pn * n[2] - p1 * f1[2] - p2 * f2[2]
+        fx += ix
+        fy += iy
+        fz += iz
+        weight = math.sqrt(ix * ix + iy * iy + iz * iz)
+        at = cp[5]
+        total += weight
+        wx += weight * at[0]
+        wy += weight * at[1]
+        wz += weight * at[2]
+        mx += at[0]
+        my += at[1]
+        mz += at[2]
+    if total > 0.0:
+        cx, cy, cz = wx / total, wy / total, wz / total
+    else:
+        cx, cy, cz = mx / len(points), my / len(points), mz / len(points)
+    cx, cy, cz = cx - foot_pos_m[0], cy - foot_pos_m[1], cz - foot_pos_m[2]
+    m = pb.getMatrixFromQuaternion(foot_orn_xyzw)  # row-major foot -> world; its transpose maps back
+    c_m = np.array((m[0] * cx + m[3] * cy + m[6] * cz, m[1] * cx + m[4] * cy + m[7] * cz,
+                    m[2] * cx + m[5] * cy + m[8] * cz))
+    f_n = np.array((m[0] * fx + m[3] * fy + m[6] * fz, m[1] * fx + m[4] * fy + m[7] * fz,
+                    m[2] * fx + m[5] * fy + m[8] * fz))
+    return c_m, f_n
+
+
 class _Robot:
     """Mutable per-robot state kept by the World next to pybullet's."""
 
@@ -134,16 +178,21 @@ class _Robot:
         self.effector_index = {j.effector: k for k, j in enumerate(built.model.joints)}
         #: Commanded joint velocities, rad/s, (n,); sticky until changed.
         self.cmd_rps = np.zeros(n)
-        #: What pybullet's motors hold now: (target velocity rad/s (n,), strong-stop mask (n,)); None = resend.
-        self.motor_sent: tuple[np.ndarray, np.ndarray] | None = None
+        #: What pybullet's motors hold now: the bytes of (target velocity rad/s (n,), strong-stop mask (n,));
+        #: None = resend.
+        self.motor_sent: bytes | None = None
         #: Reference angles the tracked motors follow, rad, (n,) (see module docstring).
         self.ref_rad = np.zeros(n)
         #: Joint angles after the last step, rad, (n,); None = must be read from pybullet.
         self.q_cache: np.ndarray | None = None
         #: Joint velocities read with q_cache, rad/s, (n,); None when q_cache was set otherwise.
         self.qd_cache: np.ndarray | None = None
-        #: Torso linear velocity seen at the previous ACC update, world m/s, (3,).
-        self.acc_prev_vel_mps = np.zeros(3)
+        #: Torso (position m, orientation xyzw, linear m/s, angular rad/s velocity) as pybullet gave them
+        #: since the last step or placement; None = must be read. Sense, drag, the accelerometer, the
+        #: health check and the poses all read this one copy.
+        self.torso_state: tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]] | None = None
+        #: Torso linear velocity seen at the previous ACC update, world m/s.
+        self.acc_prev_vel_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
         #: Last ACC value, torso frame m/s^2, (3,). SimSpark's very first reading is (0, 0, 0).
         self.acc_mps2 = np.zeros(3)
         masses = [b.mass_kg for b in built.model.bodies]
@@ -159,6 +208,10 @@ class _Robot:
         self.joint_min_rad: list[float] = built.joint_min_rad.tolist()
         self.joint_max_rad: list[float] = built.joint_max_rad.tolist()
         self.joint_max_speed_rps: list[float] = built.joint_max_speed_rps.tolist()
+        self.perceptor_names = [j.perceptor for j in built.model.joints]
+        # Overshoot past the far stop = far_sign * q - far_offset_rad: q - stop_max or stop_min - q.
+        self.far_sign = np.where(built.far_stop_is_max, 1.0, -1.0)
+        self.far_offset_rad = np.where(built.far_stop_is_max, built.stop_max_rad, -built.stop_min_rad)
 
 
 class World:
@@ -178,6 +231,8 @@ class World:
         self._shapes: dict[tuple[int, str], int] = {}
         self._next_id = 0
         self._closed = False
+        #: The ball's (position, orientation, linear, angular velocity) since the last step or move; None = read.
+        self._ball_cache: tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]] | None = None
         s = self.settings
         self._cid = pb.connect(pb.DIRECT)
         c = self._cid
@@ -391,18 +446,15 @@ class World:
         robot.q_cache = np.array(q_rad, dtype=float)
         robot.qd_cache = np.zeros_like(robot.q_cache)
         robot.ref_rad = robot.q_cache.copy()
+        robot.torso_state = None
 
     # ------------------------------------------------------------------- step
     def step(self) -> None:
         """Advance one cycle (``settings.cycle_s``) in ``settings.substeps`` pybullet steps, with drag."""
         self._check_open()
-        c = self._cid
         drag = self.settings.body_drag
         for robot in self._robots.values():
-            # One query of the torso state serves the accelerometer and the drag.
-            b = robot.built.body_id
-            lin, ang = pb.getBaseVelocity(b, physicsClientId=c)
-            pos, orn = pb.getBasePositionAndOrientation(b, physicsClientId=c)
+            pos, orn, lin, ang = self._torso(robot)
             self._update_acc(robot, lin, orn)
             if drag:
                 self._apply_robot_drag(robot, pos, lin, ang)
@@ -412,6 +464,9 @@ class World:
             self._step_tracked_motors()
         else:
             self._step_velocity_motors()
+        for robot in self._robots.values():
+            robot.torso_state = None
+        self._ball_cache = None
         self.cycle += 1
         self.time_s = self.cycle * self.settings.cycle_s
 
@@ -431,19 +486,20 @@ class World:
         for robot in self._robots.values():
             b = robot.built
             q = self._joint_rad(robot)
-            target_rps = np.clip(robot.cmd_rps, (b.stop_min_rad - q) / dt, (b.stop_max_rad - q) / dt)
-            over_rad = np.where(b.far_stop_is_max, q - b.stop_max_rad, b.stop_min_rad - q)
+            # np.clip's own overhead is several microseconds; this is the same min(max()).
+            target_rps = np.minimum(np.maximum(robot.cmd_rps, (b.stop_min_rad - q) / dt), (b.stop_max_rad - q) / dt)
+            # How far past its far stop each joint is: q - max where the far stop is the max, min - q elsewhere.
+            over_rad = robot.far_sign * q - robot.far_offset_rad
             past_far = over_rad > 0
             forces_nm: list[float] | np.ndarray = robot.max_torques_nm
-            if past_far.any():
+            if over_rad.max() > 0:
                 # Back into the range at least this fast (a command inward that is faster stays).
                 back_rps = s.joint_stop_erp * over_rad / dt
                 target_rps = np.where(past_far & b.far_stop_is_max, np.minimum(target_rps, -back_rps), target_rps)
                 target_rps = np.where(past_far & ~b.far_stop_is_max, np.maximum(target_rps, back_rps), target_rps)
                 forces_nm = np.where(past_far, max(s.joint_limit_torque_nm, MAX_MOTOR_TORQUE_NM), forces_nm)
-            sent = (target_rps, past_far)
-            if robot.motor_sent is None or not (np.array_equal(robot.motor_sent[0], target_rps)
-                                              and np.array_equal(robot.motor_sent[1], past_far)):
+            sent = target_rps.tobytes() + past_far.tobytes()  # bytes compare far cheaper than array_equal
+            if sent != robot.motor_sent:
                 pb.setJointMotorControlArray(b.body_id, robot.joint_list, pb.VELOCITY_CONTROL,
                                              targetVelocities=b.joint_sign * target_rps, forces=forces_nm,
                                              physicsClientId=c)
@@ -491,11 +547,14 @@ class World:
 
     def _update_acc(self, robot: _Robot, torso_vel_mps: Sequence[float], torso_orn_xyzw: Sequence[float]) -> None:
         """SimSpark accelerometer: (v_now - v_prev) / cycle - g, in the torso frame, before the physics step."""
-        v_now = np.asarray(torso_vel_mps, dtype=float)
-        acc_world = (v_now - robot.acc_prev_vel_mps) / self.settings.cycle_s
-        acc_world[2] += self.settings.gravity_mps2
-        robot.acc_mps2 = _rot(torso_orn_xyzw, self._cid).T @ acc_world
-        robot.acc_prev_vel_mps = v_now
+        vx, vy, vz = torso_vel_mps
+        px, py, pz = robot.acc_prev_vel_mps
+        dt = self.settings.cycle_s
+        ax, ay, az = (vx - px) / dt, (vy - py) / dt, (vz - pz) / dt + self.settings.gravity_mps2
+        m = pb.getMatrixFromQuaternion(torso_orn_xyzw)  # row-major body -> world; its transpose maps back
+        robot.acc_mps2 = np.array((m[0] * ax + m[3] * ay + m[6] * az, m[1] * ax + m[4] * ay + m[7] * az,
+                                   m[2] * ax + m[5] * ay + m[8] * az))
+        robot.acc_prev_vel_mps = (float(vx), float(vy), float(vz))
 
     def _drag_scale(self) -> int:
         """Drag is one constant force over the whole cycle, as SimSpark adds it once before its single
@@ -536,8 +595,7 @@ class World:
         c = self._cid
         s = self.settings
         scale = self._drag_scale()
-        lin, ang = pb.getBaseVelocity(self._ball, physicsClientId=c)
-        pos, _ = pb.getBasePositionAndOrientation(self._ball, physicsClientId=c)
+        pos, _, lin, ang = self._ball_state()
         kl = s.ball_linear_drag * scale
         ka = s.ball_angular_drag * scale
         pb.applyExternalForce(self._ball, -1, (-kl * lin[0], -kl * lin[1], -kl * lin[2]), pos, pb.WORLD_FRAME,
@@ -559,70 +617,35 @@ class World:
         robot = self._robot(robot_id)
         c = self._cid
         b = robot.built.body_id
-        _, orn = pb.getBasePositionAndOrientation(b, physicsClientId=c)
-        _, ang = pb.getBaseVelocity(b, physicsClientId=c)
-        gyro_dps = np.degrees(_rot(orn, c).T @ np.asarray(ang))
-        q_deg = np.degrees(self._joint_rad(robot))
-        joint_deg = {j.perceptor: float(a) for j, a in zip(robot.built.model.joints, q_deg)}
+        _, orn, _, (wx, wy, wz) = self._torso(robot)
+        m = pb.getMatrixFromQuaternion(orn)  # row-major body -> world; its transpose maps back
+        gyro_dps = np.array((math.degrees(m[0] * wx + m[3] * wy + m[6] * wz),
+                             math.degrees(m[1] * wx + m[4] * wy + m[7] * wz),
+                             math.degrees(m[2] * wx + m[5] * wy + m[8] * wz)))
+        joint_deg = dict(zip(robot.perceptor_names, np.degrees(self._joint_rad(robot)).tolist()))
         frp: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         touching: dict[int, list] = {}
         # One query for the whole robot, sorted by link: cheaper than one query per foot.
         for cp in pb.getContactPoints(bodyA=b, physicsClientId=c):
             if cp[3] in robot.frp_link_set and (cp[8] <= 0.0 or cp[9] > 0.0):
                 touching.setdefault(cp[3], []).append(cp)
-        for name, link in robot.frp_links.items():
-            if link in touching:
-                frp[name] = self._foot_force(b, link, touching[link])
+        feet = [(name, link) for name, link in robot.frp_links.items() if link in touching]
+        if feet:
+            # Both feet's frames in one query.
+            frames = pb.getLinkStates(b, [link for _, link in feet], computeForwardKinematics=1, physicsClientId=c)
+            for (name, link), st in zip(feet, frames):
+                frp[name] = _foot_force(touching[link], st[0], st[1])
         return RobotSense(gyro_dps=gyro_dps, acc_mps2=robot.acc_mps2.copy(), joint_deg=joint_deg, frp=frp)
-
-    def _foot_force(self, body_id: int, link: int, points: list) -> tuple[np.ndarray, np.ndarray]:
-        """(c_m, f_n) of one FRP body in its own frame from its contact points (pybullet tuples).
-
-        Plain float arithmetic: with 1-8 points per foot, numpy's per-call overhead dominated.
-        """
-        # Force on A (the foot): normal along contactNormalOnB (B -> A); pybullet's friction
-        # directions are those of the force on B, hence the minus (checked by a test on a tilted gravity).
-        fx = fy = fz = 0.0
-        wx = wy = wz = 0.0
-        mx = my = mz = 0.0
-        total = 0.0
-        for cp in points:
-            n, f1, f2 = cp[7], cp[11], cp[13]
-            pn, p1, p2 = cp[9], cp[10], cp[12]
-            ix = pn * n[0] - p1 * f1[0] - p2 * f2[0]
-            iy = pn * n[1] - p1 * f1[1] - p2 * f2[1]
-            iz = pn * n[2] - p1 * f1[2] - p2 * f2[2]
-            fx += ix
-            fy += iy
-            fz += iz
-            weight = math.sqrt(ix * ix + iy * iy + iz * iz)
-            at = cp[5]
-            total += weight
-            wx += weight * at[0]
-            wy += weight * at[1]
-            wz += weight * at[2]
-            mx += at[0]
-            my += at[1]
-            mz += at[2]
-        if total > 0.0:
-            centre = (wx / total, wy / total, wz / total)
-        else:
-            centre = (mx / len(points), my / len(points), mz / len(points))
-        pos, orn = pb.getLinkState(body_id, link, computeForwardKinematics=1, physicsClientId=self._cid)[:2]
-        rot = _rot(orn, self._cid)
-        c_m = rot.T @ np.array((centre[0] - pos[0], centre[1] - pos[1], centre[2] - pos[2]))
-        f_n = rot.T @ np.array((fx, fy, fz))
-        return c_m, f_n
 
     # ------------------------------------------------------------------ poses
     def torso_pose(self, robot_id: int) -> tuple[np.ndarray, np.ndarray]:
         """Torso centre, world m (3,), and orientation quaternion xyzw (4,)."""
-        pos, orn = pb.getBasePositionAndOrientation(self._robot(robot_id).built.body_id, physicsClientId=self._cid)
+        pos, orn, _, _ = self._torso(self._robot(robot_id))
         return np.asarray(pos), np.asarray(orn)
 
     def torso_velocity(self, robot_id: int) -> tuple[np.ndarray, np.ndarray]:
         """Torso linear velocity m/s (3,) and angular velocity rad/s (3,), world frame."""
-        lin, ang = pb.getBaseVelocity(self._robot(robot_id).built.body_id, physicsClientId=self._cid)
+        _, _, lin, ang = self._torso(self._robot(robot_id))
         return np.asarray(lin), np.asarray(ang)
 
     def body_pose(self, robot_id: int, body_name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -675,9 +698,25 @@ class World:
     # ------------------------------------------------------------------- ball
     def ball_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Ball centre, world m (3,), and linear velocity m/s (3,)."""
-        pos, _ = pb.getBasePositionAndOrientation(self._ball, physicsClientId=self._cid)
-        lin, _ = pb.getBaseVelocity(self._ball, physicsClientId=self._cid)
+        pos, _, lin, _ = self._ball_state()
         return np.asarray(pos), np.asarray(lin)
+
+    def _ball_state(self) -> tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]]:
+        """The ball's (position m, orientation xyzw, linear m/s, angular rad/s velocity), read once per step."""
+        if self._ball_cache is None:
+            pos, orn = pb.getBasePositionAndOrientation(self._ball, physicsClientId=self._cid)
+            lin, ang = pb.getBaseVelocity(self._ball, physicsClientId=self._cid)
+            self._ball_cache = (pos, orn, lin, ang)
+        return self._ball_cache
+
+    def _torso(self, robot: _Robot) -> tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]]:
+        """The robot's torso (position m, orientation xyzw, linear m/s, angular rad/s velocity), read once per step."""
+        if robot.torso_state is None:
+            b = robot.built.body_id
+            pos, orn = pb.getBasePositionAndOrientation(b, physicsClientId=self._cid)
+            lin, ang = pb.getBaseVelocity(b, physicsClientId=self._cid)
+            robot.torso_state = (pos, orn, lin, ang)
+        return robot.torso_state
 
     def set_ball(self, pos_m: Sequence[float] | None = None, vel_mps: Sequence[float] | None = None) -> None:
         """Move the ball (world m) and/or set its linear velocity (m/s).
@@ -689,6 +728,7 @@ class World:
             return
         pos = _vec3(pos_m, "pos_m") if pos_m is not None else None
         vel = _vec3(vel_mps, "vel_mps") if vel_mps is not None else (0.0, 0.0, 0.0)
+        self._ball_cache = None
         if pos is not None:
             pb.resetBasePositionAndOrientation(self._ball, pos, (0.0, 0.0, 0.0, 1.0), physicsClientId=c)
         pb.resetBaseVelocity(self._ball, vel, (0.0, 0.0, 0.0), physicsClientId=c)
