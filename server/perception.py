@@ -12,8 +12,10 @@ template per combination of feet in contact, built once and cached.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from operator import itemgetter
+from typing import Any
 
 from nao.model import NaoModel
 
@@ -22,6 +24,12 @@ Vec3 = Sequence[float]
 _HJ = "(HJ (n {name}) (ax %.Df))"
 _FRP = "(FRP (n {name}) (c %.Df %.Df %.Df) (f %.Df %.Df %.Df))"
 _IMU = "(GYR (n torso) (rt %.Df %.Df %.Df))(ACC (n torso) (a %.Df %.Df %.Df))"
+
+
+def _getter(names: list[str]) -> Callable[[Mapping[str, float]], tuple[float, ...]]:
+    """``f(joint_deg)`` -> the angles of ``names`` as a tuple (one C-level lookup for the whole run)."""
+    get = itemgetter(*names)
+    return get if len(names) > 1 else (lambda joint_deg: (get(joint_deg),))
 
 
 def _with_decimals(template: str, decimals: int) -> str:
@@ -77,9 +85,10 @@ class PerceptionFormatter:
         self._before_see = order[:see_at]
         self._after_see = order[see_at + 1:]
         self._frp_names = tuple(name for kind, name in order if kind == "FRP")
-        self._templates: dict[tuple[bool, ...], tuple[str, str]] = {}
+        #: Contact combination -> (text before See, text after See, how to read the values of each).
+        self._templates: dict[tuple[bool, ...], tuple[str, str, list[tuple[str, Any]], list[tuple[str, Any]]]] = {}
 
-    def _template(self, in_contact: tuple[bool, ...]) -> tuple[str, str]:
+    def _template(self, in_contact: tuple[bool, ...]) -> tuple[str, str, list[tuple[str, Any]], list[tuple[str, Any]]]:
         tpl = self._templates.get(in_contact)
         if tpl is None:
             touching = {n for n, on in zip(self._frp_names, in_contact) if on}
@@ -93,20 +102,37 @@ class PerceptionFormatter:
                         pieces.append(self._frp.format(name=name))
                 return "".join(pieces)
 
-            tpl = (self._imu + part(self._before_see), part(self._after_see))
+            tpl = (self._imu + part(self._before_see), part(self._after_see),
+                   self._plan(self._before_see, touching), self._plan(self._after_see, touching))
             self._templates[in_contact] = tpl
         return tpl
 
-    def _values(self, items: list[tuple[str, str]], joint_deg: Mapping[str, float],
-                frp: Mapping[str, tuple[Vec3, Vec3]], out: list[float]) -> None:
+    @staticmethod
+    def _plan(items: list[tuple[str, str]], touching: set[str]) -> list[tuple[str, Any]]:
+        """How to read one template's values: runs of joint names (one itemgetter each) and feet."""
+        plan: list[tuple[str, Any]] = []
+        run: list[str] = []
         for kind, name in items:
             if kind == "HJ":
-                out.append(joint_deg[name])
-            elif kind == "FRP":
-                contact = frp.get(name)
-                if contact is not None:
-                    c, f = contact
-                    out += (c[0], c[1], c[2], f[0], f[1], f[2])
+                run.append(name)
+            elif kind == "FRP" and name in touching:
+                if run:
+                    plan.append(("HJ", _getter(run)))
+                    run = []
+                plan.append(("FRP", name))
+        if run:
+            plan.append(("HJ", _getter(run)))
+        return plan
+
+    @staticmethod
+    def _values(plan: list[tuple[str, Any]], joint_deg: Mapping[str, float],
+                frp: Mapping[str, tuple[Vec3, Vec3]], out: list[float]) -> None:
+        for kind, what in plan:
+            if kind == "HJ":
+                out += what(joint_deg)
+            else:
+                c, f = frp[what]
+                out += (c[0], c[1], c[2], f[0], f[1], f[2])
 
     def body(self, gyro_dps: Vec3, acc_mps2: Vec3, joint_deg: Mapping[str, float],
              frp: Mapping[str, tuple[Vec3, Vec3]], vision: str = "") -> str:
@@ -117,9 +143,9 @@ class PerceptionFormatter:
         (3,) m, force (3,) N) for the feet in contact only; ``vision``: a ready ``(See ...)``.
         """
         key = tuple(name in frp for name in self._frp_names)
-        before, after = self._template(key)
+        before, after, plan_before, plan_after = self._template(key)
         v1: list[float] = [gyro_dps[0], gyro_dps[1], gyro_dps[2], acc_mps2[0], acc_mps2[1], acc_mps2[2]]
-        self._values(self._before_see, joint_deg, frp, v1)
+        self._values(plan_before, joint_deg, frp, v1)
         v2: list[float] = []
-        self._values(self._after_see, joint_deg, frp, v2)
+        self._values(plan_after, joint_deg, frp, v2)
         return (before % tuple(v1)) + vision + (after % tuple(v2))

@@ -643,6 +643,11 @@ class World:
         pos, orn, _, _ = self._torso(self._robot(robot_id))
         return np.asarray(pos), np.asarray(orn)
 
+    def torso_states(self, robot_ids: Iterable[int]) -> dict[int, tuple[Sequence[float], ...]]:
+        """Robot id -> torso (position m, orientation xyzw, linear m/s, angular rad/s velocity), world
+        frame, as pybullet gives them (tuples), for many robots at once (the server's health check)."""
+        return {rid: self._torso(self._robot(rid)) for rid in robot_ids}
+
     def torso_velocity(self, robot_id: int) -> tuple[np.ndarray, np.ndarray]:
         """Torso linear velocity m/s (3,) and angular velocity rad/s (3,), world frame."""
         _, _, lin, ang = self._torso(self._robot(robot_id))

@@ -57,7 +57,7 @@ class HealthReport:
 
 def _bad_vector(values: Any, what: str, check_place: bool) -> tuple[str | None, bool]:
     """``(reason, non-finite)`` for a position (``check_place``) or a velocity; ``(None, False)`` if fine."""
-    x, y, z = values
+    x, y, z = map(float, values)  # plain floats: numpy scalars compare several times slower
     # The every-cycle case first: a comparison with nan is False, so nan and inf take the long way.
     if check_place:
         if -MAX_XY_M <= x <= MAX_XY_M and -MAX_XY_M <= y <= MAX_XY_M and MIN_Z_M <= z <= MAX_Z_M:
@@ -98,13 +98,20 @@ class WorldHealth:
                     report.ball = reason
         torso_pose = getattr(world, "torso_pose", None)
         torso_velocity = getattr(world, "torso_velocity", None)
+        # server.world.World hands out the raw states of all torsos in one call (cheaper per robot).
+        torso_states = getattr(world, "torso_states", None)
         if torso_pose is None:
             return report
+        states = torso_states(robots.values()) if torso_states is not None else None
         for key, robot_id in robots.items():
-            pos, _ = torso_pose(robot_id)
+            if states is not None:
+                pos, _, vel, _ = states[robot_id]
+            else:
+                pos = torso_pose(robot_id)[0]
+                vel = torso_velocity(robot_id)[0] if torso_velocity is not None else None
             reason, non_finite = _bad_vector(pos, "torso position", True)
-            if reason is None and torso_velocity is not None:
-                reason, non_finite = _bad_vector(torso_velocity(robot_id)[0], "torso velocity", False)
+            if reason is None and vel is not None:
+                reason, non_finite = _bad_vector(vel, "torso velocity", False)
             if non_finite:
                 report.broken.append(f"robot {key}: {reason}")
             elif reason is not None:
