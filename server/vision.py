@@ -345,8 +345,8 @@ class VisionPerceptor:
              ball_pos_m: Sequence[float], robots: Sequence[RobotMarkers]) -> _SeenPoints:
         """The geometry, cone tests and noise of one ``See`` (arguments as :meth:`percept`).
 
-        Plain float arithmetic per point after one array transform into the camera frame: with
-        about 60 points numpy's per-call cost outweighed its vector speed.
+        One array pass transforms every point into the camera frame and gives its polar
+        coordinates; the cone tests, line clips and text then work on plain floats.
         """
         cfg = self.config
         head = np.asarray(head_pos_m, dtype=float)
@@ -363,15 +363,21 @@ class VisionPerceptor:
         n_points = sum(len(w) for w in world_points)
         if cfg.sense_lines:
             world_points += [self._line_begin, self._line_end]
-        # Row-vector form of R^T (p - head) for all points at once, plus the calibration offset.
-        rel = ((np.vstack(world_points) - head) @ rot + self.calibration_error_m).tolist()
+        # Row-vector form of R^T (p - head) for all points at once, plus the calibration offset; then
+        # their polar coordinates in one array pass (about 70 points: plain floats per point cost more).
+        rel_array = (np.vstack(world_points) - head) @ rot + self.calibration_error_m
+        x, y, z = rel_array[:, 0], rel_array[:, 1], rel_array[:, 2]
+        h_arr = np.degrees(np.arctan2(y, x)) - 90.0  # in (-270, 90]
+        polars: list[tuple[float, float, float]] = list(zip(
+            np.sqrt(x * x + y * y + z * z).tolist(), np.where(h_arr <= -180.0, h_arr + 360.0, h_arr).tolist(),
+            np.degrees(np.arctan2(z, np.hypot(x, y))).tolist()))
+        rel = rel_array.tolist()
 
         half_h, half_v, min_d = cfg.half_h_deg, cfg.half_v_deg, cfg.min_dist_m
         polar: list[tuple[float, float, float]] = []  # every reported point, in output order
         object_names = []
-        for name, (x, y, z) in zip(self._static_names_and_ball, rel):
-            d, h, v = pol = _polar(x, y, z)
-            if d > min_d and abs(h) <= half_h and abs(v) <= half_v:
+        for name, pol in zip(self._static_names_and_ball, polars):
+            if pol[0] > min_d and abs(pol[1]) <= half_h and abs(pol[2]) <= half_v:
                 object_names.append(name)
                 polar.append(pol)
         players: list[tuple[str, int, list[str]]] = []
@@ -379,9 +385,9 @@ class VisionPerceptor:
         for robot in seen_robots:
             names = []
             for part, _ in robot.markers:
-                d, h, v = pol = _polar(*rel[k])
+                pol = polars[k]
                 k += 1
-                if d > min_d and abs(h) <= half_h and abs(v) <= half_v:
+                if pol[0] > min_d and abs(pol[1]) <= half_h and abs(pol[2]) <= half_v:
                     names.append(part)
                     polar.append(pol)
             if names:
@@ -393,13 +399,14 @@ class VisionPerceptor:
             inner_h, inner_v = half_h - _INSIDE_MARGIN_DEG, half_v - _INSIDE_MARGIN_DEG
             narrow = half_h < 90.0
             sin_h, cos_h = math.sin(math.radians(half_h)), math.cos(math.radians(half_h))
-            for a, b in zip(rel[n_points:n_points + n], rel[n_points + n:]):
+            for i in range(n_points, n_points + n):
+                a, b = rel[i], rel[i + n]
                 # Cheap reject: |h| <= half_h <=> sin(half_h) y +- cos(half_h) x >= 0; a line with both
                 # ends beyond the same side plane of a narrow cone is out of sight.
                 if narrow and ((sin_h * a[1] + cos_h * a[0] < 0 and sin_h * b[1] + cos_h * b[0] < 0)
                                or (sin_h * a[1] - cos_h * a[0] < 0 and sin_h * b[1] - cos_h * b[0] < 0)):
                     continue
-                pa, pb = _polar(*a), _polar(*b)
+                pa, pb = polars[i], polars[i + n]
                 if abs(pa[1]) < inner_h and abs(pa[2]) < inner_v and abs(pb[1]) < inner_h and abs(pb[2]) < inner_v:
                     # Both ends well inside: the first and the last visible points are the ends
                     # (the cone's |v| part is not convex, but the ends' pieces are visible).
