@@ -326,15 +326,8 @@ class VisionPerceptor:
         """
         return self._see(head_pos_m, head_rot, team_side, ball_pos_m, robots).percept()
 
-    def percept_sexp(
-        self,
-        head_pos_m: Sequence[float],
-        head_rot: np.ndarray | Sequence[float],
-        team_side: str,
-        ball_pos_m: Sequence[float],
-        robots: Sequence[RobotMarkers] = (),
-        decimals: int = 2,
-    ) -> str:
+    def percept_sexp(self, head_pos_m: Sequence[float], head_rot: np.ndarray | Sequence[float], team_side: str,
+                     ball_pos_m: Sequence[float], robots: Sequence[RobotMarkers] = (), decimals: int = 2) -> str:
         """``self.percept(...).sexp(decimals)``, the same text and noise draws, without the objects.
 
         The server's path: it runs every vision cycle for every robot.
