@@ -15,11 +15,16 @@ defines it; the velocity in the robot's level frame):
   the torso's level frame, and then enters a Gauss-Newton MAP fit together with the prediction
   (the prior) as its residuals:
 
-  - flags and goal posts (:data:`nao.field.STATIC_LANDMARKS`, known by name): horizontal bearing
-    and horizontal range from the camera;
+  - flags and goal posts (:data:`nao.field.STATIC_LANDMARKS`, known by name): horizontal bearing,
+    horizontal range and elevation from the camera;
   - field line segments (:data:`nao.field.FIELD_LINES`, anonymous): each seen segment is
     associated to the field line nearest to it under the current estimate (direction and
-    distance gated), and both endpoints' distances to that line are residuals.
+    distance gated), and both endpoints' distances to that line and heights above the ground are
+    residuals;
+  - priors on the torso height (leg odometry) and lean (the IMU), which the fit refines with the pose.
+
+  The Gauss-Newton steps use the residuals' analytic Jacobian (:meth:`_Problem.residuals_and_jacobian`);
+  a frame typically takes 3 iterations (about 1.5 ms here, bench/localization_cost.py).
 
   Measurements whose normalised residual exceeds a gate after the fit are dropped and the fit is
   redone (outliers: a wrong line association, a flag seen through an odd pose); a frame whose fit
@@ -51,7 +56,7 @@ from agent_client.perception import Perception, Vision
 from agent_client.position import LegOdometrySource, TorsoPose
 from nao import field as fld
 from nao.model import CAMERA_REL_TORSO_M, CYCLE_S, nao_model
-from nao.spatial import HEADING_OF_ZERO_YAW_RAD, lean_matrix, normalize_rad, rot_x, rot_z
+from nao.spatial import HEADING_OF_ZERO_YAW_RAD, lean_matrix, normalize_rad, rot_x, rot_y, rot_z
 
 #: Consecutive vision frames that must place the robot elsewhere (consistently) before a re-fit.
 KIDNAP_FRAMES = 3
@@ -178,10 +183,14 @@ class VisionObservations:
     def from_vision(cls, vision: Vision, hj1_deg: float = 0.0, hj2_deg: float = 0.0, pitch_rad: float = 0.0,
                     roll_rad: float = 0.0, torso_z_m: float = 0.35, robot_type: int = 0) -> VisionObservations:
         """Convert a parsed ``See``; head joints deg, IMU lean rad and torso height m as the priors."""
-        names = [n for n in _LM_NAMES if n in vision.objects_pol and np.all(np.isfinite(vision.objects_pol[n]))]
-        lm = polar_to_camera(np.array([vision.objects_pol[n] for n in names])) if names else np.zeros((0, 3))
-        segs = [s for s in vision.lines_pol if s.shape == (2, 3) and np.all(np.isfinite(s))]
-        ends = polar_to_camera(np.array(segs)) if segs else np.zeros((0, 2, 3))
+        seen = vision.objects_pol
+        names = [n for n in _LM_NAMES if n in seen and seen[n].shape == (3,)]
+        pol = np.array([seen[n] for n in names], dtype=float).reshape(-1, 3)
+        finite = np.isfinite(pol).all(axis=1)  # a number the parser could not read is NaN: that one is left out
+        names = [n for n, ok in zip(names, finite, strict=True) if ok]
+        lm = polar_to_camera(pol[finite])
+        segs = np.array([s for s in vision.lines_pol if s.shape == (2, 3)], dtype=float).reshape(-1, 2, 3)
+        ends = polar_to_camera(segs[np.isfinite(segs).all(axis=(1, 2))])
         head_rot, cam_pos = camera_in_torso(hj1_deg, hj2_deg, robot_type)
         return cls(names, lm, ends, head_rot, cam_pos, pitch_rad, roll_rad, torso_z_m)
 
@@ -201,96 +210,227 @@ class FitResult:
     height_lean: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
-#: Fit parameters: x m, y m, heading rad, torso height m, pitch rad, roll rad.
+#: Fit parameters q (6,): x m, y m, heading rad, torso height m, pitch rad, roll rad.
 _N_PARAMS = 6
-_FD_STEP = np.array([1e-5, 1e-5, 1e-6, 1e-5, 1e-6, 1e-6])
+#: Generators of the rotations about x and y: d rot_x(a)/da = rot_x(a) @ _SKEW_X, d rot_y(a)/da = rot_y(a) @ _SKEW_Y.
+_SKEW_X = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+_SKEW_Y = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
+#: Added to J^T J before the Gauss-Newton solve: keeps a barely determined direction finite.
+_GN_DAMPING = 1e-9 * np.eye(_N_PARAMS)
+#: d (nuisance prior residuals) / d (height, pitch, roll): constant.
+_NUISANCE_JAC = np.diag(1.0 / _NUISANCE_SIGMA)
+#: Field line k is the set of points p with p . normal_k = _LINE_NORMAL_OFFSET[k] (m); the offset along it is
+#: p . dir_k - _LINE_DIR_OFFSET[k] (m, 0 at its begin point).
+_LINE_NORMAL_OFFSET = (_LINE_A * _LINE_NORMAL).sum(axis=1)
+_LINE_DIR_OFFSET = (_LINE_A * _LINE_DIR).sum(axis=1)
+#: A seen segment matches a field line only within 12 deg of its direction (unless shorter than 0.4 m).
+_LINE_COS_GATE = math.cos(math.radians(12.0))
+
+
+def _lean_and_derivatives(pitch_rad: float, roll_rad: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`nao.spatial.lean_matrix` (3, 3) and its derivatives (2, 3, 3) by (pitch rad, roll rad).
+
+    lean = rot_x(-pitch) @ rot_y(roll), so d lean/d pitch = -rot_x(-pitch) @ S_x @ rot_y(roll) and
+    d lean/d roll = lean @ S_y (S: the generators above).
+    """
+    rx, ry = rot_x(-pitch_rad), rot_y(roll_rad)
+    lean = rx @ ry
+    d_lean = np.empty((2, 3, 3))
+    np.matmul(-rx @ _SKEW_X, ry, out=d_lean[0])
+    np.matmul(lean, _SKEW_Y, out=d_lean[1])
+    return lean, d_lean
+
+
+def _polar_and_derivatives(v: np.ndarray, dv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bearing atan2(v_y, v_x) rad, horizontal range h = |v_xy| m and elevation atan2(v_z, h) rad of
+    vectors ``v`` (n, 3), as (3, n), and their derivatives (3, n, 6) from ``dv`` (n, 6, 3) = d v / d q:
+    d bearing = (v_x dv_y - v_y dv_x) / h^2, d h = (v_x dv_x + v_y dv_y) / h,
+    d elevation = (h dv_z - v_z dh) / (h^2 + v_z^2)."""
+    vx, vy, vz = v[:, 0], v[:, 1], v[:, 2]  # (n,) each
+    dx, dy, dz = dv[..., 0], dv[..., 1], dv[..., 2]  # (n, 6) each
+    h2 = vx * vx + vy * vy
+    h = np.sqrt(h2)
+    values = np.empty((3, len(v)))
+    values[0] = np.arctan2(vy, vx)
+    values[1] = h
+    values[2] = np.arctan2(vz, h)
+    grads = np.empty((3, len(v), _N_PARAMS))
+    vx, vy, vz, h, h2 = vx[:, None], vy[:, None], vz[:, None], h[:, None], h2[:, None]
+    grads[0] = (vx * dy - vy * dx) / h2
+    grads[1] = (vx * dx + vy * dy) / h
+    grads[2] = (h * dz - vz * grads[1]) / (h2 + vz * vz)
+    return values, grads
+
+
+@dataclass
+class _InUse:
+    """The measurements the residuals use now (kept landmarks, matched lines), gathered once per change of
+    ``key`` (the keep and match arrays' bytes): n landmarks, k lines with 2 ends each."""
+
+    key: bytes
+    lm_torso: np.ndarray  # (n, 3) m, see _Problem.lm_torso
+    lm_world: np.ndarray  # (n, 3) m, team frame
+    lm_sigma: np.ndarray  # (3, n): bearing rad, range m, elevation rad
+    line_ends: np.ndarray  # (2k, 3) m, see _Problem.line_torso
+    line_normal: np.ndarray  # (2k, 2) the matched field line's normal, per end
+    line_offset: np.ndarray  # (2k,) m, its _LINE_NORMAL_OFFSET
+    line_sigma: np.ndarray  # (2k,) m, distance sigma
+    line_sigma_z: np.ndarray  # (2k,) m, height sigma
 
 
 class _Problem:
-    """The residuals of one frame (each divided by its sigma) as a function of the 6 parameters."""
+    """The residuals of one frame (each divided by its sigma) and their Jacobian, as functions of the
+    6 parameters q (:data:`_N_PARAMS`). The Jacobian is analytic: the chain rule through the lean,
+    the yaw and the polar angles (tests/agent_client/test_localization.py checks it against finite
+    differences)."""
 
     def __init__(self, obs: VisionObservations, prior: np.ndarray | None, prior_cov: np.ndarray | None,
                  use_lines: bool) -> None:
         self.obs = obs
         self.lm_world = obs.landmark_world
+        #: Landmark vectors (n, 3) m from the camera, turned into the torso frame (the lean not yet applied).
+        self.lm_torso = obs.landmark_cam @ obs.head_rot.T
         lm_level, _, _ = obs.level(obs.pitch_rad, obs.roll_rad)
         rng = np.linalg.norm(lm_level, axis=1)
-        self.lm_sigma_b = _BEARING_SIGMA_RAD + _BEARING_SIGMA_M / np.maximum(rng, 0.3)
-        self.lm_sigma_r = _RANGE_SIGMA_M + _RANGE_SIGMA_PER_M * rng
-        self.lm_sigma_v = _ELEVATION_SIGMA_RAD + _BEARING_SIGMA_M / np.maximum(rng, 0.3)
+        #: Sigmas (3, n) of the bearing rad, horizontal range m and elevation rad of each landmark.
+        self.lm_sigma = np.stack([_BEARING_SIGMA_RAD + _BEARING_SIGMA_M / np.maximum(rng, 0.3),
+                                  _RANGE_SIGMA_M + _RANGE_SIGMA_PER_M * rng,
+                                  _ELEVATION_SIGMA_RAD + _BEARING_SIGMA_M / np.maximum(rng, 0.3)])
         self.lm_keep = np.ones(len(rng), dtype=bool)
         self.line_cam = obs.line_ends_cam if use_lines else np.zeros((0, 2, 3))
+        #: Seen line ends (m, 2, 3) m from the torso centre, torso frame (the lean not yet applied).
+        self.line_torso = self.line_cam @ obs.head_rot.T + obs.camera_pos_m
         dist = np.linalg.norm(self.line_cam, axis=2)
         self.line_sigma = _LINE_SIGMA_M + _LINE_SIGMA_PER_M * dist  # (m, 2)
         self.line_sigma_z = _LINE_HEIGHT_SIGMA_M + _LINE_SIGMA_PER_M * dist
+        self.line_gate = (0.25 + 0.05 * dist)[:, :, None]  # (m, 2, 1): association distance gate, m
         self.line_match = np.full(len(self.line_cam), -1)
         self.prior = prior
         self.prior_info_sqrt = None if prior_cov is None else np.linalg.cholesky(np.linalg.inv(prior_cov)).T
         self.nuisance_prior = np.array([obs.torso_z_m, obs.pitch_rad, obs.roll_rad])
+        self._last: tuple[bytes, np.ndarray, np.ndarray] | None = None
+        self._in_use: _InUse | None = None
 
     def start(self, pose: np.ndarray) -> np.ndarray:
         return np.concatenate([pose, self.nuisance_prior])
 
-    def _lines_world(self, q: np.ndarray) -> np.ndarray:
-        """Seen line ends in the team frame (m, 2, 3) under parameters ``q``."""
-        lean = lean_matrix(float(q[4]), float(q[5]))
-        ends = self.line_cam @ (lean @ self.obs.head_rot).T + lean @ self.obs.camera_pos_m
-        w = np.empty_like(ends)
-        w[..., :2] = ends[..., :2] @ _yaw_rot2(float(q[2])).T + q[:2]
-        w[..., 2] = ends[..., 2] + q[3]
-        return w
+    def _gather(self, key: bytes) -> _InUse:
+        keep, matched = self.lm_keep, self.line_match >= 0
+        line = np.repeat(self.line_match[matched], 2)  # (2k,) the field line of each end
+        self._in_use = _InUse(key, self.lm_torso[keep], self.lm_world[keep], self.lm_sigma[:, keep],
+                              self.line_torso[matched].reshape(-1, 3), _LINE_NORMAL[line],
+                              _LINE_NORMAL_OFFSET[line], self.line_sigma[matched].ravel(),
+                              self.line_sigma_z[matched].ravel())
+        return self._in_use
 
     def associate(self, q: np.ndarray) -> None:
         """Match each seen segment to the nearest field line under ``q`` (-1: none fits)."""
         if not len(self.line_cam):
             return
-        w = self._lines_world(q)[..., :2]  # (m, 2, 2)
-        rel = w[:, None, :, :] - _LINE_A[None, :, None, :]  # (m, L, 2, 2)
-        perp = np.abs(np.einsum("mlkj,lj->mlk", rel, _LINE_NORMAL))  # (m, L, 2)
-        along = np.einsum("mlkj,lj->mlk", rel, _LINE_DIR)
+        level = self.line_torso @ lean_matrix(float(q[4]), float(q[5])).T
+        w = level[..., :2] @ _yaw_rot2(float(q[2])).T + q[:2]  # (m, 2 ends, 2) team frame
+        perp = np.abs(w @ _LINE_NORMAL.T - _LINE_NORMAL_OFFSET)  # (m, 2, L) distance of each end to each line
+        along = w @ _LINE_DIR.T - _LINE_DIR_OFFSET  # (m, 2, L)
         seg = w[:, 1] - w[:, 0]
-        seg_len = np.linalg.norm(seg, axis=1)
+        seg_len = np.hypot(seg[:, 0], seg[:, 1])
         cos_angle = np.abs(seg @ _LINE_DIR.T) / np.maximum(seg_len, 1e-9)[:, None]  # (m, L)
-        dist = np.linalg.norm(self.line_cam, axis=2)  # (m, 2)
-        gate = (0.25 + 0.05 * dist)[:, None, :]
-        ok = (perp < gate).all(axis=2)
-        ok &= ((along > -0.3) & (along < _LINE_LEN[None, :, None] + 0.3)).all(axis=2)
-        ok &= (cos_angle > math.cos(math.radians(12.0))) | (seg_len < 0.4)[:, None]
-        cost = np.where(ok, (perp ** 2).sum(axis=2), np.inf)
+        ok = (perp < self.line_gate).all(axis=1)
+        ok &= ((along > -0.3) & (along < _LINE_LEN + 0.3)).all(axis=1)
+        ok &= (cos_angle > _LINE_COS_GATE) | (seg_len < 0.4)[:, None]
+        cost = np.where(ok, (perp ** 2).sum(axis=1), np.inf)
         best = np.argmin(cost, axis=1)
         self.line_match = np.where(np.isfinite(cost[np.arange(len(best)), best]), best, -1)
 
-    def residuals(self, q: np.ndarray) -> np.ndarray:
-        """Normalised residuals: per kept landmark (bearing, range, elevation) in blocks, per matched line
-        (2 distances to the line, 2 heights above ground), the pose prior, the height and lean prior."""
-        x, y, th, z, pitch, roll = (float(v) for v in q)
-        rot = _yaw_rot2(th)
-        parts: list[np.ndarray] = []
-        if self.lm_keep.any():
-            lean = lean_matrix(pitch, roll)
-            o = self.obs.landmark_cam[self.lm_keep] @ (lean @ self.obs.head_rot).T
-            cam_level = lean @ self.obs.camera_pos_m
-            cam_xy = np.array([x, y]) + rot @ cam_level[:2]
-            world = self.lm_world[self.lm_keep]
-            u = (world[:, :2] - cam_xy) @ rot  # R^T (p - c), rows
-            u_z = world[:, 2] - (z + cam_level[2])
-            o_h, u_h = np.linalg.norm(o[:, :2], axis=1), np.linalg.norm(u, axis=1)
-            db = (np.arctan2(o[:, 1], o[:, 0]) - np.arctan2(u[:, 1], u[:, 0]) + math.pi) % (2 * math.pi) - math.pi
-            dv = np.arctan2(o[:, 2], o_h) - np.arctan2(u_z, u_h)
-            keep = self.lm_keep
-            parts += [db / self.lm_sigma_b[keep], (o_h - u_h) / self.lm_sigma_r[keep], dv / self.lm_sigma_v[keep]]
-        matched = self.line_match >= 0
-        if matched.any():
-            idx = self.line_match[matched]
-            w = self._lines_world(q)[matched]  # (k, 2, 3)
-            perp = np.einsum("kej,kj->ke", w[..., :2] - _LINE_A[idx][:, None, :], _LINE_NORMAL[idx])
-            parts += [(perp / self.line_sigma[matched]).ravel(), (w[..., 2] / self.line_sigma_z[matched]).ravel()]
-        if self.prior is not None and self.prior_info_sqrt is not None:
+    def residuals_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Normalised residuals r (M,) and their Jacobian d r / d q (M, 6) at parameters ``q`` (6,).
+
+        Rows, in blocks: per kept landmark the bearing, then the horizontal range, then the
+        elevation (the camera's view minus the map's direction from the camera; 3 blocks of n);
+        per matched line both ends' distances to the field line (2k) and both ends' heights above
+        the ground (2k); the pose prior (3, when given); the height and lean prior (3). The last
+        answer is kept: asked again at the same q and matches (the fit after the outlier test), it
+        is not recomputed; the arrays are shared, do not modify them.
+        """
+        in_use_key = self.lm_keep.tobytes() + self.line_match.tobytes()
+        key = q.tobytes() + in_use_key
+        if self._last is not None and self._last[0] == key:
+            return self._last[1], self._last[2]
+        use = self._in_use if self._in_use is not None and self._in_use.key == in_use_key else self._gather(in_use_key)
+        x, y, th, z, pitch, roll = q.tolist()
+        t = q[:2]
+        rot = _yaw_rot2(th)  # level x-y -> team x-y; d rot/d th = rot @ J = J @ rot, J = [[0, -1], [1, 0]]
+        lean, d_lean = _lean_and_derivatives(pitch, roll)  # (3, 3), (2, 3, 3)
+        d_lean_t = d_lean.transpose(0, 2, 1)
+        n, k = len(use.lm_world), len(use.line_ends) // 2
+        n_prior = 0 if self.prior is None or self.prior_info_sqrt is None else 3
+        r = np.empty(3 * n + 4 * k + n_prior + 3)
+        jac = np.zeros((len(r), _N_PARAMS))
+        if n:
+            # Rows 0..n-1 of v: the seen o = lean @ head_rot @ m, the camera's view in the level frame
+            # (only the lean moves it). Rows n..2n-1: the expected u, the map's landmark p from the
+            # camera in the level frame: R^T (p_xy - t) - c_xy and p_z - z - c_z, c = lean @ camera_pos.
+            torso, world = use.lm_torso, use.lm_world
+            cam = lean @ self.obs.camera_pos_m  # (3,)
+            d_cam = d_lean @ self.obs.camera_pos_m  # (2, 3) by pitch, roll
+            v = np.empty((2 * n, 3))
+            dv = np.zeros((2 * n, _N_PARAMS, 3))
+            v[:n] = torso @ lean.T
+            dv[:n, 4:] = (torso @ d_lean_t).transpose(1, 0, 2)
+            g = (world[:, :2] - t) @ rot  # R^T (p_xy - t), rows (n, 2)
+            v[n:, :2] = g - cam[:2]
+            v[n:, 2] = world[:, 2] - (z + cam[2])
+            du = dv[n:]
+            du[:, 0, :2] = -rot[0]  # d(R^T t)/dx = R^T e_x = row 0 of R
+            du[:, 1, :2] = -rot[1]
+            du[:, 2, 0], du[:, 2, 1] = g[:, 1], -g[:, 0]  # d(R^T)/d th = -J R^T
+            du[:, 3, 2] = -1.0
+            du[:, 4:] = -d_cam
+            values, grads = _polar_and_derivatives(v, dv)  # (3, 2n), (3, 2n, 6)
+            diff = values[:, :n] - values[:, n:]  # (3, n): bearing rad, range m, elevation rad
+            diff[0] = (diff[0] + math.pi) % (2 * math.pi) - math.pi
+            sigma = use.lm_sigma
+            r[:3 * n] = (diff / sigma).ravel()
+            jac[:3 * n] = ((grads[:, :n] - grads[:, n:]) / sigma[..., None]).reshape(3 * n, _N_PARAMS)
+        row = 3 * n
+        if k:
+            # Each seen line end e (from the torso centre, torso frame; 2k of them) in the team frame:
+            # w = R (lean @ e)_xy + t at height (lean @ e)_z + z. Residuals: w . normal - offset of
+            # its matched field line, and the height.
+            ends = use.line_ends
+            level = ends @ lean.T  # (2k, 3)
+            d_level = ends @ d_lean_t  # (2, 2k, 3) by pitch, roll
+            rel = level[:, :2] @ rot.T  # w - t (2k, 2)
+            normal = use.line_normal  # (2k, 2)
+            normal_level = normal @ rot  # R^T normal: the normal in the level frame
+            sigma_d, sigma_z = use.line_sigma, use.line_sigma_z
+            r[row:row + 2 * k] = (((rel + t) * normal).sum(axis=1) - use.line_offset) / sigma_d
+            j_perp = jac[row:row + 2 * k]
+            j_perp[:, :2] = normal
+            j_perp[:, 2] = normal[:, 1] * rel[:, 0] - normal[:, 0] * rel[:, 1]  # normal . J (w - t)
+            j_perp[:, 4:] = (d_level[..., :2] * normal_level).sum(axis=2).T
+            j_perp /= sigma_d[:, None]
+            row += 2 * k
+            r[row:row + 2 * k] = (level[:, 2] + z) / sigma_z
+            j_height = jac[row:row + 2 * k]
+            j_height[:, 3] = 1.0
+            j_height[:, 4:] = d_level[..., 2].T
+            j_height /= sigma_z[:, None]
+            row += 2 * k
+        if n_prior:
+            assert self.prior is not None and self.prior_info_sqrt is not None
             d = q[:3] - self.prior
             d[2] = normalize_rad(float(d[2]))
-            parts.append(self.prior_info_sqrt @ d)
-        parts.append((q[3:] - self.nuisance_prior) / _NUISANCE_SIGMA)
-        return np.concatenate(parts)
+            r[row:row + 3] = self.prior_info_sqrt @ d
+            jac[row:row + 3, :3] = self.prior_info_sqrt
+            row += 3
+        r[row:] = (q[3:] - self.nuisance_prior) / _NUISANCE_SIGMA
+        jac[row:, 3:] = _NUISANCE_JAC
+        self._last = (key, r, jac)
+        return r, jac
+
+    def residuals(self, q: np.ndarray) -> np.ndarray:
+        """The normalised residuals (M,) alone (:meth:`residuals_and_jacobian` says their order)."""
+        return self.residuals_and_jacobian(q)[0]
 
     def measurement_count(self) -> int:
         return 3 * int(self.lm_keep.sum()) + 4 * int((self.line_match >= 0).sum())
@@ -323,15 +463,10 @@ def _gauss_newton(problem: _Problem, q: np.ndarray, iterations: int, reassociate
     for it in range(iterations):
         if reassociate and it < 3:
             problem.associate(q)
-        r = problem.residuals(q)
-        jac = np.empty((len(r), _N_PARAMS))
-        for k in range(_N_PARAMS):
-            step = np.zeros(_N_PARAMS)
-            step[k] = _FD_STEP[k]
-            jac[:, k] = (problem.residuals(q + step) - r) / _FD_STEP[k]
+        r, jac = problem.residuals_and_jacobian(q)
         jtj = jac.T @ jac
         try:
-            delta = -np.linalg.solve(jtj + 1e-9 * np.eye(_N_PARAMS), jac.T @ r)
+            delta = -np.linalg.solve(jtj + _GN_DAMPING, jac.T @ r)
         except np.linalg.LinAlgError:
             break
         q = q + delta

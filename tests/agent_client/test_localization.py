@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from agent_client import localization
 from agent_client.localization import (
     KIDNAP_FRAMES,
     VisionLocalizationSource,
@@ -130,6 +131,80 @@ def test_a_wrong_landmark_is_dropped_as_an_outlier():
     fit = fit_pose(obs, np.array([x, y, 0.0]), np.diag([0.04, 0.04, 0.01]))
     assert fit is not None and fit.outliers >= 1 and fit.landmarks_used == 3
     assert _pose_error(fit.pose, x, y, heading)[0] < 0.03
+
+
+def _random_frames(count: int, seed: int) -> list[tuple[VisionObservations, np.ndarray]]:
+    """``count`` noisy frames of random poses, leans and head angles that show two or more landmarks and
+    three or more lines, each with its true parameters (6,) (x m, y m, heading rad, height m, pitch rad, roll rad)."""
+    rng = np.random.default_rng(seed)
+    frames: list[tuple[VisionObservations, np.ndarray]] = []
+    while len(frames) < count:
+        x, y, heading = rng.uniform(-13.0, 13.0), rng.uniform(-9.0, 9.0), rng.uniform(-180.0, 180.0)
+        pitch, roll = rng.uniform(-0.12, 0.12), rng.uniform(-0.06, 0.06)
+        hj1, hj2 = rng.uniform(-60.0, 60.0), rng.uniform(-20.0, 20.0)
+        obs = _obs(_see(x, y, heading, pitch_rad=pitch, roll_rad=roll, hj1_deg=hj1, hj2_deg=hj2,
+                        seed=len(frames)), pitch, roll, hj1, hj2)
+        if len(obs.landmark_names) >= 2 and len(obs.line_ends_cam) >= 3:
+            frames.append((obs, np.array([x, y, math.radians(heading), 0.35, pitch, roll])))
+    return frames
+
+
+@pytest.mark.fast
+def test_analytic_jacobian_matches_finite_differences():
+    """The fit's Jacobian (bearing/range/elevation of landmarks, line distances and heights, priors) equals
+    central differences of its residuals, away from the optimum too (a wrong sign or frame fails this)."""
+    rng = np.random.default_rng(5)
+    for obs, truth in _random_frames(4, seed=11):
+        pitch, roll = truth[4], truth[5]
+        lean, d_lean = localization._lean_and_derivatives(pitch, roll)
+        np.testing.assert_allclose(lean, lean_matrix(pitch, roll), atol=1e-15)
+        problem = localization._Problem(obs, truth[:3] + [0.1, -0.1, 0.05], np.diag([0.04, 0.04, 0.01]), True)
+        problem.associate(problem.start(truth[:3]))
+        assert (problem.line_match >= 0).sum() >= 2
+        for _ in range(3):
+            q = truth + rng.normal(0.0, [0.05, 0.05, 0.02, 0.01, 0.02, 0.02])
+            r, jac = problem.residuals_and_jacobian(q)
+            assert jac.shape == (len(r), 6)
+            numeric = np.empty_like(jac)
+            for k in range(6):
+                step = np.zeros(6)
+                step[k] = 1e-6
+                numeric[:, k] = (problem.residuals(q + step) - problem.residuals(q - step)) / 2e-6
+            np.testing.assert_allclose(jac, numeric, rtol=1e-5, atol=1e-6 * np.abs(numeric).max())
+
+
+class _NumericJacobianProblem(localization._Problem):
+    """The fit's problem with the Jacobian by forward differences of its residuals (the implementation before
+    the analytic one): the reference the analytic fit is compared with."""
+
+    def residuals_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        r = super().residuals_and_jacobian(q)[0].copy()
+        jac = np.empty((len(r), 6))
+        for k, h in enumerate([1e-5, 1e-5, 1e-6, 1e-5, 1e-6, 1e-6]):
+            step = np.zeros(6)
+            step[k] = h
+            jac[:, k] = (super().residuals_and_jacobian(q + step)[0] - r) / h
+        return r, jac
+
+
+@pytest.mark.fast
+def test_fit_with_analytic_jacobian_equals_the_numeric_jacobian_fit(monkeypatch):
+    """Same frames, same priors: the analytic-Jacobian fit lands where the finite-difference one does, with the
+    same covariance, matches and outliers."""
+    cases = []
+    for obs, truth in _random_frames(4, seed=23):
+        prior = truth[:3] + [0.2, -0.15, math.radians(4.0)]
+        cases += [(obs, None, None, True), (obs, prior, np.diag([0.09, 0.09, 0.01]), True), (obs, None, None, False)]
+    fast = [fit_pose(obs, prior, cov, use_lines=lines) for obs, prior, cov, lines in cases]
+    monkeypatch.setattr(localization, "_Problem", _NumericJacobianProblem)
+    reference = [fit_pose(obs, prior, cov, use_lines=lines) for obs, prior, cov, lines in cases]
+    for a, b in zip(fast, reference, strict=True):
+        assert a is not None and b is not None
+        np.testing.assert_allclose(a.pose, b.pose, atol=1e-6)
+        np.testing.assert_allclose(a.height_lean, b.height_lean, atol=1e-6)
+        np.testing.assert_allclose(a.cov, b.cov, rtol=1e-3, atol=1e-12)
+        assert (a.landmarks_used, a.lines_used, a.outliers) == (b.landmarks_used, b.lines_used, b.outliers)
+        assert a.prior_chi2 == pytest.approx(b.prior_chi2, rel=1e-4, abs=1e-6)
 
 
 @pytest.mark.fast
