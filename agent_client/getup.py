@@ -61,8 +61,12 @@ SETTLE_MAX_S = 1.0
 #: Longest wait after a motion for the robot to be upright and still, s; then the walk takes over
 #: (or, lying again, a retry).
 VERIFY_MAX_S = 1.0
-#: Low-pass time constant of the gravity direction, s (ACC is noisy while limbs hit the ground).
-GRAVITY_FILTER_S = 0.06
+#: Low-pass time constants of the gravity direction (carried through rotations by the gyro), s: short
+#: while the gyro is still (ACC is then mostly gravity), long while the torso turns (ACC then also
+#: reads the torso's own acceleration: a robot rocking on its feet reads 10-15 deg too far forward
+#: through the short one).
+GRAVITY_FILTER_STILL_S = 0.06
+GRAVITY_FILTER_MOVING_S = 0.3
 #: Servo P gain of the get-up motions, rad/s per degree of error (the walk uses 0.15; get-ups need to
 #: follow fast keyframes, so stiffer, still clamped to each joint's speed limit).
 GETUP_GAIN = 0.5
@@ -277,9 +281,14 @@ class GetUp:
         self.reset()
 
     def reset(self) -> None:
-        """Back to watching, with no gravity estimate (after a beam or a trainer reset)."""
+        """Back to watching, the torso upright (after a beam or a trainer reset, which leave it so).
+
+        The gravity estimate starts at level, as the walk's tilt filter does after a beam: started
+        from the first ACC reading (over TCP a landing shock, 55-65 deg off), the slow filter kept it
+        tilted for more than 5 cycles, a fall right after the beam.
+        """
         self.state = GetUpState.WATCHING
-        self._gravity: np.ndarray | None = None
+        self._gravity = np.array([0.0, 0.0, GRAVITY_MPS2])
         self._fallen_cycles = 0
         self._still_cycles = 0
         self._state_s = 0.0
@@ -304,8 +313,6 @@ class GetUp:
         self.stood_up = False
         self._observe(acc_mps2, gyro_dps)
         self._state_s += self.dt_s
-        if self._gravity is None:
-            return None
         tilt = tilt_from_gravity_deg(self._gravity)
         if self.state is GetUpState.WATCHING:
             self._fallen_cycles = self._fallen_cycles + 1 if tilt > FALL_TILT_DEG else 0
@@ -340,8 +347,8 @@ class GetUp:
             self.state, self._state_s, self._fallen_cycles = GetUpState.VERIFYING, 0.0, 0
             return targets
         # VERIFYING: hold the last pose until upright and still, or retry after a confirmed fall.
-        # One tilted reading is no fall: during the motion most ACC readings fail the gate, so the
-        # filtered gravity can still say "lying" for a few cycles after the robot is up.
+        # One tilted reading is no fall: the gravity estimate can lag a few cycles behind a robot that
+        # just came up (the gyro carries it, but the ACC readings that pass the gate are few).
         self._fallen_cycles = self._fallen_cycles + 1 if tilt > FALL_TILT_DEG else 0
         if tilt < UPRIGHT_TILT_DEG and self._still_cycles >= STILL_CYCLES:
             self._finish()
@@ -366,14 +373,19 @@ class GetUp:
         gyro = np.asarray(gyro_dps, dtype=float)
         still = bool(np.isfinite(gyro).all() and float(np.abs(gyro).max()) < STILL_GYRO_DPS)
         self._still_cycles = self._still_cycles + 1 if still else 0
+        if np.isfinite(gyro).all():
+            # Carry the gravity direction through this cycle's rotation (a vector fixed in the world
+            # turns by -omega dt in the torso frame): while limbs hit the ground most ACC readings
+            # fail the gate, and without this the estimate would lag the torso by a whole motion.
+            # (dg/dt = -omega x g, one Euler step, length kept: at 400 deg/s a cycle turns 8 deg).
+            turned = self._gravity - np.cross(np.radians(gyro), self._gravity) * self.dt_s
+            self._gravity = turned * (np.linalg.norm(self._gravity) / np.linalg.norm(turned))
         norm = float(np.linalg.norm(acc))
         if not (math.isfinite(norm) and abs(norm - GRAVITY_MPS2) < ACC_GATE_MPS2):
             return
-        if self._gravity is None:
-            self._gravity = acc.copy()
-        else:
-            a = self.dt_s / (GRAVITY_FILTER_S + self.dt_s)
-            self._gravity = (1.0 - a) * self._gravity + a * acc
+        tau_s = GRAVITY_FILTER_STILL_S if still else GRAVITY_FILTER_MOVING_S
+        a = self.dt_s / (tau_s + self.dt_s)
+        self._gravity = (1.0 - a) * self._gravity + a * acc
 
     def _start(self, state: GetUpState, motion: Motion, joint_deg: Mapping[str, float]) -> None:
         self.state, self._state_s = state, 0.0

@@ -110,6 +110,37 @@ def test_a_stale_lying_gravity_after_the_motion_is_no_fall():
     assert up.successes == 1
 
 
+@pytest.mark.fast
+def test_gravity_follows_the_gyro_while_acc_is_gated_out():
+    """A fall whose ACC readings all fail the 1 g gate (limbs hitting the ground) is still seen: the
+    gravity estimate turns with the gyro (here 90 deg forward in 0.5 s), and the posture is right."""
+    up = GetUp(0)
+    joints = dict.fromkeys(default_motions(0)[Posture.FACE_DOWN].keyframes[0].targets_deg, 0.0)
+    impact = np.array([0.0, 0.0, 3.0 * G])
+    for _ in range(25):
+        up.update(impact, np.array([-180.0, 0.0, 0.0]), joints)  # d pitch/dt = -w_x: tipping forward
+    for _ in range(FALL_CONFIRM_CYCLES + 1):
+        up.update(impact, np.zeros(3), joints)
+    assert up.active
+    for _ in range(60):
+        up.update(np.array([0.0, -G, 0.0]), np.zeros(3), joints)
+    assert up.posture is Posture.FACE_DOWN
+
+
+@pytest.mark.fast
+def test_a_landing_shock_after_a_beam_is_no_fall():
+    """After reset (a beam) the estimate starts upright: one shock reading 65 deg off that passes the
+    gate, then readings that fail it, must not count as a fall."""
+    up = GetUp(0)
+    joints = dict.fromkeys(default_motions(0)[Posture.FACE_UP].keyframes[0].targets_deg, 0.0)
+    spin = np.array([40.0, 0.0, 0.0])
+    up.update(np.array([0.0, -8.8, 4.1]), spin, joints)
+    for _ in range(3 * FALL_CONFIRM_CYCLES):
+        up.update(np.array([0.0, 0.0, 2.5 * G]), spin, joints)
+        spin = -spin  # rocking, no net turn
+    assert not up.active
+
+
 # --- over localhost -------------------------------------------------------------------------------
 
 
@@ -125,16 +156,16 @@ def gt_server(tmp_path_factory):
         sp.stop(signal.SIGKILL, timeout_s=5)
 
 
-# The TCP path is the same physics as bench/getup.py (this run's trace matches an in-process replay
-# to 0.1 deg for the first second); what differs from run to run is the cycle in which the monitor's
-# gfReset lands (wall-clock timing), so the start state varies. Measured here: face down stood and
-# walked on in 3 of 4 runs; face up stood in none (it comes up rocking and falls from the stand pose
-# in this start; 9-10/10 in-process). Not strict for that reason.
+# The TCP path is the same physics as bench/getup.py (a TCP trace matches an in-process replay to
+# 0.1 deg for the first second); what differs from run to run is the cycle in which the monitor's
+# gfReset lands (wall-clock timing), so the start state varies. Measured here (commit of the
+# gyro-carried gravity estimate): face down stood and walked on in 11 of 11 runs; face up in 6 of 16
+# (in the others the face-up motion ends falling forward, and the face-down retry stands at 5-7 s).
 @pytest.mark.parametrize("pitch", [
-    pytest.param(-90.0, marks=pytest.mark.xfail(strict=False, reason="face up: this start comes up rocking "
-                                                 "and falls from the stand pose (bench/getup.py: 9-10/10)")),
-    pytest.param(90.0, marks=pytest.mark.xfail(strict=False, reason="face down: stands every run, falls on "
-                                                "the first steps in about 1 run of 4 (bench/getup.py: 6-10/10)")),
+    pytest.param(-90.0, marks=pytest.mark.xfail(strict=False, reason="face up: in about 2 runs of 3 this start's "
+                                                 "motion ends falling forward; the retry stands after 4 s "
+                                                 "(bench/getup.py: 8-10/10)")),
+    90.0,
 ])
 def test_lying_robot_stands_up_and_walks_on(gt_server, pitch):
     agent = NaoAgent(AgentConfig(port=gt_server.agent_port, command=(1.0, 0.0, 0.0), get_up=True,
