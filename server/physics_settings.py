@@ -64,8 +64,9 @@ class PhysicsSettings:
     #: Ground as a static box (top face z = 0) instead of an infinite plane: box-box collision gives
     #: the foot its full set of corner contacts every step (the plane adds them one per step).
     ground_box: bool = True
-    #: Half the side of the square ground box, m (the field with border walls spans +-25 m).
-    ground_half_size_m: float = 30.0
+    #: Half the side of the square ground box, m. SimSpark's ground is an endless plane; 60 m leaves a
+    #: robot walking a minute straight from its own half (about 53 m) on the ground.
+    ground_half_size_m: float = 60.0
     #: Coulomb friction of the ground (multiplied with the other body's coefficient).
     ground_lateral_friction: float = 1.0
     #: Restitution of the ground; pybullet multiplies restitutions, robots have 0, the ball 0.8.

@@ -28,8 +28,8 @@ from typing import Any
 from nao.model import BEAM_TORSO_HEIGHT_M
 from server.game_state import TEAM_YAW_OFFSET_DEG
 
-#: Beyond the 60 m x 60 m ground with a margin, m.
-MAX_XY_M = 40.0
+#: Beyond the 120 m x 120 m ground (PhysicsSettings.ground_half_size_m) with a margin, m.
+MAX_XY_M = 70.0
 #: A torso or ball this far below the floor has fallen through it, m.
 MIN_Z_M = -1.0
 MAX_Z_M = 50.0
