@@ -11,7 +11,10 @@ bench only watches each perception:
 * **missed cycles**: server steps the agent did not answer in time, from the server time
   ``time (now t)`` of consecutive answered perceptions (a gap of k cycles is k - 1 missed);
   the largest gap too;
-* **compute**: the agent's own parse + act time per cycle (mean and max, ms).
+* **compute**: the agent's own parse + act time per cycle (mean and max, ms);
+* **steps on old commands**: from the server's log line when the agent disconnects, the robot's
+  physics steps that had no new message since the step before: an answer that came after the step
+  it was meant for acts a cycle late, though no perception went unanswered.
 
 ``--emulate`` replays the two real-time faults deterministically, in-process (the server's
 World, the walk engine and servo as the agent runs them, the command answering perception k
@@ -22,7 +25,8 @@ next step began, so that step runs on the previous, sticky velocities; with prob
 
 Finding (docs/walk_engine.md, "Real time"): the tuned gaits step every 2.2-3.9 cycles
 (``phase_length`` 45-78 ms), and one cycle of stale velocities at some phases of the step is
-enough to fall 1-2 s later; a real-time walk next to two hogs misses 5-20 % of cycles.
+enough to fall 1-2 s later; a real-time walk next to two hogs missed 5-20 % of cycles before the
+agent's vision fit got 3.4x cheaper (2026-12-18: none missed).
 
 Usage::
 
@@ -37,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import subprocess
 import sys
 import time
@@ -81,6 +86,24 @@ class TrialResult:
     compute_ms_mean: float
     compute_ms_max: float
     gaps: dict[int, int] = field(default_factory=dict)  # gap in cycles -> how often
+    #: From the server's log: physics steps of the robot, and of those the ones on old commands (the
+    #: answer came after the step it was meant for: late, though every perception was answered).
+    server_steps: int | None = None
+    stale_steps: int | None = None
+
+
+_STALE_LINE = re.compile(r": (\d+) of its robot's (\d+) physics steps ran on old commands")
+
+
+def stale_steps_from_log(server: LocalServer, wait_s: float = 3.0) -> tuple[int, int] | None:
+    """(stale steps, steps) from the server's disconnect line for the agent, or None if it did not come."""
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline:
+        m = _STALE_LINE.search(server.log_tail(50))
+        if m:
+            return int(m.group(1)), int(m.group(2))
+        time.sleep(0.1)
+    return None
 
 
 def start_hogs(n: int) -> list[subprocess.Popen[bytes]]:
@@ -165,6 +188,7 @@ def run_trial(trial: int, args: argparse.Namespace) -> TrialResult:
         finally:
             agent.close()
             stop_hogs(hogs)
+        stale = stale_steps_from_log(server)
     s = agent.stats
     missed = sum((g - 1) * n for g, n in watch.gaps.items())
     walked_s = (watch.now_s - watch.walk_start_s) if watch.walk_start_s is not None else 0.0
@@ -173,6 +197,7 @@ def run_trial(trial: int, args: argparse.Namespace) -> TrialResult:
         walked_s=walked_s, distance_m=watch.distance_m, answered_cycles=watch.answered, missed_cycles=missed,
         largest_gap_cycles=max(watch.gaps, default=0), skipped_perceptions=s.skipped_perceptions,
         compute_ms_mean=s.compute_ms_mean, compute_ms_max=1000.0 * s.compute_s_max, gaps=dict(sorted(watch.gaps.items())),
+        stale_steps=stale[0] if stale else None, server_steps=stale[1] if stale else None,
     )
 
 
@@ -272,7 +297,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"trial {k}: {f'FELL at {r.fell_at_s:.1f} s' if r.fell else 'no fall'}, walked {r.walked_s:.1f} s "
               f"{r.distance_m:.1f} m; missed {r.missed_cycles} cycles ({missed_pct:.1f} %), largest gap "
               f"{r.largest_gap_cycles} cycles, skipped {r.skipped_perceptions}; compute {r.compute_ms_mean:.2f} ms "
-              f"mean, {r.compute_ms_max:.1f} max; gaps {r.gaps}; wall {time.monotonic() - wall:.0f} s", flush=True)
+              f"mean, {r.compute_ms_max:.1f} max; gaps {r.gaps}; steps on old commands "
+              f"{r.stale_steps if r.stale_steps is not None else '?'} of {r.server_steps or '?'}; "
+              f"wall {time.monotonic() - wall:.0f} s", flush=True)
     falls = sum(r.fell for r in results)
     print(f"{len(results)} trials, {args.hogs} hogs, type {args.type}: {falls} falls; "
           f"missed cycles {sum(r.missed_cycles for r in results)} in total, "

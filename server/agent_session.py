@@ -225,6 +225,29 @@ class PerceptionState:
     perceptor_cycle: int = 0
 
 
+@dataclass
+class AnswerTiming:
+    """How often the robot's physics stepped on old commands (in real time: the agent's answer came late).
+
+    Counted from the agent's first message after its robot exists. SimSpark's effectors are sticky, so
+    a step with no new message since the previous step runs the previous velocities again.
+    """
+
+    #: A message arrived since the last physics step of this robot.
+    fresh: bool = False
+    #: Physics steps of this robot since its first message.
+    steps: int = 0
+    #: Of those, steps with no new message since the step before.
+    stale_steps: int = 0
+
+    def step(self) -> None:
+        """One physics step of the robot: count it (and whether it had a new message)."""
+        if self.steps or self.fresh:
+            self.steps += 1
+            self.stale_steps += not self.fresh
+        self.fresh = False
+
+
 class AgentSession(Connection):
     """An agent connection: its robot (after ``scene``), uniform (after ``init``) and sync state."""
 
@@ -243,6 +266,7 @@ class AgentSession(Connection):
         self.uniform: Uniform | None = None
         self.sync = SyncState()
         self.perception = PerceptionState()
+        self.timing = AnswerTiming()
 
     @property
     def handshaken(self) -> bool:

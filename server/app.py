@@ -362,6 +362,9 @@ class SimServer:
         for world in worlds:
             world.step()
             self._check_health(world)
+        for a in agents:
+            if a.robot is not None and not a.closed:
+                a.timing.step()
         self.game.advance(self.cycle_s)
         if self._shared_world is not None:
             self.referee.update(self.game, self._shared_world, self.cycle_s)
@@ -584,6 +587,11 @@ class SimServer:
         if conn.closed:
             return
         self.log_limit.log(log, level, "disconnected", "%s disconnected: %s", conn.label(), reason)
+        if isinstance(conn, AgentSession) and conn.timing.steps:
+            # In real time a late answer shows here (its commands act a cycle later), not as a missed perception.
+            t = conn.timing
+            log.info("%s: %d of its robot's %d physics steps ran on old commands (no new message since the "
+                     "step before)", conn.label(), t.stale_steps, t.steps)
         if conn.events:
             try:
                 self._sel.unregister(conn.sock)
@@ -645,6 +653,8 @@ class SimServer:
             a.report(Problem("non-ascii", "message has non-ASCII bytes; they were replaced"))
             text = frame.decode("ascii", errors="replace")
         robot = a.robot
+        if robot is not None:
+            a.timing.fresh = True
         msg = parse_agent_message(text, robot.hinge_effectors if robot is not None else None,
                                   max_tokens=AGENT_MAX_TOKENS)
         for problem in msg.problems:

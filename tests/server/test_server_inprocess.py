@@ -157,3 +157,29 @@ def test_internal_error_drops_only_that_agent(inproc, caplog):
         assert 1 not in world.robots
         times = [a.exchange("(syn)").time_s for _ in range(3)]
         assert times[2] > times[0]
+
+
+def test_answer_timing_counts_steps_on_old_commands():
+    """AnswerTiming: counting starts at the first message; a step with no new message since the last one is stale."""
+    from server.agent_session import AnswerTiming
+
+    t = AnswerTiming()
+    t.step()  # before any message: not counted
+    assert (t.steps, t.stale_steps) == (0, 0)
+    for fresh in (True, False, True, True, False, False):
+        t.fresh = fresh or t.fresh
+        t.step()
+    assert (t.steps, t.stale_steps) == (6, 3)
+
+
+def test_lockstep_agent_never_steps_on_old_commands(inproc, caplog):
+    """In sync mode every step follows the agent's answer: the disconnect log says 0 stale steps."""
+    server, _ = inproc
+    caplog.set_level(logging.INFO, logger="server")
+    with RawAgent(server.address()[1]) as a:
+        a.handshake(0, team="Sync")
+        for _ in range(20):
+            a.exchange("(he1 0.1)(syn)")
+    assert wait_until(lambda: any("physics steps ran on old commands" in r.getMessage() for r in caplog.records), 5.0)
+    line = next(r.getMessage() for r in caplog.records if "physics steps ran on old commands" in r.getMessage())
+    assert ": 0 of its robot's " in line, line
