@@ -47,6 +47,7 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -60,6 +61,9 @@ from nao.spatial import tilt_deg
 from server.world import World
 from walk_engine import SensorInput, WalkCommand, WalkEngine, load_params
 from walk_engine.tilt import TiltEstimator
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from server_throughput import process_cpu_s
 
 FALL_HEIGHT_M = 0.22
 FALL_TILT_DEG = 60.0
@@ -90,6 +94,8 @@ class TrialResult:
     #: answer came after the step it was meant for: late, though every perception was answered).
     server_steps: int | None = None
     stale_steps: int | None = None
+    #: CPU time the hogs got during the trial, s in all.
+    hog_cpu_s: float = 0.0
 
 
 _STALE_LINE = re.compile(r": (\d+) of its robot's (\d+) physics steps ran on old commands")
@@ -111,8 +117,14 @@ def start_hogs(n: int) -> list[subprocess.Popen[bytes]]:
     return [subprocess.Popen([sys.executable, "-c", HOG_CODE], preexec_fn=die_with_parent) for _ in range(n)]
 
 
-def stop_hogs(hogs: Sequence[subprocess.Popen[bytes]]) -> None:
+def stop_hogs(hogs: Sequence[subprocess.Popen[bytes]]) -> float:
+    """Stop the hogs; returns the CPU time they got in all, s (so a run can show they really ran)."""
+    cpu_s = 0.0
     for h in hogs:
+        try:
+            cpu_s += process_cpu_s(h.pid)
+        except (OSError, IndexError, ValueError):
+            pass  # already gone
         h.terminate()
     for h in hogs:
         try:
@@ -120,6 +132,7 @@ def stop_hogs(hogs: Sequence[subprocess.Popen[bytes]]) -> None:
         except subprocess.TimeoutExpired:
             h.kill()
             h.wait()
+    return cpu_s
 
 
 class WalkWatch:
@@ -187,7 +200,7 @@ def run_trial(trial: int, args: argparse.Namespace) -> TrialResult:
             agent.run(on_cycle=watch)
         finally:
             agent.close()
-            stop_hogs(hogs)
+            hog_cpu_s = stop_hogs(hogs)
         stale = stale_steps_from_log(server)
     s = agent.stats
     missed = sum((g - 1) * n for g, n in watch.gaps.items())
@@ -197,7 +210,7 @@ def run_trial(trial: int, args: argparse.Namespace) -> TrialResult:
         walked_s=walked_s, distance_m=watch.distance_m, answered_cycles=watch.answered, missed_cycles=missed,
         largest_gap_cycles=max(watch.gaps, default=0), skipped_perceptions=s.skipped_perceptions,
         compute_ms_mean=s.compute_ms_mean, compute_ms_max=1000.0 * s.compute_s_max, gaps=dict(sorted(watch.gaps.items())),
-        stale_steps=stale[0] if stale else None, server_steps=stale[1] if stale else None,
+        stale_steps=stale[0] if stale else None, server_steps=stale[1] if stale else None, hog_cpu_s=hog_cpu_s,
     )
 
 
@@ -299,6 +312,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"{r.largest_gap_cycles} cycles, skipped {r.skipped_perceptions}; compute {r.compute_ms_mean:.2f} ms "
               f"mean, {r.compute_ms_max:.1f} max; gaps {r.gaps}; steps on old commands "
               f"{r.stale_steps if r.stale_steps is not None else '?'} of {r.server_steps or '?'}; "
+              f"hogs got {r.hog_cpu_s:.0f} s CPU; "
               f"wall {time.monotonic() - wall:.0f} s", flush=True)
     falls = sum(r.fell for r in results)
     print(f"{len(results)} trials, {args.hogs} hogs, type {args.type}: {falls} falls; "

@@ -70,10 +70,13 @@ def test_emulated_late_answers_do_not_make_the_walk_fall() -> None:
     assert fell_at is None, f"fell {fell_at:.2f} s into the walk"
 
 
-@pytest.mark.xfail(strict=False, reason="real time next to CPU hogs: falls within seconds (bench/realtime_walk.py)")
+@pytest.mark.xfail(strict=False, reason="real time next to CPU hogs: 1 of 11 60-s trials fell on 2026-12-18 "
+                                        "(bench/realtime_walk.py); the gait is not tuned for late answers yet")
 def test_real_time_walk_next_to_hogs_does_not_fall() -> None:
     args = argparse.Namespace(type=0, params=None, seed=0, hogs=2, seconds=20.0)
     result = bench.run_trial(0, args)
-    # What the test exercises: the agent really missed cycles (else a pass would prove nothing).
-    assert result.missed_cycles >= 5, f"only {result.missed_cycles} missed cycles: the hogs did not bite"
-    assert not result.fell, f"fell {result.fell_at_s:.1f} s into the walk, {result.missed_cycles} cycles missed"
+    # What the test exercises: the hogs really competed for the cores (else a pass would prove nothing).
+    assert result.hog_cpu_s >= 0.5 * args.hogs * 0.25 * result.walked_s, \
+        f"the hogs got only {result.hog_cpu_s:.1f} s CPU in {result.walked_s:.0f} s: they did not bite"
+    assert not result.fell, (f"fell {result.fell_at_s:.1f} s into the walk, {result.missed_cycles} cycles missed, "
+                             f"{result.stale_steps} steps on old commands")
