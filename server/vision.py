@@ -105,10 +105,6 @@ class Polar:
     h_deg: float
     v_deg: float
 
-    def sexp(self, decimals: int = 2) -> str:
-        d = decimals
-        return f"(pol {fmt_fixed(self.dist_m, d)} {fmt_fixed(self.h_deg, d)} {fmt_fixed(self.v_deg, d)})"
-
 
 @dataclass
 class SeenPlayer:
@@ -130,14 +126,7 @@ class VisionPercept:
 
     def sexp(self, decimals: int = 2) -> str:
         """``(See (G1L (pol ..)) ... (P (team T) (id N) (head (pol ..)) ..) .. (L (pol ..) (pol ..)) ..)``."""
-        d = decimals
-        parts: list[str] = [f"({name} {pol.sexp(d)})" for name, pol in self.objects]
-        for p in self.players:
-            body = " ".join(f"({part} {pol.sexp(d)})" for part, pol in p.parts)
-            parts.append(f"(P (team {p.team_name}) (id {p.unum}) {body})")
-        parts += _training_fields(self.my_pos_m, self.my_orien_deg, self.ball_pos_m, d)
-        parts += [f"(L {a.sexp(d)} {b.sexp(d)})" for a, b in self.lines]
-        return "(See" + "".join(" " + p for p in parts) + ")"
+        return _SeenPoints.of(self).sexp(decimals)
 
     def object(self, name: str) -> Polar | None:
         """The polar coordinates of a static object or the ball (``"B"``), if seen."""
@@ -145,20 +134,6 @@ class VisionPercept:
             if n == name:
                 return pol
         return None
-
-
-def _training_fields(my_pos_m: Vec3 | None, my_orien_deg: float | None, ball_pos_m: Vec3 | None,
-                     decimals: int) -> list[str]:
-    """``(mypos x y z)``, ``(myorien deg)``, ``(ballpos x y z)``: those that are set."""
-    d = decimals
-    parts = []
-    if my_pos_m is not None:
-        parts.append("(mypos " + " ".join(fmt_fixed(c, d) for c in my_pos_m) + ")")
-    if my_orien_deg is not None:
-        parts.append(f"(myorien {fmt_fixed(my_orien_deg, d)})")
-    if ball_pos_m is not None:
-        parts.append("(ballpos " + " ".join(fmt_fixed(c, d) for c in ball_pos_m) + ")")
-    return parts
 
 
 @dataclass
@@ -190,9 +165,26 @@ class _SeenPoints:
             body = " ".join(f"({part} {texts[k + i]})" for i, part in enumerate(names))
             k += len(names)
             parts.append(f"(P (team {team_name}) (id {unum}) {body})")
-        parts += _training_fields(self.my_pos_m, self.my_orien_deg, self.ball_pos_m, decimals)
+        d = decimals
+        if self.my_pos_m is not None:
+            parts.append("(mypos " + " ".join(fmt_fixed(c, d) for c in self.my_pos_m) + ")")
+        if self.my_orien_deg is not None:
+            parts.append(f"(myorien {fmt_fixed(self.my_orien_deg, d)})")
+        if self.ball_pos_m is not None:
+            parts.append("(ballpos " + " ".join(fmt_fixed(c, d) for c in self.ball_pos_m) + ")")
         parts += [f"(L {texts[k + 2 * i]} {texts[k + 2 * i + 1]})" for i in range(self.n_lines)]
         return "(See" + "".join(" " + p for p in parts) + ")"
+
+    @classmethod
+    def of(cls, percept: VisionPercept) -> _SeenPoints:
+        """The points of a :class:`VisionPercept` (so both write their text one way)."""
+        pols = [pol for _, pol in percept.objects]
+        pols += [pol for p in percept.players for _, pol in p.parts]
+        pols += [pol for line in percept.lines for pol in line]
+        return cls([name for name, _ in percept.objects],
+                   [(p.team_name, p.unum, [part for part, _ in p.parts]) for p in percept.players],
+                   len(percept.lines), [(pol.dist_m, pol.h_deg, pol.v_deg) for pol in pols],
+                   percept.my_pos_m, percept.my_orien_deg, percept.ball_pos_m)
 
     def percept(self) -> VisionPercept:
         polars = [Polar(d, h, v) for d, h, v in self.polar]
@@ -208,11 +200,7 @@ class _SeenPoints:
 
 def polar_of(rel: np.ndarray) -> Polar:
     """Polar coordinates of a camera-frame vector ``rel`` (3,), m."""
-    x, y, z = float(rel[0]), float(rel[1]), float(rel[2])
-    d = math.sqrt(x * x + y * y + z * z)
-    h = normalize_deg(math.degrees(math.atan2(y, x)) - 90.0)
-    v = math.degrees(math.atan2(z, math.hypot(x, y)))
-    return Polar(d, h, v)
+    return Polar(*_polar(float(rel[0]), float(rel[1]), float(rel[2])))
 
 
 # Slack on the cone test of clipped points, which lie on the border up to rounding.

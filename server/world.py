@@ -125,6 +125,12 @@ def _rot(orn_xyzw: Sequence[float], client: int) -> np.ndarray:
     return np.asarray(pb.getMatrixFromQuaternion(orn_xyzw, physicsClientId=client)).reshape(3, 3)
 
 
+def _to_body(m: Sequence[float], x: float, y: float, z: float) -> tuple[float, float, float]:
+    """World vector (x, y, z) in a body's frame; ``m`` is ``pb.getMatrixFromQuaternion`` of the body's
+    orientation (row-major body -> world), so this is its transpose times the vector, in plain floats."""
+    return (m[0] * x + m[3] * y + m[6] * z, m[1] * x + m[4] * y + m[7] * z, m[2] * x + m[5] * y + m[8] * z)
+
+
 def _foot_force(points: list, foot_pos_m: Sequence[float], foot_orn_xyzw: Sequence[float]
                 ) -> tuple[np.ndarray, np.ndarray]:
     """(c_m (3,), f_n (3,)) of one FRP body in its own frame from its contact points (pybullet tuples).
@@ -161,12 +167,8 @@ def _foot_force(points: list, foot_pos_m: Sequence[float], foot_orn_xyzw: Sequen
     else:
         cx, cy, cz = mx / len(points), my / len(points), mz / len(points)
     cx, cy, cz = cx - foot_pos_m[0], cy - foot_pos_m[1], cz - foot_pos_m[2]
-    m = pb.getMatrixFromQuaternion(foot_orn_xyzw)  # row-major foot -> world; its transpose maps back
-    c_m = np.array((m[0] * cx + m[3] * cy + m[6] * cz, m[1] * cx + m[4] * cy + m[7] * cz,
-                    m[2] * cx + m[5] * cy + m[8] * cz))
-    f_n = np.array((m[0] * fx + m[3] * fy + m[6] * fz, m[1] * fx + m[4] * fy + m[7] * fz,
-                    m[2] * fx + m[5] * fy + m[8] * fz))
-    return c_m, f_n
+    m = pb.getMatrixFromQuaternion(foot_orn_xyzw)
+    return np.array(_to_body(m, cx, cy, cz)), np.array(_to_body(m, fx, fy, fz))
 
 
 class _Robot:
@@ -368,8 +370,7 @@ class World:
         """Trainer ``(agent (pos ..))``: torso to ``torso_pos_m``, orientation and joints kept, velocities 0."""
         robot = self._robot(robot_id)
         pos = _vec3(torso_pos_m, "torso_pos_m")
-        _, orn = pb.getBasePositionAndOrientation(robot.built.body_id, physicsClientId=self._cid)
-        self._place(robot, pos, orn, self._joint_rad(robot))
+        self._place(robot, pos, self._torso(robot)[1], self._joint_rad(robot))
 
     def reset_robot(self, robot_id: int, torso_pos_m: Sequence[float], model_yaw_deg: float,
                     joint_deg: dict[str, float] | None = None, *, pitch_deg: float = 0.0,
@@ -551,9 +552,7 @@ class World:
         px, py, pz = robot.acc_prev_vel_mps
         dt = self.settings.cycle_s
         ax, ay, az = (vx - px) / dt, (vy - py) / dt, (vz - pz) / dt + self.settings.gravity_mps2
-        m = pb.getMatrixFromQuaternion(torso_orn_xyzw)  # row-major body -> world; its transpose maps back
-        robot.acc_mps2 = np.array((m[0] * ax + m[3] * ay + m[6] * az, m[1] * ax + m[4] * ay + m[7] * az,
-                                   m[2] * ax + m[5] * ay + m[8] * az))
+        robot.acc_mps2 = np.array(_to_body(pb.getMatrixFromQuaternion(torso_orn_xyzw), ax, ay, az))
         robot.acc_prev_vel_mps = (float(vx), float(vy), float(vz))
 
     def _drag_scale(self) -> int:
@@ -618,10 +617,7 @@ class World:
         c = self._cid
         b = robot.built.body_id
         _, orn, _, (wx, wy, wz) = self._torso(robot)
-        m = pb.getMatrixFromQuaternion(orn)  # row-major body -> world; its transpose maps back
-        gyro_dps = np.array((math.degrees(m[0] * wx + m[3] * wy + m[6] * wz),
-                             math.degrees(m[1] * wx + m[4] * wy + m[7] * wz),
-                             math.degrees(m[2] * wx + m[5] * wy + m[8] * wz)))
+        gyro_dps = np.degrees(_to_body(pb.getMatrixFromQuaternion(orn), wx, wy, wz))
         joint_deg = dict(zip(robot.perceptor_names, np.degrees(self._joint_rad(robot)).tolist()))
         frp: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         touching: dict[int, list] = {}
@@ -684,7 +680,7 @@ class World:
             for k, st in zip(moving, states):
                 out[k] = st[0]
         if len(moving) < len(links):
-            base, _ = pb.getBasePositionAndOrientation(b, physicsClientId=c)
+            base = self._torso(robot)[0]
             for k, link in enumerate(links):
                 if link == TORSO_LINK:
                     out[k] = base
@@ -706,21 +702,22 @@ class World:
         pos, _, lin, _ = self._ball_state()
         return np.asarray(pos), np.asarray(lin)
 
+    def _base_state(self, body_id: int) -> tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]]:
+        """A body's base (position m, orientation xyzw, linear m/s, angular rad/s velocity), from pybullet."""
+        pos, orn = pb.getBasePositionAndOrientation(body_id, physicsClientId=self._cid)
+        lin, ang = pb.getBaseVelocity(body_id, physicsClientId=self._cid)
+        return pos, orn, lin, ang
+
     def _ball_state(self) -> tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]]:
-        """The ball's (position m, orientation xyzw, linear m/s, angular rad/s velocity), read once per step."""
+        """The ball's :meth:`_base_state`, read once per step."""
         if self._ball_cache is None:
-            pos, orn = pb.getBasePositionAndOrientation(self._ball, physicsClientId=self._cid)
-            lin, ang = pb.getBaseVelocity(self._ball, physicsClientId=self._cid)
-            self._ball_cache = (pos, orn, lin, ang)
+            self._ball_cache = self._base_state(self._ball)
         return self._ball_cache
 
     def _torso(self, robot: _Robot) -> tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]]:
-        """The robot's torso (position m, orientation xyzw, linear m/s, angular rad/s velocity), read once per step."""
+        """The robot's torso :meth:`_base_state`, read once per step."""
         if robot.torso_state is None:
-            b = robot.built.body_id
-            pos, orn = pb.getBasePositionAndOrientation(b, physicsClientId=self._cid)
-            lin, ang = pb.getBaseVelocity(b, physicsClientId=self._cid)
-            robot.torso_state = (pos, orn, lin, ang)
+            robot.torso_state = self._base_state(robot.built.body_id)
         return robot.torso_state
 
     def set_ball(self, pos_m: Sequence[float] | None = None, vel_mps: Sequence[float] | None = None) -> None:
