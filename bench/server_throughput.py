@@ -36,6 +36,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO_ROOT))
 
@@ -99,6 +101,9 @@ class NullWorld:
     # Poses for vision, hearing and the monitor: every body of a robot at one fixed spot.
     def body_pose(self, robot_id: int, body_name: str):
         return (-5.0 + robot_id, 0.0, 0.5), (0.0, 0.0, 0.0, 1.0)
+
+    def body_positions(self, robot_id: int, body_names):
+        return np.array([self.body_pose(robot_id, n)[0] for n in body_names], dtype=float)
 
     def torso_pose(self, robot_id: int):
         return self.body_pose(robot_id, "torso")

@@ -133,16 +133,11 @@ class AgentSenses:
         if cached is not None and cached[0] == cycle:
             return cached[1]
         robots: list[RobotMarkers] = []
-        # One query for all marker bodies of a robot where the world has it (server.world.World does).
-        positions = getattr(world, "body_positions", None)
         for other in world_agents:
             if other.robot is None or other.uniform is None:
                 continue  # team-less robots are never seen
-            rid = other.robot.robot_id
-            if positions is not None:
-                xyz = [tuple(p) for p in positions(rid, ROBOT_MARKERS).tolist()]
-            else:
-                xyz = [_xyz(world.body_pose(rid, name)[0]) for name in ROBOT_MARKERS]
+            # One query for all marker bodies of the robot.
+            xyz = [tuple(p) for p in world.body_positions(other.robot.robot_id, ROBOT_MARKERS).tolist()]
             parts = tuple(zip(ROBOT_MARKERS, xyz))
             robots.append(RobotMarkers(other.id, other.uniform.team_name, other.uniform.unum, parts))
         self._marker_cache[world] = (cycle, robots)
@@ -165,7 +160,3 @@ class AgentSenses:
         if hub is None:
             return ""
         return "".join(m.sexp(self.decimals) for m in hub.collect(a.id))
-
-
-def _xyz(pos: Any) -> tuple[float, float, float]:
-    return float(pos[0]), float(pos[1]), float(pos[2])

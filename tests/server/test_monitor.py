@@ -273,6 +273,9 @@ class _FakeWorld:
     def body_pose(self, robot_id: int, name: str):
         return self.torso + np.asarray(nao_model(0).body(name).pos_m), np.array([0.0, 0.0, 0.0, 1.0])
 
+    def body_positions(self, robot_id, names):
+        return np.array([self.body_pose(robot_id, n)[0] for n in names], dtype=float)
+
     def ball_state(self):
         return np.array([0.0, 0.0, 0.042]), np.zeros(3)
 

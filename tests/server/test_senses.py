@@ -30,6 +30,9 @@ class StandingWorld:
         rot = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # model yaw -90
         return self.torso[robot_id] + rot @ rel, np.asarray(yaw_quat_xyzw(-90.0))
 
+    def body_positions(self, robot_id, names):
+        return np.array([self.body_pose(robot_id, n)[0] for n in names], dtype=float)
+
     def torso_pose(self, robot_id: int):
         return self.body_pose(robot_id, "torso")
 

@@ -11,6 +11,7 @@ import threading
 from collections.abc import Iterator
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 from helpers_agent import RawAgent, drive_until_answered, wait_until
 
@@ -64,6 +65,9 @@ class FakeWorld:
     # Poses for vision, hearing and the monitor (issue #3): every body at one fixed spot, ball at the centre.
     def body_pose(self, rid, body_name):
         return (-5.0 + rid, 0.0, 0.5), (0.0, 0.0, 0.0, 1.0)
+
+    def body_positions(self, robot_id, names):
+        return np.array([self.body_pose(robot_id, n)[0] for n in names], dtype=float)
 
     def torso_pose(self, rid):
         return self.body_pose(rid, "torso")
