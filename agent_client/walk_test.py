@@ -2,8 +2,9 @@
 
 Per trial: a fresh robot (a new agent connection, so the server builds a new
 one) is beamed facing +x, stands for ``--settle-s`` to settle, then walks at full
-forward command (1, 0, 0), with a proportional turn command that holds heading
-+x (``--heading-hold GAIN``, 0 for none). The trial ends when the torso has covered
+forward command (1, 0, 0), with a turn command that holds the start line
+(``--heading-hold GAIN``, 0 for none; ``--line-gain``), damped by the heading's
+rate (``--heading-rate-gain``). The trial ends when the torso has covered
 ``--distance`` metres along +x from where it stood, when it falls (torso below
 ``--fall-height-m`` or its up axis tilted more than ``--fall-tilt-deg``), or at
 ``--timeout-s`` simulated seconds.
@@ -121,6 +122,11 @@ class WalkTestConfig:
     line_gain_rad_per_m: float = 0.5
     #: The largest heading target the line hold asks for, rad.
     line_max_heading_rad: float = math.radians(20.0)
+    #: Turn command per rad/s of heading rate (the hold's damping; 0: heading and line terms only). Without it
+    #: type 1's heading swung at 0.6 Hz and grew until it fell (4 of 20); 0.1-0.2 held it (0 of 60, issue 11).
+    heading_rate_gain_s: float = 0.15
+    #: Cycles over which that rate is measured (one gait cycle cancels the per-step yaw sway).
+    heading_rate_window_cycles: int = 10
     #: Steer on the server's ground truth instead of the agent's own estimate (for comparisons).
     steer_ground_truth: bool = False
     servo_gain: float | None = None
@@ -196,16 +202,17 @@ def _choose_steering(seen: list[Perception], robot_type: int) -> PositionSource:
     return leg_odometry(robot_type)
 
 
-def line_hold_turn(pose: TorsoPose, line_y_m: float, cfg: WalkTestConfig) -> float:
+def line_hold_turn(pose: TorsoPose, line_y_m: float, cfg: WalkTestConfig, heading_rate_rps: float = 0.0) -> float:
     """Turn command that steers back onto the line y = ``line_y_m`` heading +x, in [-1, 1].
 
     The law is :func:`walk_engine.steering.line_hold_turn` (heading target
-    ``-clip(line_gain * (y - line_y), +-line_max_heading)``, gain ``heading_hold_gain``).
+    ``-clip(line_gain * (y - line_y), +-line_max_heading)``, gain ``heading_hold_gain``, minus
+    ``heading_rate_gain_s`` x ``heading_rate_rps``).
     """
     return steering.line_hold_turn(
         float(pose.pos_m[1]) - line_y_m, math.radians(pose.heading_deg), 0.0, heading_gain=cfg.heading_hold_gain,
         line_gain_rad_per_m=cfg.line_gain_rad_per_m, max_correction_rad=cfg.line_max_heading_rad,
-        turn0=cfg.command[2])
+        turn0=cfg.command[2], heading_rate_rps=heading_rate_rps, rate_gain_s=cfg.heading_rate_gain_s)
 
 
 def run_trial(cfg: WalkTestConfig, host: str, port: int, trial: int, trace: TextIO | None = None) -> TrialResult:
@@ -260,6 +267,7 @@ def run_trial(cfg: WalkTestConfig, host: str, port: int, trial: int, trace: Text
         play_on_sent_cycle = 0
         agent.set_command(*cfg.command)
         turn = cfg.command[2]
+        heading_rate = steering.HeadingRate(cfg.heading_rate_window_cycles)
         fell = reached = False
         max_drift_m = 0.0
         progress_m = 0.0
@@ -301,8 +309,9 @@ def run_trial(cfg: WalkTestConfig, host: str, port: int, trial: int, trace: Text
                             f"{steer_pose.pos_m[1]:.4f},{steer_pose.heading_deg:.2f}\n")
             if elapsed_s >= cfg.timeout_s:
                 break
+            rate_rps = heading_rate.update(math.radians(steer_pose.heading_deg))
             if cfg.heading_hold_gain > 0.0 and math.isfinite(steer_pose.heading_deg):
-                turn = line_hold_turn(steer_pose, line_y_m, cfg)
+                turn = line_hold_turn(steer_pose, line_y_m, cfg, rate_rps)
                 agent.set_command(cfg.command[0], cfg.command[1], turn)
             agent.act(perception)
         loc_median = loc_p95 = None
@@ -487,6 +496,10 @@ def build_parser() -> argparse.ArgumentParser:
                          "agent's own estimate (default %(default)s; 0: pure forward command)")
     ap.add_argument("--line-gain", type=float, default=0.5, metavar="RAD_PER_M",
                     help="heading target per metre off the start line (default %(default)s; 0: heading only)")
+    ap.add_argument("--heading-rate-gain", type=float, default=WalkTestConfig.heading_rate_gain_s, metavar="S",
+                    help="the hold's damping: turn -= S * heading rate (rad/s) (default %(default)s; 0: none)")
+    ap.add_argument("--heading-rate-window", type=int, default=WalkTestConfig.heading_rate_window_cycles,
+                    metavar="CYCLES", help="cycles the heading rate is measured over (default %(default)s)")
     ap.add_argument("--steer-ground-truth", action="store_true",
                     help="steer on the server's GT perceptor instead of the agent's estimate (comparisons only)")
     ap.add_argument("--servo-gain", type=float, default=None, metavar="K",
@@ -515,11 +528,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         heading_hold_gain=args.heading_hold, trace_path=args.trace, servo_gain=args.servo_gain,
         servo_predict=args.servo_predict, beam_noise=args.beam_noise, monitor_port=args.monitor_port,
         line_gain_rad_per_m=args.line_gain, steer_ground_truth=args.steer_ground_truth,
+        heading_rate_gain_s=args.heading_rate_gain, heading_rate_window_cycles=args.heading_rate_window,
     )
     if args.monitor_port is not None and args.host is None:
         ap.error("--monitor-port needs --host (the server started here needs no play mode)")
     if args.heading_hold < 0:
         ap.error("--heading-hold must be >= 0")
+    if args.heading_rate_gain < 0:
+        ap.error("--heading-rate-gain must be >= 0")
+    if args.heading_rate_window < 1:
+        ap.error("--heading-rate-window must be >= 1 cycle")
 
     trials: list[TrialResult] = []
     error, code = run_measurement(lambda: run_walk_test(cfg, trials))

@@ -222,6 +222,20 @@ def test_line_hold_steers_back_to_the_line_not_just_the_heading():
     assert turn(-3.0, 120.0) == -1.0  # and the command is clipped
 
 
+@pytest.mark.fast
+def test_line_hold_is_damped_by_the_heading_rate_by_default():
+    from agent_client.position import TorsoPose
+    from agent_client.walk_test import build_parser, line_hold_turn
+
+    cfg = WalkTestConfig()
+    assert cfg.heading_rate_gain_s > 0  # issue 11: the undamped hold swung type 1's heading until it fell
+    on_line = TorsoPose(np.array([0.0, -3.0, 0.35]), 0.0, 0.0)
+    assert line_hold_turn(on_line, -3.0, cfg, 0.5) == pytest.approx(-0.5 * cfg.heading_rate_gain_s)
+    assert line_hold_turn(on_line, -3.0, cfg, math.nan) == 0.0
+    args = build_parser().parse_args(["--heading-rate-gain", "0", "--heading-rate-window", "6"])
+    assert args.heading_rate_gain == 0.0 and args.heading_rate_window == 6
+
+
 def test_set_play_mode_reaches_the_server_and_monitor_port_needs_host():
     import socket
 

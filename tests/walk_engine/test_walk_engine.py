@@ -244,3 +244,26 @@ def test_line_hold_turn_steers_back_onto_the_line() -> None:
     assert line_hold_turn(0.0, float("nan"), 0.0, turn0=0.3, **kw) == 0.3
     # A line heading +y, robot on it facing +x: turn left by the 90 deg error, saturated.
     assert line_hold_turn(0.0, 0.0, math.pi / 2, **kw) == 1.0
+
+
+def test_line_hold_rate_term_damps_and_heading_rate_cancels_one_gait_cycle_of_sway() -> None:
+    """The hold's rate term opposes the turning, and HeadingRate averages a window (sway cancelled, wrap-safe)."""
+    import math
+
+    from walk_engine.steering import HeadingRate, line_hold_turn
+
+    kw = {"heading_gain": 1.0, "line_gain_rad_per_m": 0.5, "max_correction_rad": math.radians(20.0)}
+    assert line_hold_turn(0.0, 0.0, 0.0, heading_rate_rps=0.5, rate_gain_s=0.2, **kw) == pytest.approx(-0.1)
+    assert line_hold_turn(0.0, 0.1, 0.0, heading_rate_rps=-0.5, rate_gain_s=0.2, **kw) == pytest.approx(0.0)
+    assert line_hold_turn(0.0, 0.0, 0.0, heading_rate_rps=0.5, **kw) == 0.0  # no gain, no rate term
+    assert line_hold_turn(0.0, 0.0, 0.0, heading_rate_rps=math.nan, rate_gain_s=0.2, **kw) == 0.0
+
+    rate = HeadingRate(10)
+    # 0.3 rad/s of turning plus a 5 Hz, 0.05 rad sway (period: 10 cycles of 20 ms), across +-pi.
+    headings = [math.pi - 0.5 + 0.3 * 0.02 * k + 0.05 * math.sin(2 * math.pi * k / 10) for k in range(60)]
+    rates = [rate.update(math.remainder(h, 2 * math.pi)) for h in headings]
+    assert all(math.isnan(r) for r in rates[:10])
+    assert rates[10:] == pytest.approx([0.3] * 50, abs=1e-9)
+    assert math.isnan(rate.update(math.nan)) and math.isnan(rate.update(0.0))  # a gap restarts the window
+    with pytest.raises(ValueError, match="window_cycles"):
+        HeadingRate(0)
