@@ -11,8 +11,13 @@ what an agent sees over the wire:
 Beam like the server: torso at z 0.4, model yaw -90 (facing +x), all joints 0;
 then ``--settle`` s of the walk's stand pose; then walk with ``--command`` and a
 heading hold (turn = -gain x yaw error, ground truth as UT's optimisation uses).
-Each trial perturbs the start (beam yaw +-2 deg, settle time +0..0.3 s) from
-``--seed`` so trials differ; same seed + parameters -> same numbers.
+Each trial perturbs the start (beam yaw +-``--yaw-noise`` deg, default 2, settle time
++0..0.3 s) from ``--seed`` so trials differ; same seed + parameters -> same numbers.
+
+Closer to the 15 m walk test (agent_client.walk_test: SimSpark's beam noise of +-10 deg, a line
+hold steered on the agent's own estimate): ``--yaw-noise 10``, ``--line-gain 0.5`` (the test's
+line hold, walk_engine.steering.line_hold_turn, here on ground truth) and ``--turn-noise`` (std of
+a random turn command added every 0.1 s: the jitter of steering on an estimate).
 
 Examples::
 
@@ -21,6 +26,8 @@ Examples::
     .venv/bin/python bench/tune_walk.py --distance 15 --trials 1 --physics '{"robot_lateral_friction": 1.0}'
     nice -n 10 .venv/bin/python bench/tune_walk.py --cma 120 --cma-seconds 6 --cma-seeds 4 \\
         --cma-physics '[{}, {"robot_lateral_friction": 1.0}]' --cma-out /tmp/tuned.toml
+    nice -n 10 .venv/bin/python bench/tune_walk.py --type 3 --cma 150 --cma-seconds 18 --cma-seeds 4 \\
+        --yaw-noise 10 --line-gain 0.5 --turn-noise 0.03 --cma-fall-penalty 10 --cma-out /tmp/t3.toml
 """
 
 from __future__ import annotations
@@ -41,10 +48,15 @@ from nao.spatial import heading_rad, tilt_deg
 from server.world import PhysicsSettings, World
 from walk_engine import SensorInput, TiltEstimator, WalkCommand, WalkEngine, WalkParams, load_params, servo_velocities
 from walk_engine.params import param_bounds, save_params
+from walk_engine.steering import line_hold_turn
 
 #: The torso counts as fallen below this height, m, or when its up axis tilts more than this, deg.
 FALL_HEIGHT_M = 0.25
 FALL_TILT_DEG = 60.0
+#: The line hold's largest heading correction, rad (agent_client.walk_test's default).
+LINE_MAX_HEADING_RAD = math.radians(20.0)
+#: How often ``turn_noise`` draws a new turn offset, cycles (0.1 s).
+TURN_NOISE_PERIOD_CYCLES = 5
 
 
 @dataclass
@@ -62,8 +74,14 @@ class TrialResult:
 def run_trial(params: WalkParams, robot_type: int = 0, distance_m: float = 15.0, max_time_s: float = 60.0,
               command: tuple[float, float, float] = (1.0, 0.0, 0.0), settle_s: float = 1.0, seed: int = 0,
               heading_gain: float = 1.0, servo_gain: float | None = None, predict: bool = False,
-              world: World | None = None) -> TrialResult:
-    """Beam, stand ``settle_s``, walk until ``distance_m`` along +x, a fall, or ``max_time_s`` of walking."""
+              world: World | None = None, yaw_noise_deg: float = 2.0, line_gain_rad_per_m: float = 0.0,
+              turn_noise: float = 0.0) -> TrialResult:
+    """Beam, stand ``settle_s``, walk until ``distance_m`` along +x, a fall, or ``max_time_s`` of walking.
+
+    Beam yaw -90 +- ``yaw_noise_deg`` (uniform). While walking, turn = the line hold
+    (:func:`walk_engine.steering.line_hold_turn` back onto y = start y, heading +x, gain ``heading_gain``,
+    ``line_gain_rad_per_m`` 0: heading only) on ground truth, plus N(0, ``turn_noise``) redrawn every 0.1 s.
+    """
     rng = np.random.default_rng(seed)
     own_world = world is None
     w = world if world is not None else World()
@@ -71,13 +89,15 @@ def run_trial(params: WalkParams, robot_type: int = 0, distance_m: float = 15.0,
         if not w.robot_ids:
             rid = w.add_robot(robot_type, (0.0, 0.0, BEAM_TORSO_HEIGHT_M), -90.0)
         rid = w.robot_ids[0]
-        yaw0_deg = -90.0 + float(rng.uniform(-2.0, 2.0))
+        yaw0_deg = -90.0 + yaw_noise_deg * float(rng.uniform(-1.0, 1.0))
         w.reset_robot(rid, (0.0, 0.0, BEAM_TORSO_HEIGHT_M), yaw0_deg)
         engine = WalkEngine(robot_type, params)
         tilt = TiltEstimator()
         pending: deque[dict[str, float]] = deque()
         settle_cycles = int(round((settle_s + float(rng.uniform(0.0, 0.3))) / 0.02))
         max_cycles = settle_cycles + int(round(max_time_s / 0.02))
+        turn_offsets = rng.normal(0.0, turn_noise, max_cycles // TURN_NOISE_PERIOD_CYCLES + 1) if turn_noise > 0 \
+            else np.zeros(max_cycles // TURN_NOISE_PERIOD_CYCLES + 1)
         start_xy = None
         last_sent: dict[str, float] = {}
         max_drift = 0.0
@@ -106,7 +126,10 @@ def run_trial(params: WalkParams, robot_type: int = 0, distance_m: float = 15.0,
                 if start_xy is None:
                     start_xy = pos[:2].copy()
                 walked += 1
-                turn = float(np.clip(command[2] - heading_gain * yaw, -1.0, 1.0)) if heading_gain else command[2]
+                turn0 = command[2] + float(turn_offsets[walked // TURN_NOISE_PERIOD_CYCLES])
+                turn = line_hold_turn(float(pos[1] - start_xy[1]), yaw, 0.0, heading_gain=heading_gain,
+                                      line_gain_rad_per_m=line_gain_rad_per_m,
+                                      max_correction_rad=LINE_MAX_HEADING_RAD, turn0=turn0)
                 cmd = WalkCommand(command[0], command[1], turn)
                 progress = pos[0] - start_xy[0]
                 max_drift = max(max_drift, abs(pos[1] - start_xy[1]))
@@ -160,11 +183,12 @@ def summarize(results: list[TrialResult]) -> dict:
 
 # --------------------------------------------------------------------------- CMA-ES
 def fitness(params: WalkParams, robot_type: int, seconds: float, seeds: list[int],
-            physics_variants: list[dict] | None = None, **kw) -> float:
+            physics_variants: list[dict] | None = None, fall_penalty: float = 0.0, **kw) -> float:
     """To minimise: minus mean forward distance in ``seconds`` of walking, with fall and drift penalties.
 
-    Averaged over ``seeds`` x ``physics_variants`` (PhysicsSettings overrides; default: the defaults only),
-    so that a gait tuned on one solver setting does not sit on a knife edge.
+    A fall costs 2 m + 0.5 m per second not walked, plus ``fall_penalty`` m (so that a late fall is not
+    nearly free). Averaged over ``seeds`` x ``physics_variants`` (PhysicsSettings overrides; default: the
+    defaults only), so that a gait tuned on one solver setting does not sit on a knife edge.
     """
     scores = []
     for variant in physics_variants or [{}]:
@@ -173,7 +197,7 @@ def fitness(params: WalkParams, robot_type: int, seconds: float, seeds: list[int
                 r = run_trial(params, robot_type, distance_m=1e9, max_time_s=seconds, seed=s, world=w, **kw)
                 score = r.distance_m - 0.5 * max(0.0, r.max_drift_m - 0.3)
                 if r.fell:
-                    score -= 2.0 + 0.5 * (seconds - r.walked_s)
+                    score -= 2.0 + 0.5 * (seconds - r.walked_s) + fall_penalty
                 scores.append(score)
     return -float(np.mean(scores))
 
@@ -219,6 +243,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--command", default="1,0,0", help="VX,VY,TURN fractions")
     ap.add_argument("--settle", type=float, default=1.0, help="s of standing before walking")
     ap.add_argument("--heading-gain", type=float, default=1.0, help="turn fraction per rad of heading error (0: off)")
+    ap.add_argument("--yaw-noise", type=float, default=2.0, help="beam yaw noise, +-deg (SimSpark's beam noise: 10)")
+    ap.add_argument("--line-gain", type=float, default=0.0,
+                    help="line hold: heading target per m off the start line, rad/m (walk_test: 0.5; 0: heading only)")
+    ap.add_argument("--turn-noise", type=float, default=0.0,
+                    help="std of a random turn command added every 0.1 s while walking (0: none)")
     ap.add_argument("--servo-gain", type=float, default=None,
                     help="override: rad/s per degree of error (default: the set's servo_gain/servo_prediction "
                          "through WalkEngine.servo)")
@@ -233,6 +262,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cma-sigma", type=float, default=0.15)
     ap.add_argument("--cma-out", type=Path, default=None, help="best set so far is written here (TOML)")
     ap.add_argument("--cma-seeds", type=int, default=2, help="trials per physics variant per evaluation")
+    ap.add_argument("--cma-fall-penalty", type=float, default=0.0, help="extra fitness cost per fall, m")
     ap.add_argument("--cma-physics", default="[{}]",
                     help='JSON list of PhysicsSettings overrides averaged per evaluation, e.g. '
                          '\'[{}, {"robot_lateral_friction": 1.0}]\'')
@@ -240,12 +270,14 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     params = load_params(a.params)
     vx, vy, turn = (float(v) for v in a.command.split(","))
-    kw = {"settle_s": a.settle, "heading_gain": a.heading_gain, "servo_gain": a.servo_gain, "predict": a.predict}
+    kw = {"settle_s": a.settle, "heading_gain": a.heading_gain, "servo_gain": a.servo_gain, "predict": a.predict,
+          "yaw_noise_deg": a.yaw_noise, "line_gain_rad_per_m": a.line_gain, "turn_noise": a.turn_noise}
     if a.cma:
         names = [n.strip() for n in a.cma_names.split(",") if n.strip()]
         # tune the resolved set: a per-type override would otherwise shadow the tuned values
         params = run_cma(params.for_type(a.robot_type), names, a.cma, a.robot_type, a.cma_seconds, a.cma_sigma, a.seed, a.cma_out,
                          seeds_per_eval=a.cma_seeds, physics_variants=json.loads(a.cma_physics),
+                         fall_penalty=a.cma_fall_penalty,
                          command=(vx, vy, turn), **kw)
     t0 = time.time()
     results = run_trials(params, a.trials, seed=a.seed, physics=json.loads(a.physics),
