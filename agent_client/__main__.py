@@ -29,6 +29,9 @@ EXIT_HANDSHAKE = 5
 
 log = logging.getLogger("agent_client")
 
+#: Seconds the CLI's agent stands after its beam before walking (see AgentConfig.stand_after_beam_s).
+CLI_STAND_AFTER_BEAM_S = 1.0
+
 
 def _floats(text: str, count: int, what: str) -> tuple[float, ...]:
     parts = list(text.replace(" ", "").split(","))
@@ -113,6 +116,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-get-up", action="store_true",
                     help="do not stand up again after a fall (the get-up is on by default; --control workers "
                          "never get up: a fall ends their episode)")
+    ap.add_argument("--no-heading-hold", action="store_true",
+                    help="walk --command open loop: no turn correction (by default a translation command with "
+                         "TURN 0 holds the heading, and forward or backwards the line, it started on, steered on "
+                         "the agent's own vision localization; agent_client/heading_hold.py)")
     ap.add_argument("--recv-timeout", type=float, default=30.0, metavar="S",
                     help="give up when the server sends nothing for S seconds (default %(default)s)")
     ap.add_argument("-v", "--verbose", action="store_true", help="debug logging")
@@ -139,6 +146,8 @@ def _child_args(args: argparse.Namespace, unum: int, index: int) -> list[str]:
         out.append("--servo-predict")
     if args.no_get_up:
         out.append("--no-get-up")
+    if args.no_heading_hold:
+        out.append("--no-heading-hold")
     if args.target is not None:
         out += ["--target", ",".join(repr(v) for v in args.target)]
     if args.params:
@@ -181,14 +190,22 @@ class _Terminated(BaseException):
     ``except Exception`` on the way (the perception parser keeps going after odd input) swallows it."""
 
 
-def run_single(args: argparse.Namespace) -> int:
-    """Run one agent until done; map failures to exit codes with one clear message."""
-    config = AgentConfig(
+def agent_config(args: argparse.Namespace) -> AgentConfig:
+    """The walking agent's configuration from parsed CLI arguments: get-up on, heading hold on unless
+    ``--no-heading-hold`` (with ``--target`` the target walker steers, so no hold), and 1 s of standing
+    after the beam before the command walks."""
+    return AgentConfig(
         host=args.host, port=args.port, team=args.team, unum=args.unum or 0, robot_type=args.robot_type,
         use_nao_rsg=args.nao_rsg, params_path=args.params, command=args.command, beam=args.beam,
         recv_timeout_s=args.recv_timeout, servo_gain=args.servo_gain, servo_predict=args.servo_predict,
-        get_up=not args.no_get_up,
+        get_up=not args.no_get_up, heading_hold=not args.no_heading_hold and args.target is None,
+        stand_after_beam_s=CLI_STAND_AFTER_BEAM_S,
     )
+
+
+def run_single(args: argparse.Namespace) -> int:
+    """Run one agent until done; map failures to exit codes with one clear message."""
+    config = agent_config(args)
 
     def on_term(_signum: int, _frame: object) -> None:
         raise _Terminated()

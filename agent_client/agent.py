@@ -27,7 +27,10 @@ import numpy as np
 from agent_client.connection import ServerConnection
 from agent_client.effectors import SYN, beam_message, init_message, joint_velocity_message, scene_message
 from agent_client.getup import GetUp
+from agent_client.heading_hold import HeadingHold
+from agent_client.localization import VisionLocalizationSource
 from agent_client.perception import Perception, parse_perception
+from agent_client.position import TorsoPose
 from nao.model import CYCLE_S, GRAVITY_MPS2, nao_model
 from walk_engine.tilt import TiltEstimator
 
@@ -86,6 +89,15 @@ class AgentConfig:
     #: (the gym worker, whose episodes end at a fall, walk_test, benchmarks) keep their behaviour;
     #: ``python -m agent_client`` turns it on (``--no-get-up`` keeps it off).
     get_up: bool = False
+    #: Hold the heading (and, forward or backwards, the line) of plain walk commands, on the agent's own
+    #: vision localization (agent_client/heading_hold.py): a turn-free command then walks straight. Off
+    #: here, so callers that steer themselves (walk_test, target_walk, the gym worker) get no second hold;
+    #: ``python -m agent_client --command`` turns it on (``--no-heading-hold`` keeps it off).
+    heading_hold: bool = False
+    #: Seconds to stand after a beam before walking the command. 0 here (walk_test settles itself, the gym
+    #: worker's episodes start at once); ``python -m agent_client`` stands 1 s: walking from the first cycle
+    #: after a beam, while the robot still drops onto its feet, fell in 3 of 8 type-0 walks, none after 1 s.
+    stand_after_beam_s: float = 0.0
 
 
 @dataclass
@@ -161,6 +173,22 @@ class NaoAgent:
         self._level_cycles_left = 0
         #: The get-up behaviour (None when ``config.get_up`` is off).
         self.get_up: GetUp | None = GetUp(config.robot_type) if config.get_up else None
+        #: The pose estimate and the hold on it (both None when ``config.heading_hold`` is off).
+        self.pose_source: VisionLocalizationSource | None = None
+        self.heading_hold: HeadingHold | None = None
+        #: The estimate's latest pose (None: hold off, landing from a beam, or not placed yet).
+        self.pose_estimate: TorsoPose | None = None
+        #: Restart the estimate when the landing after a teleport ends, at this pose (x m, y m, deg; None: unknown).
+        self._estimate_restart = True
+        self._restart_pose: tuple[float, float, float] | None = None
+        self._stand_cycles_left = 0
+        self._stand_command = make_command(0.0, 0.0, 0.0)
+        if config.heading_hold:
+            self.pose_source = VisionLocalizationSource.for_robot_type(config.robot_type)
+            self.heading_hold = HeadingHold()
+        #: The walk command as set (vx, vy, turn); the engine walks :attr:`command`, or the hold's version of it.
+        vx, vy, turn = config.command
+        self.command_fractions: tuple[float, float, float] = (vx, vy, turn)
         self.command = make_command(*config.command)
         self.connection: ServerConnection | None = None
         self.unum: int | None = None
@@ -255,6 +283,8 @@ class NaoAgent:
         """
         self.engine.reset()
         self.after_teleport()
+        self._restart_pose = (x_m, y_m, rot_deg)
+        self._stand_cycles_left = round(self.config.stand_after_beam_s / CYCLE_S)
         action = self.compute_action(perception or self.last_perception or Perception())
         self._send(beam_message(x_m, y_m, rot_deg) + action + SYN)
         log.info("beamed to (%.2f, %.2f, %.1f deg)", x_m, y_m, rot_deg)
@@ -264,18 +294,59 @@ class NaoAgent:
 
         The tilt filter restarts at exactly level, not from the next ACC reading, and the walk
         engine is told the torso is level for :data:`BEAM_LANDING_CYCLES` cycles while the robot
-        drops onto its feet. The walk engine itself is not reset here (the caller owns it).
+        drops onto its feet. The walk engine itself is not reset here (the caller owns it). With the
+        heading hold on, the pose estimate restarts when the landing ends (seeded at the beam spot after
+        :meth:`beam`), and the hold captures anew.
         """
         self._tilt.reset(roll_rad=0.0, pitch_rad=0.0)
         self._level_cycles_left = BEAM_LANDING_CYCLES
         if self.get_up is not None:
             self.get_up.reset()
+        self._estimate_restart, self._restart_pose = True, None
+        if self.heading_hold is not None:
+            self.heading_hold.recapture()
 
     # --- the per-cycle step -------------------------------------------------------------------
 
     def set_command(self, vx: float, vy: float, turn: float) -> None:
-        """Walk command as fractions of the maximum step sizes, each in [-1, 1]; (0, 0, 0) stands."""
+        """Walk command as fractions of the maximum step sizes, each in [-1, 1]; (0, 0, 0) stands.
+
+        With the heading hold on, a new translation command with no turn captures a new heading to hold.
+        """
         self.command = self._make_command(vx, vy, turn)
+        self.command_fractions = (vx, vy, turn)
+
+    def _walk_command(self, gyro_z_dps: float) -> Any:
+        """This cycle's engine command: :attr:`command` (standing, just after a beam, for
+        ``config.stand_after_beam_s``), its turn replaced by the heading hold's when that steers."""
+        if self._stand_cycles_left > 0:
+            self._stand_cycles_left -= 1
+            command, (vx, vy, turn) = self._stand_command, (0.0, 0.0, 0.0)
+        else:
+            command, (vx, vy, turn) = self.command, self.command_fractions
+        if self.heading_hold is None:
+            return command
+        # No pose until vision has corrected the estimate seeded at the beam spot, so the hold captures the
+        # heading the robot really has (SimSpark's beam noise turns it by up to 10 deg).
+        fixed = self.pose_source is not None and self.pose_source.last_fit is not None
+        held_turn = self.heading_hold.turn(self.pose_estimate if fixed else None, vx, vy, turn, gyro_z_dps)
+        return command if held_turn == turn else self._make_command(vx, vy, held_turn)
+
+    def _update_pose_estimate(self, perception: Perception) -> None:
+        """Feed the pose estimate; while the robot lands after a teleport it is left out and then restarted.
+
+        The first perceptions after a beam still show the old pose, and the landing shocks the IMU: an
+        estimate fed from the beam on locked onto the mirrored field (heading off by 180 deg) and tilted
+        its lean prior to 75 deg in type 1's walks.
+        """
+        assert self.pose_source is not None
+        if self._level_cycles_left > 0:
+            self.pose_estimate = None
+            return
+        if self._estimate_restart:
+            self.pose_source.reset(self._restart_pose)
+            self._estimate_restart = False
+        self.pose_estimate = self.pose_source.update(perception)
 
     def compute_action(self, perception: Perception) -> str:
         """Joint velocity effectors for this perception (no ``syn``): tilt, walk engine, servo, text."""
@@ -286,8 +357,11 @@ class NaoAgent:
 
         With the get-up on, a fall hands the joints to :class:`~agent_client.getup.GetUp` until the
         robot stands still again; then the walk restarts from standing (engine reset, tilt filter
-        restarted from the next ACC reading) and goes on with the same command.
+        restarted from the next ACC reading) and goes on with the same command (the heading hold
+        captures anew). The pose estimate takes in every perception, the get-up's too.
         """
+        if self.pose_source is not None:
+            self._update_pose_estimate(perception)
         if self.get_up is not None:
             targets = self.get_up.update(perception.acc_mps2, perception.gyro_dps, self._joint_deg)
             if targets is not None:
@@ -298,6 +372,8 @@ class NaoAgent:
                 self.engine.reset()
                 self._tilt.reset()
                 self._level_cycles_left = 0
+                if self.heading_hold is not None:
+                    self.heading_hold.recapture()
         acc = perception.acc_mps2
         if not abs(float(np.linalg.norm(acc)) - GRAVITY_MPS2) < ACC_GATE_MPS2:  # also catches NaN
             acc = np.full(3, math.nan)
@@ -316,7 +392,7 @@ class NaoAgent:
             left_force_n=left_n,
             right_force_n=right_n,
         )
-        targets_deg = self.engine.step(self.command, sensors)
+        targets_deg = self.engine.step(self._walk_command(float(perception.gyro_dps[2])), sensors)
         if self._engine_servo and self.config.servo_gain is None and not self.config.servo_predict:
             velocities_rps = self.engine.servo(targets_deg, self._joint_deg)
             self.last_velocities_rps = velocities_rps
