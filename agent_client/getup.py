@@ -413,8 +413,9 @@ class GetUp:
 #: CMA-ES on gaitforge's physics with six fresh randomised starts per candidate
 #: (bench/tune_getup.py; FC Portugal's front get-up never stands here). Face up: FC Portugal's
 #: type-0 Get_Up_Back keyframes (FCPCodebase behaviors/slot/r0, sign flips undone), tuned by a
-#: (1+1)-ES over every number. bench/getup.py measures both. Values past a joint's range push it
-#: against its stop on purpose.
+#: (1+1)-ES over every number, then by CMA-ES with 24 fresh randomised starts per candidate
+#: (bench/tune_getup.py --face up --base-table --starts 24 --sigma 0.25; the mean after 8 generations).
+#: bench/getup.py measures both. Values past a joint's range push it against its stop on purpose.
 GET_UP_TABLES: dict[Posture, str] = {
     Posture.FACE_DOWN: """
 t_s     lj1    lj2    lj3    lj4    lj5    lj6    aj1    aj2    aj3    aj4
@@ -427,13 +428,13 @@ t_s     lj1    lj2    lj3    lj4    lj5    lj6    aj1    aj2    aj3    aj4
 """,
     Posture.FACE_UP: """
 t_s     lj1    lj2    lj3    lj4    lj5    lj6    aj1    aj2    aj3    aj4
-0.02  -38.6   -6.3  106.7   23.1   12.5   -8.2   57.0   53.3 -120.6   89.1   # legs up, arms back
-0.24  -62.2   11.9   24.5   14.5   53.2  -10.2   -7.4  -61.0  106.2   48.0   # swing forward: sit up
-0.33  -47.5  -45.1  143.5  -47.9  -54.7   34.4   75.3   49.9  -98.0  -17.2
-0.09  -79.5  -58.3   26.5  -57.9  -62.7   22.1   45.9 -132.0  123.5   29.0
-0.04  -20.9  -56.5  123.1 -177.0   34.5   72.9  -33.1  -16.6 -102.6   82.9   # feet under the hips
-0.13    3.5  -51.4  138.9 -126.0   31.2   10.4   44.0   12.5   20.8  -16.0   # squat
-0.50    0.0    0.0   25.1  -61.8   38.5   -8.8  -78.9  -15.0    0.9   10.0   # the walk's stand pose
+0.02  -49.4    2.9  108.3   28.9   15.0   -7.9   60.3   57.7 -119.7   91.8   # legs up, arms back
+0.24  -63.0   17.6   35.6   19.1   51.9  -15.0  -11.2  -57.8  103.4   49.7   # swing forward: sit up
+0.34  -45.4  -36.9  144.6  -47.1  -56.5   25.1   75.9   50.9  -94.2  -21.2
+0.07  -75.1  -60.6   24.3  -66.5  -61.3   17.8   46.5 -121.2  122.6   22.9
+0.09  -39.1  -59.7  129.5 -182.5   24.5   69.4  -36.5   -3.1 -114.2   85.3   # feet under the hips
+0.20   -6.8  -47.9  142.6 -123.2   39.3   17.5   47.4    8.8   26.7  -21.2   # squat
+0.50    0.0    0.0   23.2  -61.8   38.5    0.0  -80.0  -15.0    0.0   15.0   # the walk's stand pose
 """,
 }
 

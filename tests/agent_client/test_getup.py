@@ -158,15 +158,9 @@ def gt_server(tmp_path_factory):
 
 # The TCP path is the same physics as bench/getup.py (a TCP trace matches an in-process replay to
 # 0.1 deg for the first second); what differs from run to run is the cycle in which the monitor's
-# gfReset lands (wall-clock timing), so the start state varies. Measured here (commit of the
-# gyro-carried gravity estimate): face down stood and walked on in 11 of 11 runs; face up in 6 of 16
-# (in the others the face-up motion ends falling forward, and the face-down retry stands at 5-7 s).
-@pytest.mark.parametrize("pitch", [
-    pytest.param(-90.0, marks=pytest.mark.xfail(strict=False, reason="face up: in about 2 runs of 3 this start's "
-                                                 "motion ends falling forward; the retry stands after 4 s "
-                                                 "(bench/getup.py: 8-10/10)")),
-    90.0,
-])
+# gfReset lands (wall-clock timing), so the start state varies. Measured: face down stood and walked
+# on in 11 of 11 runs; face up in 20 of 20 with the CMA-tuned face-up table (6 of 16 before it).
+@pytest.mark.parametrize("pitch", [-90.0, 90.0])
 def test_lying_robot_stands_up_and_walks_on(gt_server, pitch):
     agent = NaoAgent(AgentConfig(port=gt_server.agent_port, command=(1.0, 0.0, 0.0), get_up=True,
                                  beam=(-3.0, 0.0, 0.0)))
