@@ -439,7 +439,25 @@ t_s     lj1    lj2    lj3    lj4    lj5    lj6    aj1    aj2    aj3    aj4
 }
 
 
+#: Per-type replacements of :data:`GET_UP_TABLES`. Types 1-3 keep the face-up table from before its
+#: CMA re-tune: that re-tune was scored on type 0 only, and on types 1 and 3 it stood far less often
+#: (bench/getup.py --types 1 3, seeds 3 and 5, walked on: type 1 17 -> 2 of 20, type 3 18 -> 12;
+#: type 2 19 -> 17; type 4, which has type 0's legs, 16 -> 20).
+FACE_UP_BEFORE_CMA = """
+t_s     lj1    lj2    lj3    lj4    lj5    lj6    aj1    aj2    aj3    aj4
+0.02  -38.6   -6.3  106.7   23.1   12.5   -8.2   57.0   53.3 -120.6   89.1   # legs up, arms back
+0.24  -62.2   11.9   24.5   14.5   53.2  -10.2   -7.4  -61.0  106.2   48.0   # swing forward: sit up
+0.33  -47.5  -45.1  143.5  -47.9  -54.7   34.4   75.3   49.9  -98.0  -17.2
+0.09  -79.5  -58.3   26.5  -57.9  -62.7   22.1   45.9 -132.0  123.5   29.0
+0.04  -20.9  -56.5  123.1 -177.0   34.5   72.9  -33.1  -16.6 -102.6   82.9   # feet under the hips
+0.13    3.5  -51.4  138.9 -126.0   31.2   10.4   44.0   12.5   20.8  -16.0   # squat
+0.50    0.0    0.0   25.1  -61.8   38.5   -8.8  -78.9  -15.0    0.9   10.0   # the walk's stand pose
+"""
+GET_UP_TABLES_BY_TYPE: dict[int, dict[Posture, str]] = {t: {Posture.FACE_UP: FACE_UP_BEFORE_CMA} for t in (1, 2, 3)}
+
+
 def default_motions(robot_type: int = 0) -> dict[Posture, Motion]:
-    """:data:`GET_UP_TABLES` parsed for ``robot_type`` (the same angles for every type)."""
+    """:data:`GET_UP_TABLES`, with :data:`GET_UP_TABLES_BY_TYPE`'s replacements, parsed for ``robot_type``."""
+    tables = {**GET_UP_TABLES, **GET_UP_TABLES_BY_TYPE.get(robot_type, {})}
     return {posture: parse_motion(f"get up from {posture.value}", table, robot_type)
-            for posture, table in GET_UP_TABLES.items()}
+            for posture, table in tables.items()}
