@@ -97,6 +97,10 @@ class TargetWalkConfig:
     max_approach_mps: float = 0.5
     #: Turn command per radian of heading error.
     heading_gain_per_rad: float = 1.0
+    #: Near: the heading blends from the approach heading to the final one over at least this
+    #: distance, m. Over the robot's own few cm (a turn on the spot) the blend weight jumped between
+    #: 0 and 1 with every step's sway, and the wanted heading with it, between start and final.
+    heading_blend_min_m: float = 0.5
     #: At target: entered inside arrive_*, left outside leave_*.
     arrive_m: float = 0.07
     arrive_deg: float = 3.0
@@ -207,7 +211,7 @@ class TargetWalkController:
         start = self._approach_heading_deg if self._approach_heading_deg is not None else pose.heading_deg
         final = self.target.heading_deg if self.target.heading_deg is not None else start
         # 1 at the distance where the robot came near, 0 at the target.
-        weight = _clip(dist / self._approach_distance_m, 0.0, 1.0) if self._approach_distance_m > 0 else 0.0
+        weight = _clip(dist / max(self._approach_distance_m, c.heading_blend_min_m), 0.0, 1.0)
         wanted_heading = final + weight * normalize_deg(start - final)
         error_deg = normalize_deg(wanted_heading - pose.heading_deg)
         turn = c.heading_gain_per_rad * math.radians(error_deg)

@@ -135,6 +135,22 @@ def test_at_target_hysteresis_holds_and_a_push_re_engages():
 
 
 @pytest.mark.fast
+def test_turn_on_the_spot_keeps_turning_toward_the_final_heading_while_the_torso_sways():
+    """A target at the robot's own spot, heading 90 deg to the right: the few cm the torso sways with
+    each step must not swing the wanted heading back toward the start (the blend weight over the
+    robot's own few cm once jumped between 0 and 1, and the turn-on-the-spot case stalled for 50 s)."""
+    ctl = TargetWalkController(TargetPose(0.0, 0.0, -60.0))
+    rng = np.random.default_rng(1)
+    ctl.update(TorsoPose(np.array([0.01, 0.0, 0.33]), 2.0, 30.0))  # came near here, facing 30 deg
+    heading = -20.0  # 40 deg still to go
+    for _ in range(100):
+        sway = TorsoPose(np.array([*rng.uniform(-0.05, 0.05, 2), 0.33]), 2.0, heading)
+        cmd = ctl.update(sway)
+        heading -= 0.1  # turning right, slowly: the turn must keep pointing right
+        assert cmd.turn <= 0.0, f"turned left at heading {heading:.1f}"
+
+
+@pytest.mark.fast
 def test_no_pose_ramps_down_to_standing():
     ctl = TargetWalkController(TargetPose(3.0, 0.0, 0.0))
     pose = TorsoPose(np.array([0.0, 0.0, 0.33]), 2.0, 0.0)
