@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING
 
 from agent_client.position import PositionSource, TorsoPose
 from nao.spatial import normalize_deg
+from walk_engine.steering import HeadingRate
 
 if TYPE_CHECKING:
     from agent_client.agent import NaoAgent
@@ -101,6 +102,11 @@ class TargetWalkConfig:
     #: distance, m. Over the robot's own few cm (a turn on the spot) the blend weight jumped between
     #: 0 and 1 with every step's sway, and the wanted heading with it, between start and final.
     heading_blend_min_m: float = 0.5
+    #: Rate damping of the heading control: turn -= gain x heading rate (rad/s), the rate measured over
+    #: a window of cycles (walk_engine.steering.HeadingRate). The walk turns through a lag (the engine's
+    #: turn-step smoothing, about 0.7 s) at up to 60 deg/s, so the heading term alone overshoots.
+    heading_rate_gain_s: float = 0.15
+    heading_rate_window_cycles: int = 10
     #: At target: entered inside arrive_*, left outside leave_*.
     arrive_m: float = 0.07
     arrive_deg: float = 3.0
@@ -135,6 +141,8 @@ class TargetWalkController:
 
     def reset(self) -> None:
         self.phase: Phase | None = None
+        self._heading_rate = HeadingRate(self.config.heading_rate_window_cycles)
+        self._heading_rate_rps = math.nan
         self._turning_on_spot = True
         self._approach_heading_deg: float | None = None
         self._approach_distance_m = 0.0
@@ -159,6 +167,7 @@ class TargetWalkController:
         """The ramped command for this cycle's pose estimate."""
         if pose is None or not math.isfinite(pose.heading_deg):
             return self._ramp(WalkCommandFractions())
+        self._heading_rate_rps = self._heading_rate.update(math.radians(pose.heading_deg))
         self._next_phase(pose)
         if self.phase is Phase.FAR:
             wanted = self._far(pose)
@@ -199,7 +208,7 @@ class TargetWalkController:
             self._turning_on_spot = False
         elif not self._turning_on_spot and abs(error_deg) > c.turn_above_deg:
             self._turning_on_spot = True
-        turn = c.heading_gain_per_rad * math.radians(error_deg)
+        turn = self._turn(error_deg)
         if self._turning_on_spot:
             return WalkCommandFractions(0.0, 0.0, turn)
         speed_mps = min(c.position_gain_per_s * math.hypot(dx, dy), c.max_forward * c.forward_mps_per_command)
@@ -214,7 +223,7 @@ class TargetWalkController:
         weight = _clip(dist / max(self._approach_distance_m, c.heading_blend_min_m), 0.0, 1.0)
         wanted_heading = final + weight * normalize_deg(start - final)
         error_deg = normalize_deg(wanted_heading - pose.heading_deg)
-        turn = c.heading_gain_per_rad * math.radians(error_deg)
+        turn = self._turn(error_deg)
         if self._turning_on_spot and abs(error_deg) < 0.5 * c.near_turn_first_deg:
             self._turning_on_spot = False
         elif not self._turning_on_spot and abs(error_deg) > c.near_turn_first_deg:
@@ -232,6 +241,14 @@ class TargetWalkController:
         vx = forward_m * scale / per_fwd
         vy = left_m * scale / c.side_mps_per_command
         return WalkCommandFractions(vx, vy, turn)
+
+    def _turn(self, error_deg: float) -> float:
+        """Turn command for a heading error (deg): proportional, damped by the heading rate."""
+        c = self.config
+        turn = c.heading_gain_per_rad * math.radians(error_deg)
+        if math.isfinite(self._heading_rate_rps):
+            turn -= c.heading_rate_gain_s * self._heading_rate_rps
+        return turn
 
     # -- limits ---------------------------------------------------------------------------------
     def limit(self, wanted: WalkCommandFractions) -> WalkCommandFractions:

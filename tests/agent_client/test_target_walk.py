@@ -151,6 +151,17 @@ def test_turn_on_the_spot_keeps_turning_toward_the_final_heading_while_the_torso
 
 
 @pytest.mark.fast
+def test_heading_rate_damps_the_turn():
+    """Turning right fast toward a heading 10 deg away: the rate term brakes before the error closes."""
+    damped = TargetWalkController(TargetPose(0.0, 0.0, -60.0))
+    plain = TargetWalkController(TargetPose(0.0, 0.0, -60.0), TargetWalkConfig(heading_rate_gain_s=0.0))
+    for ctl in (damped, plain):
+        for k in range(30):  # heading -20 -> -50 deg at 50 deg/s
+            ctl.update(TorsoPose(np.array([0.0, 0.0, 0.33]), 2.0, -20.0 - 50.0 * CYCLE_S * k))
+    assert plain.command.turn < damped.command.turn <= 0.0
+
+
+@pytest.mark.fast
 def test_no_pose_ramps_down_to_standing():
     ctl = TargetWalkController(TargetPose(3.0, 0.0, 0.0))
     pose = TorsoPose(np.array([0.0, 0.0, 0.33]), 2.0, 0.0)
