@@ -70,7 +70,7 @@ def test_emulated_late_answers_do_not_make_the_walk_fall() -> None:
     assert fell_at is None, f"fell {fell_at:.2f} s into the walk"
 
 
-@pytest.mark.xfail(strict=False, reason="real time next to CPU hogs: 1 of 11 60-s trials fell on 2026-12-18 "
+@pytest.mark.xfail(strict=False, reason="real time next to CPU hogs: 2 of 21 60-s trials fell on 2026-12-18 "
                                         "(bench/realtime_walk.py); the gait is not tuned for late answers yet")
 def test_real_time_walk_next_to_hogs_does_not_fall() -> None:
     args = argparse.Namespace(type=0, params=None, seed=0, hogs=2, seconds=20.0)
