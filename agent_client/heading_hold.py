@@ -19,7 +19,7 @@ The walk engine alone veers (with no steering, type 0 drifts 2-2.6 m sideways ov
   cycles without a pose.
 
 The law is :func:`walk_engine.steering.line_hold_turn` with its heading-rate damping
-(:class:`walk_engine.steering.HeadingRate`), at walk_test's gains (:class:`HeadingHoldGains`); the
+(:class:`walk_engine.steering.HeadingRate`), at walk_test's gains (:class:`walk_engine.steering.LineHoldGains`); the
 turn it returns is a fraction of the maximum turn step, in [-1, 1]. Poses come from the caller (the
 agent feeds :class:`agent_client.localization.VisionLocalizationSource`, never ground truth).
 """
@@ -33,22 +33,6 @@ from agent_client.position import TorsoPose
 from nao.model import CYCLE_S
 from nao.spatial import normalize_rad
 from walk_engine import steering
-
-
-@dataclass(frozen=True)
-class HeadingHoldGains:
-    """The hold's law (walk_test's defaults, which walked 20/20 for types 0-4 on the estimate, issue 11)."""
-
-    #: Turn command per radian of heading error.
-    heading_gain: float = 1.0
-    #: Heading target per metre of lateral offset from the held line, rad/m.
-    line_gain_rad_per_m: float = 0.5
-    #: The largest heading target the line term asks for, rad.
-    max_correction_rad: float = math.radians(20.0)
-    #: Turn command per rad/s of heading rate: the damping (undamped, type 1's heading swung at 0.6 Hz).
-    rate_gain_s: float = 0.15
-    #: Cycles the heading rate is measured over (one gait cycle cancels the per-step yaw sway).
-    rate_window_cycles: int = 10
 
 
 @dataclass(frozen=True)
@@ -66,8 +50,8 @@ class HeldCourse:
 class HeadingHold:
     """Per cycle: ``turn = hold.turn(pose, vx, vy, turn, gyro_z_dps)``; :attr:`course` is what it holds (None: nothing)."""
 
-    def __init__(self, gains: HeadingHoldGains | None = None) -> None:
-        self.gains = gains or HeadingHoldGains()
+    def __init__(self, gains: steering.LineHoldGains = steering.LINE_HOLD) -> None:
+        self.gains = gains
         self._rate = steering.HeadingRate(self.gains.rate_window_cycles)
         self.course: HeldCourse | None = None
         self._command: tuple[float, float, float] | None = None

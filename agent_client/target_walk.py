@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING
 
 from agent_client.position import PositionSource, TorsoPose
 from nao.spatial import normalize_deg
-from walk_engine.steering import HeadingRate
+from walk_engine.steering import LINE_HOLD, HeadingRate, damped_turn
 
 if TYPE_CHECKING:
     from agent_client.agent import NaoAgent
@@ -105,8 +105,8 @@ class TargetWalkConfig:
     #: Rate damping of the heading control: turn -= gain x heading rate (rad/s), the rate measured over
     #: a window of cycles (walk_engine.steering.HeadingRate). The walk turns through a lag (the engine's
     #: turn-step smoothing, about 0.7 s) at up to 60 deg/s, so the heading term alone overshoots.
-    heading_rate_gain_s: float = 0.15
-    heading_rate_window_cycles: int = 10
+    heading_rate_gain_s: float = LINE_HOLD.rate_gain_s
+    heading_rate_window_cycles: int = LINE_HOLD.rate_window_cycles
     #: At target: entered inside arrive_*, left outside leave_*.
     arrive_m: float = 0.07
     arrive_deg: float = 3.0
@@ -245,10 +245,7 @@ class TargetWalkController:
     def _turn(self, error_deg: float) -> float:
         """Turn command for a heading error (deg): proportional, damped by the heading rate."""
         c = self.config
-        turn = c.heading_gain_per_rad * math.radians(error_deg)
-        if math.isfinite(self._heading_rate_rps):
-            turn -= c.heading_rate_gain_s * self._heading_rate_rps
-        return turn
+        return damped_turn(math.radians(error_deg), c.heading_gain_per_rad, self._heading_rate_rps, c.heading_rate_gain_s)
 
     # -- limits ---------------------------------------------------------------------------------
     def limit(self, wanted: WalkCommandFractions) -> WalkCommandFractions:

@@ -117,16 +117,16 @@ class WalkTestConfig:
     team: str = "WalkTest"
     command: tuple[float, float, float] = (1.0, 0.0, 0.0)
     #: Turn command per radian of heading error, heading from the steering source (0: pure forward command).
-    heading_hold_gain: float = 1.0
+    heading_hold_gain: float = steering.LINE_HOLD.heading_gain
     #: Heading target per metre of lateral offset from the start line, rad/m: steers back to the line.
-    line_gain_rad_per_m: float = 0.5
+    line_gain_rad_per_m: float = steering.LINE_HOLD.line_gain_rad_per_m
     #: The largest heading target the line hold asks for, rad.
-    line_max_heading_rad: float = math.radians(20.0)
+    line_max_heading_rad: float = steering.LINE_HOLD.max_correction_rad
     #: Turn command per rad/s of heading rate (the hold's damping; 0: heading and line terms only). Without it
     #: type 1's heading swung at 0.6 Hz and grew until it fell (4 of 20); 0.1-0.2 held it (0 of 60, issue 11).
-    heading_rate_gain_s: float = 0.15
+    heading_rate_gain_s: float = steering.LINE_HOLD.rate_gain_s
     #: Cycles over which that rate is measured (one gait cycle cancels the per-step yaw sway).
-    heading_rate_window_cycles: int = 10
+    heading_rate_window_cycles: int = steering.LINE_HOLD.rate_window_cycles
     #: Steer on the server's ground truth instead of the agent's own estimate (for comparisons).
     steer_ground_truth: bool = False
     servo_gain: float | None = None

@@ -48,13 +48,11 @@ from nao.spatial import heading_rad, tilt_deg
 from server.world import PhysicsSettings, World
 from walk_engine import SensorInput, TiltEstimator, WalkCommand, WalkEngine, WalkParams, load_params, servo_velocities
 from walk_engine.params import param_bounds, save_params
-from walk_engine.steering import line_hold_turn
+from walk_engine.steering import LINE_HOLD, line_hold_turn
 
 #: The torso counts as fallen below this height, m, or when its up axis tilts more than this, deg.
 FALL_HEIGHT_M = 0.25
 FALL_TILT_DEG = 60.0
-#: The line hold's largest heading correction, rad (agent_client.walk_test's default).
-LINE_MAX_HEADING_RAD = math.radians(20.0)
 #: How often ``turn_noise`` draws a new turn offset, cycles (0.1 s).
 TURN_NOISE_PERIOD_CYCLES = 5
 
@@ -129,7 +127,7 @@ def run_trial(params: WalkParams, robot_type: int = 0, distance_m: float = 15.0,
                 turn0 = command[2] + float(turn_offsets[walked // TURN_NOISE_PERIOD_CYCLES])
                 turn = line_hold_turn(float(pos[1] - start_xy[1]), yaw, 0.0, heading_gain=heading_gain,
                                       line_gain_rad_per_m=line_gain_rad_per_m,
-                                      max_correction_rad=LINE_MAX_HEADING_RAD, turn0=turn0)
+                                      max_correction_rad=LINE_HOLD.max_correction_rad, turn0=turn0)
                 cmd = WalkCommand(command[0], command[1], turn)
                 progress = pos[0] - start_xy[0]
                 max_drift = max(max_drift, abs(pos[1] - start_xy[1]))

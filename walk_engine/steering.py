@@ -12,9 +12,40 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from dataclasses import dataclass
 
 from nao.model import CYCLE_S
 from nao.spatial import normalize_rad
+
+
+@dataclass(frozen=True)
+class LineHoldGains:
+    """The tuned gains of the hold (issue 11: with them types 0-4 walked 20/20 straight on the agent's own
+    estimate). One home for walk_test's line hold, the agent's heading hold and the target walk's damping."""
+
+    #: Turn command per radian of heading error.
+    heading_gain: float = 1.0
+    #: Heading target per metre of lateral offset from the line, rad/m.
+    line_gain_rad_per_m: float = 0.5
+    #: The largest heading target the line term asks for, rad.
+    max_correction_rad: float = math.radians(20.0)
+    #: Turn command per rad/s of heading rate: the damping (undamped, type 1's heading swung at 0.6 Hz).
+    rate_gain_s: float = 0.15
+    #: Cycles the heading rate is measured over (one gait cycle cancels the per-step yaw sway).
+    rate_window_cycles: int = 10
+
+
+#: The defaults every hold starts from.
+LINE_HOLD = LineHoldGains()
+
+
+def damped_turn(error_rad: float, heading_gain: float, heading_rate_rps: float = 0.0, rate_gain_s: float = 0.0) -> float:
+    """``heading_gain * error_rad - rate_gain_s * heading_rate_rps`` (not clipped); a non-finite rate
+    drops the rate term (the rate is NaN until :class:`HeadingRate`'s window has filled)."""
+    turn = heading_gain * error_rad
+    if rate_gain_s and math.isfinite(heading_rate_rps):
+        turn -= rate_gain_s * heading_rate_rps
+    return turn
 
 
 def line_hold_turn(offset_m: float, heading_rad: float, line_heading_rad: float, *, heading_gain: float,
@@ -35,9 +66,7 @@ def line_hold_turn(offset_m: float, heading_rad: float, line_heading_rad: float,
     error = normalize_rad(line_heading_rad - correction - heading_rad)
     if not math.isfinite(error):
         return max(-1.0, min(1.0, turn0))
-    turn = turn0 + heading_gain * error
-    if rate_gain_s and math.isfinite(heading_rate_rps):
-        turn -= rate_gain_s * heading_rate_rps
+    turn = turn0 + damped_turn(error, heading_gain, heading_rate_rps, rate_gain_s)
     return max(-1.0, min(1.0, turn))
 
 
