@@ -64,6 +64,7 @@ from walk_engine.tilt import TiltEstimator
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from server_throughput import process_cpu_s
+from tune_walk import AnswerQueue
 
 FALL_HEIGHT_M = 0.22
 FALL_TILT_DEG = 60.0
@@ -222,17 +223,12 @@ def emulated_trial(world: World, robot_type: int, seconds: float, rng: np.random
     engine = WalkEngine(robot_type, load_params(params_path) if params_path else load_params())
     tilt = TiltEstimator()
     settle = round(SETTLE_S / CYCLE_S)
-    #: Answers in flight: (first step they can act in, perception index, effector -> rad/s).
-    in_flight: list[tuple[int, int, dict[str, float]]] = []
+    answers = AnswerQueue()
     start_xy: np.ndarray | None = None
     pos = np.zeros(3)
     for k in range(settle + round(seconds / CYCLE_S)):
-        arrived = [a for a in in_flight if a[0] <= k]
-        if arrived:  # the newest answer that arrived wins; older ones were overwritten on the server
-            newest = max(arrived, key=lambda a: a[1])
-            for effector, v in newest[2].items():
-                world.set_joint_velocity(rid, effector, v)
-            in_flight = [a for a in in_flight if a[1] > newest[1]]
+        for effector, v in (answers.arrived(k) or {}).items():
+            world.set_joint_velocity(rid, effector, v)
         world.step()
         sense = world.sense(rid)
         pos, quat = world.torso_pose(rid)
@@ -249,8 +245,7 @@ def emulated_trial(world: World, robot_type: int, seconds: float, rng: np.random
         velocities = engine.servo(targets, sense.joint_deg)
         if drop_cycle is not None and k == settle + drop_cycle:
             continue  # this one answer never acts
-        late = walking and rng.random() < late_p
-        in_flight.append((k + 2 + (1 if late else 0), k, velocities))
+        answers.send(k, velocities, late=walking and rng.random() < late_p)
     return None, float(np.hypot(*(pos[:2] - start_xy))) if start_xy is not None else 0.0
 
 

@@ -37,7 +37,6 @@ import json
 import math
 import sys
 import time
-from collections import deque
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -55,6 +54,36 @@ FALL_HEIGHT_M = 0.25
 FALL_TILT_DEG = 60.0
 #: How often ``turn_noise`` draws a new turn offset, cycles (0.1 s).
 TURN_NOISE_PERIOD_CYCLES = 5
+#: The server's action delay: the answer to the perception after step k acts in step k + 2.
+ACTION_DELAY_CYCLES = 2
+
+
+class AnswerQueue:
+    """The agent's answers on their way to the server, for one robot (simspark-protocol.md 4.2).
+
+    :meth:`send` the velocities computed from the perception after step ``k``; before step ``j``,
+    :meth:`arrived` gives what the server applies then. On time an answer acts in step
+    ``k + ACTION_DELAY_CYCLES``; a *late* one (real time: it reached the server after that step began)
+    one step later, so that step runs on the previous, sticky velocities. When several answers have
+    arrived by a step, the newest wins: the server applied them in order and each overwrote the last.
+    """
+
+    def __init__(self) -> None:
+        #: (first step it can act in, perception index, effector -> rad/s)
+        self._in_flight: list[tuple[int, int, dict[str, float]]] = []
+
+    def send(self, k: int, velocities_rps: dict[str, float], late: bool = False) -> None:
+        """Queue the answer to the perception after step ``k``, ``late`` by one step or not."""
+        self._in_flight.append((k + ACTION_DELAY_CYCLES + int(late), k, velocities_rps))
+
+    def arrived(self, step: int) -> dict[str, float] | None:
+        """The velocities to set before ``step`` (None: nothing new since the step before)."""
+        here = [a for a in self._in_flight if a[0] <= step]
+        if not here:
+            return None
+        newest = max(here, key=lambda a: a[1])
+        self._in_flight = [a for a in self._in_flight if a[1] > newest[1]]
+        return newest[2]
 
 
 @dataclass
@@ -73,8 +102,11 @@ def run_trial(params: WalkParams, robot_type: int = 0, distance_m: float = 15.0,
               command: tuple[float, float, float] = (1.0, 0.0, 0.0), settle_s: float = 1.0, seed: int = 0,
               heading_gain: float = 1.0, servo_gain: float | None = None, predict: bool = False,
               world: World | None = None, yaw_noise_deg: float = 2.0, line_gain_rad_per_m: float = 0.0,
-              turn_noise: float = 0.0) -> TrialResult:
+              turn_noise: float = 0.0, late_p: float = 0.0) -> TrialResult:
     """Beam, stand ``settle_s``, walk until ``distance_m`` along +x, a fall, or ``max_time_s`` of walking.
+
+    ``late_p``: the chance that an answer sent while walking comes one step late (real time on a busy
+    machine, :class:`AnswerQueue`), drawn from its own stream of ``seed`` so that 0 changes nothing else.
 
     Beam yaw -90 +- ``yaw_noise_deg`` (uniform). While walking, turn = the line hold
     (:func:`walk_engine.steering.line_hold_turn` back onto y = start y, heading +x, gain ``heading_gain``,
@@ -91,7 +123,8 @@ def run_trial(params: WalkParams, robot_type: int = 0, distance_m: float = 15.0,
         w.reset_robot(rid, (0.0, 0.0, BEAM_TORSO_HEIGHT_M), yaw0_deg)
         engine = WalkEngine(robot_type, params)
         tilt = TiltEstimator()
-        pending: deque[dict[str, float]] = deque()
+        answers = AnswerQueue()
+        late_rng = np.random.default_rng([seed, 1])
         settle_cycles = int(round((settle_s + float(rng.uniform(0.0, 0.3))) / 0.02))
         max_cycles = settle_cycles + int(round(max_time_s / 0.02))
         turn_offsets = rng.normal(0.0, turn_noise, max_cycles // TURN_NOISE_PERIOD_CYCLES + 1) if turn_noise > 0 \
@@ -103,9 +136,9 @@ def run_trial(params: WalkParams, robot_type: int = 0, distance_m: float = 15.0,
         reach_s = math.nan
         walked = 0
         for k in range(max_cycles):
-            if len(pending) == 2:  # the command answered to perception k-2 acts in this step
-                for eff, v in pending.popleft().items():
-                    w.set_joint_velocity(rid, eff, v)
+            applied = answers.arrived(k)
+            for eff, v in (applied or {}).items():
+                w.set_joint_velocity(rid, eff, v)
             w.step()
             sense = w.sense(rid)
             pos, quat = w.torso_pose(rid)
@@ -140,7 +173,7 @@ def run_trial(params: WalkParams, robot_type: int = 0, distance_m: float = 15.0,
             else:
                 cmd_v = servo_velocities(targets, sense.joint_deg, robot_type, gain=servo_gain,
                                          pending_rps=last_sent if predict else None)
-            pending.append(cmd_v)
+            answers.send(k, cmd_v, late=late_p > 0 and k >= settle_cycles and bool(late_rng.random() < late_p))
             last_sent = cmd_v
         pos, _ = w.torso_pose(rid)
         dist = float(pos[0] - start_xy[0]) if start_xy is not None else 0.0
@@ -180,24 +213,41 @@ def summarize(results: list[TrialResult]) -> dict:
 
 
 # --------------------------------------------------------------------------- CMA-ES
+#: Fitness cost per m that the fault-free walks fall short of ``min_distance_m``.
+SHORTFALL_COST = 3.0
+
+
 def fitness(params: WalkParams, robot_type: int, seconds: float, seeds: list[int],
-            physics_variants: list[dict] | None = None, fall_penalty: float = 0.0, **kw) -> float:
+            physics_variants: list[dict] | None = None, fall_penalty: float = 0.0, min_distance_m: float = 0.0,
+            **kw) -> float:
     """To minimise: minus mean forward distance in ``seconds`` of walking, with fall and drift penalties.
 
     A fall costs 2 m + 0.5 m per second not walked, plus ``fall_penalty`` m (so that a late fall is not
     nearly free). Averaged over ``seeds`` x ``physics_variants`` (PhysicsSettings overrides; default: the
     defaults only), so that a gait tuned on one solver setting does not sit on a knife edge.
+
+    ``min_distance_m`` > 0 with timing faults (``late_p`` in ``kw``): each seed also walks without them,
+    and every m by which those walks' mean (falls scored as above) falls short of ``min_distance_m`` costs
+    ``SHORTFALL_COST``: robustness to late answers must not be bought with speed.
     """
-    scores = []
+    def score(r: TrialResult) -> float:
+        s = r.distance_m - 0.5 * max(0.0, r.max_drift_m - 0.3)
+        if r.fell:
+            s -= 2.0 + 0.5 * (seconds - r.walked_s) + fall_penalty
+        return s
+
+    scores, clean = [], []
     for variant in physics_variants or [{}]:
         with World(PhysicsSettings(**variant)) as w:
             for s in seeds:
                 r = run_trial(params, robot_type, distance_m=1e9, max_time_s=seconds, seed=s, world=w, **kw)
-                score = r.distance_m - 0.5 * max(0.0, r.max_drift_m - 0.3)
-                if r.fell:
-                    score -= 2.0 + 0.5 * (seconds - r.walked_s) + fall_penalty
-                scores.append(score)
-    return -float(np.mean(scores))
+                scores.append(score(r))
+                if min_distance_m > 0 and kw.get("late_p", 0.0) > 0:
+                    fault_free = {**kw, "late_p": 0.0}
+                    clean.append(score(run_trial(params, robot_type, distance_m=1e9, max_time_s=seconds, seed=s,
+                                                 world=w, **fault_free)))
+    shortfall = max(0.0, min_distance_m - float(np.mean(clean))) if clean else 0.0
+    return -float(np.mean(scores)) + SHORTFALL_COST * shortfall
 
 
 def run_cma(base: WalkParams, names: list[str], evals: int, robot_type: int, seconds: float, sigma: float,
@@ -246,6 +296,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="line hold: heading target per m off the start line, rad/m (walk_test: 0.5; 0: heading only)")
     ap.add_argument("--turn-noise", type=float, default=0.0,
                     help="std of a random turn command added every 0.1 s while walking (0: none)")
+    ap.add_argument("--late", type=float, default=0.0,
+                    help="chance an answer sent while walking acts one step late (real time on a busy machine)")
     ap.add_argument("--servo-gain", type=float, default=None,
                     help="override: rad/s per degree of error (default: the set's servo_gain/servo_prediction "
                          "through WalkEngine.servo)")
@@ -261,6 +313,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cma-out", type=Path, default=None, help="best set so far is written here (TOML)")
     ap.add_argument("--cma-seeds", type=int, default=2, help="trials per physics variant per evaluation")
     ap.add_argument("--cma-fall-penalty", type=float, default=0.0, help="extra fitness cost per fall, m")
+    ap.add_argument("--cma-min-distance", type=float, default=0.0,
+                    help="with --late: the same seeds also walk without faults, and each m their mean falls short "
+                         "of this costs 3 (keeps the speed while tuning for robustness)")
     ap.add_argument("--cma-physics", default="[{}]",
                     help='JSON list of PhysicsSettings overrides averaged per evaluation, e.g. '
                          '\'[{}, {"robot_lateral_friction": 1.0}]\'')
@@ -269,13 +324,14 @@ def main(argv: list[str] | None = None) -> int:
     params = load_params(a.params)
     vx, vy, turn = (float(v) for v in a.command.split(","))
     kw = {"settle_s": a.settle, "heading_gain": a.heading_gain, "servo_gain": a.servo_gain, "predict": a.predict,
-          "yaw_noise_deg": a.yaw_noise, "line_gain_rad_per_m": a.line_gain, "turn_noise": a.turn_noise}
+          "yaw_noise_deg": a.yaw_noise, "line_gain_rad_per_m": a.line_gain, "turn_noise": a.turn_noise,
+          "late_p": a.late}
     if a.cma:
         names = [n.strip() for n in a.cma_names.split(",") if n.strip()]
         # tune the resolved set: a per-type override would otherwise shadow the tuned values
         params = run_cma(params.for_type(a.robot_type), names, a.cma, a.robot_type, a.cma_seconds, a.cma_sigma, a.seed, a.cma_out,
                          seeds_per_eval=a.cma_seeds, physics_variants=json.loads(a.cma_physics),
-                         fall_penalty=a.cma_fall_penalty,
+                         fall_penalty=a.cma_fall_penalty, min_distance_m=a.cma_min_distance,
                          command=(vx, vy, turn), **kw)
     t0 = time.time()
     results = run_trials(params, a.trials, seed=a.seed, physics=json.loads(a.physics),

@@ -81,6 +81,9 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     _S("balance_knee_pitch", "rad/rad", -1, 1, "knee pitch += k x torso pitch"),
     _S("balance_hip_roll", "rad/rad", -1, 1, "hip roll += k x torso roll"),
     _S("balance_ankle_roll", "rad/rad", -1, 1, "ankle roll += k x torso roll"),
+    _S("balance_hip_roll_rate", "s", -0.2, 0.2, "hip roll += k x torso roll rate (gyro, rad/s): damping"),
+    _S("balance_ankle_roll_rate", "s", -0.2, 0.2, "ankle roll += k x torso roll rate (gyro, rad/s): damping"),
+    _S("balance_ankle_pitch_rate", "s", -0.2, 0.2, "ankle pitch += k x torso pitch rate (gyro, rad/s): damping"),
     _S("toe_const_offset", "rad", -0.5, 0.5, "type 4: toe pitch = c + a cos(pi (t' + phi))"),
     _S("toe_amplitude", "rad", -0.5, 0.5, "type 4: toe pitch amplitude"),
     _S("toe_phase_offset", "phase", -0.3, 0.3, "type 4: toe phase offset (1 = one step)"),
@@ -146,6 +149,9 @@ class WalkParams:
     balance_knee_pitch: float = 0.0
     balance_hip_roll: float = 0.0
     balance_ankle_roll: float = 0.0
+    balance_hip_roll_rate: float = 0.0
+    balance_ankle_roll_rate: float = 0.0
+    balance_ankle_pitch_rate: float = 0.0
     toe_const_offset: float = 0.0
     toe_amplitude: float = 0.0
     toe_phase_offset: float = 0.0

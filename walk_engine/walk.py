@@ -270,6 +270,15 @@ class WalkEngine:
                 out[f"{s}lj4"] += math.degrees(p.balance_knee_pitch * pitch)
                 out[f"{s}lj2"] += math.degrees(p.balance_hip_roll * roll)
                 out[f"{s}lj6"] += math.degrees(p.balance_ankle_roll * roll)
+        if p.balance_hip_roll_rate or p.balance_ankle_roll_rate or p.balance_ankle_pitch_rate:
+            # Rate (D) terms from the gyro: they damp the sway a perturbation starts (one step on stale
+            # velocities in real time grew into a roll oscillation and a fall 1-2 s later). Rates as
+            # walk_engine.tilt integrates them: d roll/dt = +w_y, d pitch/dt = -w_x.
+            roll_rate, pitch_rate = self._tilt_rates_rps(sensors.gyro_dps)
+            for s in ("l", "r"):
+                out[f"{s}lj2"] += math.degrees(p.balance_hip_roll_rate * roll_rate)
+                out[f"{s}lj6"] += math.degrees(p.balance_ankle_roll_rate * roll_rate)
+                out[f"{s}lj5"] += math.degrees(p.balance_ankle_pitch_rate * pitch_rate)
         if self._model.has_toes:
             self._toes(out)
         self._arms(out, desired - sensed)
@@ -279,6 +288,14 @@ class WalkEngine:
             out[name] = min(hi, max(lo, out.get(name, 0.0)))
         self._last_out = out
         return dict(out)
+
+    @staticmethod
+    def _tilt_rates_rps(gyro_dps: np.ndarray) -> tuple[float, float]:
+        """(roll rate, pitch rate), rad/s, from the gyro (deg/s); a non-finite reading gives 0."""
+        wx, wy = float(gyro_dps[0]), float(gyro_dps[1])
+        if not (math.isfinite(wx) and math.isfinite(wy)):
+            return 0.0, 0.0
+        return math.radians(wy), -math.radians(wx)
 
     def servo(self, targets_deg: Mapping[str, float], measured_deg: Mapping[str, float]) -> dict[str, float]:
         """Velocity commands (effector name -> rad/s) for ``targets_deg`` with this set's servo settings.

@@ -60,6 +60,20 @@ def test_watch_stops_at_a_fall_and_at_the_walk_time() -> None:
     assert timed.fell_at_s is None
 
 
+@pytest.mark.fast
+def test_answer_queue_acts_two_steps_on_and_a_late_answer_is_overwritten() -> None:
+    # The emulated server path shared by bench/tune_walk.py's fitness and the --emulate bench.
+    answers = bench.AnswerQueue()
+    answers.send(0, {"he1": 1.0})
+    assert answers.arrived(1) is None
+    assert answers.arrived(2) == {"he1": 1.0}  # the answer to the perception after step 0 acts in step 2
+    answers.send(1, {"he1": 2.0}, late=True)
+    answers.send(2, {"he1": 3.0})
+    assert answers.arrived(3) is None  # step 3 runs on the sticky velocities of step 2
+    assert answers.arrived(4) == {"he1": 3.0}  # both arrived by step 4: the newer one overwrote the late one
+    assert answers.arrived(5) is None
+
+
 @pytest.mark.xfail(strict=True, reason="the tuned gait (2-4 cycles per step) falls when 5 % of its answers come "
                                        "one step late (bench/realtime_walk.py --emulate); to re-tune with timing faults")
 def test_emulated_late_answers_do_not_make_the_walk_fall() -> None:

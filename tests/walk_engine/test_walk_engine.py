@@ -197,6 +197,23 @@ def test_tilt_feedback_moves_the_feet_forward_when_leaning_forward():
     assert lean["rlj3"] > level["rlj3"] + 1.0  # hip flexes: the foot goes forward
 
 
+def test_gyro_rate_terms_add_k_times_the_tilt_rate_to_the_ankles_and_hips():
+    # d roll/dt = +w_y, d pitch/dt = -w_x (walk_engine.tilt); k in s, so k x rate is an angle in rad.
+    rates = UT_DEFAULT.replace(balance_hip_roll_rate=0.05, balance_ankle_roll_rate=-0.1, balance_ankle_pitch_rate=0.08)
+    meas = {j.perceptor: 0.0 for j in nao_model(0).joints}
+    gyro_dps = np.array([30.0, -20.0, 5.0])
+    plain = WalkEngine(0, UT_DEFAULT).step(WalkCommand(), SensorInput(meas, gyro_dps=gyro_dps))
+    damped = WalkEngine(0, rates).step(WalkCommand(), SensorInput(meas, gyro_dps=gyro_dps))
+    roll_rate, pitch_rate = math.radians(-20.0), -math.radians(30.0)
+    for s in ("l", "r"):
+        assert damped[f"{s}lj2"] - plain[f"{s}lj2"] == pytest.approx(math.degrees(0.05 * roll_rate))
+        assert damped[f"{s}lj6"] - plain[f"{s}lj6"] == pytest.approx(math.degrees(-0.1 * roll_rate))
+        assert damped[f"{s}lj5"] - plain[f"{s}lj5"] == pytest.approx(math.degrees(0.08 * pitch_rate))
+    still = WalkEngine(0, rates).step(WalkCommand(), SensorInput(meas, gyro_dps=np.array([math.nan, 0.0, 0.0])))
+    assert still == plain  # a bad gyro reading adds nothing
+    assert WalkEngine(0, rates).step(WalkCommand(), SensorInput(meas)) == plain  # no rate, no change
+
+
 def test_bad_commands_are_rejected():
     with pytest.raises(ValueError):
         WalkCommand(1.5, 0.0, 0.0)
