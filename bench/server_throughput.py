@@ -18,6 +18,11 @@ starts that server in sync mode without real time, in the foreground (its proces
 process it ``exec``s, is the one measured), e.g. a reference rcssserver3d build's wrapper:
 ``--reference '/path/run_rcssserver3d.sh {agent_port} {monitor_port}'``.
 
+Standing robots sleep on both servers (SimSpark switches ODE's auto-disable on; gaitforge's
+``PhysicsSettings.auto_disable`` does the same), so the 0 rad/s loop mostly measures the servers
+around the physics. ``--moving`` commands every joint +-0.5 rad/s in turn instead: nobody sleeps,
+and the physics is measured too.
+
 Usage: ``.venv/bin/python bench/server_throughput.py [--agents 1 4 11] [--cycles 400] [--repeat 3]
 [--reference CMD]`` (Linux only: it reads /proc/PID/stat). Prints tables; asserts nothing.
 """
@@ -49,11 +54,17 @@ READY_RE = re.compile(r"listening: agents (\S+):(\d+),")
 SYN = encode_frame(b"(syn)")
 
 
-def agent_reply(robot_type: int) -> bytes:
-    """One cycle of a standing agent: every joint's velocity (0 rad/s) and ``(syn)``, framed."""
+def agent_reply(robot_type: int, velocity_rps: float = 0.0) -> bytes:
+    """One cycle of an agent: every joint's velocity (default 0 rad/s: it stands) and ``(syn)``, framed."""
     from nao.model import nao_model
 
-    return encode_frame(("".join(f"({j.effector} 0.00)" for j in nao_model(robot_type).joints) + "(syn)").encode())
+    return encode_frame(("".join(f"({j.effector} {velocity_rps:.2f})" for j in nao_model(robot_type).joints)
+                         + "(syn)").encode())
+
+
+#: ``--moving``: every joint jitters at +-this velocity, the sign flipping every cycle (rad/s). Any
+#: non-zero command keeps a robot awake on both servers (SimSpark's auto-disable, PhysicsSettings.auto_disable).
+MOVING_RPS = 0.5
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 
@@ -157,9 +168,12 @@ class BenchAgents:
     last perception is still unanswered.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, moving: bool = False) -> None:
         self.socks: list[socket.socket] = []
-        self._replies: dict[socket.socket, bytes] = {}
+        #: Per socket, the replies sent in turn (one: standing; +v and -v: ``moving``).
+        self._replies: dict[socket.socket, list[bytes]] = {}
+        self._sent: dict[socket.socket, int] = {}
+        self.moving = moving
         self._decoders: dict[socket.socket, FrameDecoder] = {}
         self._owes_reply: set[socket.socket] = set()
 
@@ -169,7 +183,9 @@ class BenchAgents:
             k = len(self.socks)
             s = socket.create_connection(("127.0.0.1", port), timeout=30)
             s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            self._replies[s] = agent_reply(k % 5)
+            self._replies[s] = ([agent_reply(k % 5, MOVING_RPS), agent_reply(k % 5, -MOVING_RPS)] if self.moving
+                                else [agent_reply(k % 5)])
+            self._sent[s] = 0
             self._decoders[s] = FrameDecoder()
             backlog: list[bytes] = []
             for msg in (f"(scene rsg/agent/nao/nao_hetero.rsg {k % 5})", "(init (unum 0)(teamname Bench))"):
@@ -202,12 +218,17 @@ class BenchAgents:
                     if s is new and frames:
                         return frames
                     for _ in frames:
-                        s.sendall(self._replies[s])
+                        self._reply(s)
             raise TimeoutError(f"no answer to a joining agent in {timeout_s:.0f} s")
         finally:
             sel.close()
             for s in [new, *self.socks]:
                 s.setblocking(True)
+
+    def _reply(self, s: socket.socket) -> None:
+        replies = self._replies[s]
+        s.sendall(replies[self._sent[s] % len(replies)])
+        self._sent[s] += 1
 
     def _read(self, s: socket.socket) -> list[bytes]:
         data = s.recv(1 << 16)
@@ -217,7 +238,7 @@ class BenchAgents:
 
     def _answer_owed(self) -> None:
         for s in self._owes_reply:
-            s.sendall(self._replies[s])
+            self._reply(s)
         self._owes_reply.clear()
 
     def run(self, cycles: int, count_all: bool = False) -> float:
@@ -242,7 +263,7 @@ class BenchAgents:
                 s = key.fileobj
                 frames = self._read(s)
                 for _ in frames:
-                    s.sendall(self._replies[s])
+                    self._reply(s)
                 if count_all or s is self.socks[0]:
                     seen += len(frames)
         wall = time.perf_counter() - t0
@@ -261,10 +282,10 @@ def connect_agents(port: int, n: int) -> list[socket.socket]:
     return BenchAgents().join(port, n).socks
 
 
-def bench_server(n: int, cycles: int, warmup: int, null_world: bool = False) -> dict[str, float]:
+def bench_server(n: int, cycles: int, warmup: int, null_world: bool = False, moving: bool = False) -> dict[str, float]:
     proc, port = start_server(null_world)
     try:
-        agents = BenchAgents().join(port, n)
+        agents = BenchAgents(moving).join(port, n)
         agents.run(warmup)
         cpu0 = process_cpu_s(proc.pid)
         me0 = time.process_time()
@@ -363,11 +384,11 @@ def server_pid(proc: subprocess.Popen) -> int:
     return children[0] if len(children) == 1 else proc.pid
 
 
-def bench_reference(cmd: str, n: int, cycles: int, warmup: int) -> dict[str, float]:
+def bench_reference(cmd: str, n: int, cycles: int, warmup: int, moving: bool = False) -> dict[str, float]:
     """The agent loop of bench_server against the reference server started by ``cmd``."""
     proc, port = start_reference(cmd)
     try:
-        agents = BenchAgents().join(port, n)
+        agents = BenchAgents(moving).join(port, n)
         agents.run(warmup)
         pid = server_pid(proc)
         cpu0 = process_cpu_s(pid)
@@ -379,15 +400,18 @@ def bench_reference(cmd: str, n: int, cycles: int, warmup: int) -> dict[str, flo
     return {"cycles_per_s": cycles / wall, "server_cpu_ms": 1000 * cpu / cycles}
 
 
-def print_reference(cmd: str, agent_counts: list[int], cycles: int, warmup: int, repeat: int) -> None:
+def print_reference(cmd: str, agent_counts: list[int], cycles: int, warmup: int, repeat: int,
+                    moving: bool = False) -> None:
     """Table: gaitforge and the reference, same agent loop, one after the other per agent count."""
-    print(f"\nside by side with the reference ({cmd}); sync mode, no real time, shared world; ms CPU per cycle")
+    what = f"joints jittering at +-{MOVING_RPS} rad/s (awake)" if moving else "robots standing, 0 rad/s"
+    print(f"\nside by side with the reference ({cmd}); sync mode, no real time, shared world, {what}; "
+          "ms CPU per cycle")
     print(f"{'agents':>6} | {'gaitforge CPU':>13} | {'reference CPU':>13} | {'ratio':>6} | "
           f"{'gaitforge cyc/s':>15} | {'reference cyc/s':>15}")
     print("-" * 84)
     for n in agent_counts:
-        ours = median_of(repeat, lambda n=n: bench_server(n, cycles, warmup))
-        ref = median_of(repeat, lambda n=n: bench_reference(cmd, n, cycles, warmup))
+        ours = median_of(repeat, lambda n=n: bench_server(n, cycles, warmup, moving=moving))
+        ref = median_of(repeat, lambda n=n: bench_reference(cmd, n, cycles, warmup, moving))
         print(f"{n:>6} | {ours['server_cpu_ms']:>13.2f} | {ref['server_cpu_ms']:>13.2f} | "
               f"{ours['server_cpu_ms'] / max(ref['server_cpu_ms'], 1e-9):>5.1f}x | {ours['cycles_per_s']:>15.0f} | "
               f"{ref['cycles_per_s']:>15.0f}", flush=True)
@@ -440,11 +464,14 @@ def main() -> None:
     ap.add_argument("--reference", metavar="CMD", help="also run the agent loop against this server command "
                     "({agent_port}/{monitor_port} placeholders) and print the CPU ratios")
     ap.add_argument("--reference-only", action="store_true", help="only the side-by-side table (needs --reference)")
+    ap.add_argument("--moving", action="store_true",
+                    help=f"side by side: every joint commanded +-{MOVING_RPS} rad/s in turn, so no robot sleeps "
+                         "(auto-disable) on either server")
     args = ap.parse_args()
     if args.reference_only:
         if not args.reference:
             ap.error("--reference-only needs --reference CMD")
-        print_reference(args.reference, args.agents, args.cycles, args.warmup, args.repeat)
+        print_reference(args.reference, args.agents, args.cycles, args.warmup, args.repeat, args.moving)
         return
     if args.serve_null_world:
         serve_null_world()
@@ -466,7 +493,7 @@ def main() -> None:
               f"{srv['client_cpu_ms']:>16.2f}", flush=True)
     print_world_modes(args.agents, args.cycles, args.warmup)
     if args.reference:
-        print_reference(args.reference, args.agents, args.cycles, args.warmup, args.repeat)
+        print_reference(args.reference, args.agents, args.cycles, args.warmup, args.repeat, args.moving)
 
 
 if __name__ == "__main__":

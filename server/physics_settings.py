@@ -106,6 +106,18 @@ class PhysicsSettings:
     #: Most torque a joint stop may apply, N*m (pybullet jointLimitForce; ODE's stops are unbounded).
     joint_limit_torque_nm: float = 1000.0
 
+    #: ODE's auto-disable, which SimSpark switches on (``world.setAutoDisableFlag(true)`` in spark.rb):
+    #: a robot whose joints are all commanded 0 rad/s and that stays slower than the two thresholds
+    #: below for ``auto_disable_cycles`` cycles sleeps (pybullet skips it) until a joint command is not
+    #: 0, it is moved (beam, trainer) or an awake body touches it. Pure velocity motors only.
+    auto_disable: bool = True
+    #: Sleep threshold of the torso's linear speed, m/s (ODE's default 0.01).
+    auto_disable_linear_mps: float = 0.01
+    #: Sleep threshold of the torso's angular speed and of every joint rate, rad/s (ODE's default 0.01).
+    auto_disable_angular_rps: float = 0.01
+    #: Cycles a robot must stay idle before it sleeps (ODE's default 10 steps).
+    auto_disable_cycles: int = 10
+
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
@@ -117,7 +129,7 @@ class PhysicsSettings:
             raise ValueError(f"cycle_s must be > 0 s, got {self.cycle_s!r}")
         if self.solver not in SOLVERS:
             raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
-        for name in ("substeps", "solver_iterations"):
+        for name in ("substeps", "solver_iterations", "auto_disable_cycles"):
             value = getattr(self, name)
             if int(value) != value or value < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")

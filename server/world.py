@@ -212,6 +212,12 @@ class _Robot:
         self.joint_max_speed_rps: list[float] = built.joint_max_speed_rps.tolist()
         self.perceptor_names = [j.perceptor for j in built.model.joints]
         # Overshoot past the far stop = far_sign * q - far_offset_rad: q - stop_max or stop_min - q.
+        #: Auto-disable (PhysicsSettings.auto_disable): consecutive idle cycles, whether pybullet skips the
+        #: robot now, and whether a command since the last step asks it to wake (any non-zero velocity,
+        #: as SimSpark's HingeEffector enables its body).
+        self.idle_cycles = 0
+        self.asleep = False
+        self.wake_requested = False
         self.far_sign = np.where(built.far_stop_is_max, 1.0, -1.0)
         self.far_offset_rad = np.where(built.far_stop_is_max, built.stop_max_rad, -built.stop_min_rad)
 
@@ -344,6 +350,8 @@ class World:
             if k is None:
                 raise KeyError(f"unknown effector {effector!r} for robot type {robot.built.model.robot_type}")
             v = float(velocity_rps)
+            if v != 0.0 and math.isfinite(v):
+                robot.wake_requested = True  # even at a stop, as SimSpark enables the body for any such command
             if not math.isfinite(v) or not (lo[k] < q[k] < hi[k]):
                 continue
             vmax = vmax_rps[k]
@@ -437,9 +445,10 @@ class World:
         return lowest
 
     def _place(self, robot: _Robot, pos: tuple[float, float, float], orn: Sequence[float], q_rad: np.ndarray) -> None:
-        """Set torso pose and joint angles, zero every velocity (bodies and joints)."""
+        """Set torso pose and joint angles, zero every velocity (bodies and joints); wakes the robot."""
         c = self._cid
         b = robot.built.body_id
+        self._wake(robot)
         pb.resetBasePositionAndOrientation(b, pos, orn, physicsClientId=c)
         pb.resetBaseVelocity(b, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), physicsClientId=c)
         pb.resetJointStatesMultiDof(b, robot.joint_list, [[float(x)] for x in robot.built.joint_sign * q_rad],
@@ -454,11 +463,19 @@ class World:
         """Advance one cycle (``settings.cycle_s``) in ``settings.substeps`` pybullet steps, with drag."""
         self._check_open()
         drag = self.settings.body_drag
+        auto_disable = self.settings.auto_disable and not self.settings.tracked_motors
         for robot in self._robots.values():
             pos, orn, lin, ang = self._torso(robot)
+            if robot.asleep:
+                if robot.wake_requested or self._moving(robot, lin, ang):  # a command, or a touch woke it
+                    self._wake(robot)
+                else:
+                    continue  # nothing moves: the ACC keeps its at-rest reading, no drag
             self._update_acc(robot, lin, orn)
             if drag:
                 self._apply_robot_drag(robot, pos, lin, ang)
+            if auto_disable:
+                self._count_idle(robot, lin, ang)
         if drag:
             self._apply_ball_drag()
         if self.settings.tracked_motors:
@@ -485,6 +502,9 @@ class World:
         c = self._cid
         dt = s.cycle_s
         for robot in self._robots.values():
+            if robot.asleep:
+                robot.q_cache = None  # an awake body may still push it within this step
+                continue
             b = robot.built
             q = self._joint_rad(robot)
             # np.clip's own overhead is several microseconds; this is the same min(max()).
@@ -545,6 +565,48 @@ class World:
                 # joint should be now, so it advances after the step.
                 ref += target_rps * dt
             pb.stepSimulation(physicsClientId=c)
+
+    # ------------------------------------------------------------ auto-disable
+    def _moving(self, robot: _Robot, lin: Sequence[float], ang: Sequence[float]) -> bool:
+        """Whether the torso or any joint moves faster than the auto-disable thresholds."""
+        s = self.settings
+        if max(abs(lin[0]), abs(lin[1]), abs(lin[2])) >= s.auto_disable_linear_mps:
+            return True
+        if max(abs(ang[0]), abs(ang[1]), abs(ang[2])) >= s.auto_disable_angular_rps:
+            return True
+        self._joint_rad(robot)  # fills qd_cache
+        return robot.qd_cache is None or float(np.abs(robot.qd_cache).max()) >= s.auto_disable_angular_rps
+
+    def _count_idle(self, robot: _Robot, lin: Sequence[float], ang: Sequence[float]) -> None:
+        """ODE's auto-disable rule, per robot: idle (every command 0, nothing moving) for
+        ``auto_disable_cycles`` cycles in a row -> asleep. The torso and the joint rates stand for ODE's
+        per-body speeds (a body's speed is the torso's plus the joint rates times lever arms under 0.3 m)."""
+        robot.wake_requested = False
+        if robot.cmd_rps.any() or self._moving(robot, lin, ang):
+            robot.idle_cycles = 0
+            return
+        robot.idle_cycles += 1
+        if robot.idle_cycles >= self.settings.auto_disable_cycles:
+            c, b = self._cid, robot.built.body_id
+            # Bullet's own sleeping rule (2 s under 0.2 m/s) stays off; only this one puts it to sleep.
+            pb.changeDynamics(b, TORSO_LINK, activationState=pb.ACTIVATION_STATE_ENABLE_SLEEPING, physicsClientId=c)
+            pb.changeDynamics(b, TORSO_LINK, activationState=pb.ACTIVATION_STATE_SLEEP, physicsClientId=c)
+            robot.asleep = True
+
+    def _wake(self, robot: _Robot) -> None:
+        """Back into the simulation (a no-op for an awake robot)."""
+        robot.wake_requested = False
+        robot.idle_cycles = 0
+        if robot.asleep:
+            c, b = self._cid, robot.built.body_id
+            pb.changeDynamics(b, TORSO_LINK, activationState=pb.ACTIVATION_STATE_WAKE_UP, physicsClientId=c)
+            pb.changeDynamics(b, TORSO_LINK, activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=c)
+            robot.asleep = False
+            robot.motor_sent = None  # resend the motor targets
+
+    def is_asleep(self, robot_id: int) -> bool:
+        """Whether the robot sleeps now (``PhysicsSettings.auto_disable``; pybullet skips it)."""
+        return self._robot(robot_id).asleep
 
     def _update_acc(self, robot: _Robot, torso_vel_mps: Sequence[float], torso_orn_xyzw: Sequence[float]) -> None:
         """SimSpark accelerometer: (v_now - v_prev) / cycle - g, in the torso frame, before the physics step."""

@@ -442,14 +442,15 @@ def test_sense_type(world):
     assert s.gyro_dps.shape == (3,) and s.acc_mps2.shape == (3,)
 
 
-def test_frp_friction_is_the_force_on_the_foot(world):
+def test_frp_friction_is_the_force_on_the_foot():
     """Tilted gravity pulls the robot along +x/-y: the feet's friction must read the opposite."""
-    rid = world.add_robot(0, SPOT, 0.0)
-    run(world, 25)
-    g_xy = (1.0, -0.5)
-    pb.setGravity(g_xy[0], g_xy[1], -9.81, physicsClientId=world._cid)  # white-box: tilt gravity only
-    run(world, 50)
-    s = world.sense(rid)
+    with World(PhysicsSettings(auto_disable=False)) as world:  # asleep, it would not feel the new gravity
+        rid = world.add_robot(0, SPOT, 0.0)
+        run(world, 25)
+        g_xy = (1.0, -0.5)
+        pb.setGravity(g_xy[0], g_xy[1], -9.81, physicsClientId=world._cid)  # white-box: tilt gravity only
+        run(world, 50)
+        s = world.sense(rid)
     mass = nao_model(0).total_mass_kg
     total = s.frp["rf"][1] + s.frp["lf"][1]  # yaw 0: foot frame axes = world axes
     assert total[0] == pytest.approx(-mass * g_xy[0], rel=0.1)
@@ -534,3 +535,66 @@ def test_single_support_carries_the_weight_without_creeping(world):
     assert world.body_pose(rid, "lfoot")[0][2] > 0.03  # lifted about 3 cm
     assert np.linalg.norm(world.body_pose(rid, "rfoot")[0] - foot0) < 1e-4  # the stance foot stays put
     assert rot(world.torso_pose(rid)[1])[2, 2] > math.cos(math.radians(4))
+
+
+# -- auto-disable (SimSpark's world.setAutoDisableFlag(true)) --------------------------------------
+
+def _settled_asleep(world: World, rid: int, max_cycles: int = 200) -> int:
+    """Step until the robot sleeps; returns the cycles it took (fails if it never does)."""
+    for k in range(max_cycles):
+        world.step()
+        if world.is_asleep(rid):
+            return k + 1
+    raise AssertionError(f"robot {rid} still awake after {max_cycles} cycles of zero commands")
+
+
+def test_a_robot_at_rest_with_zero_commands_sleeps_and_reads_as_at_rest(world):
+    rid = world.add_robot(0, SPOT, 0.0)
+    _settled_asleep(world, rid)
+    before = world.sense(rid)
+    pos0, orn0 = world.torso_pose(rid)
+    run(world, 50)
+    assert world.is_asleep(rid)
+    after = world.sense(rid)
+    np.testing.assert_array_equal(world.torso_pose(rid)[0], pos0)
+    np.testing.assert_array_equal(world.torso_pose(rid)[1], orn0)
+    assert after.joint_deg == before.joint_deg
+    np.testing.assert_allclose(after.acc_mps2, before.acc_mps2)
+    weight_n = nao_model(0).total_mass_kg * 9.81
+    for foot in ("rf", "lf"):  # the feet still carry the robot while it sleeps
+        assert after.frp[foot][1][2] == pytest.approx(weight_n / 2, rel=0.01)
+
+
+def test_a_non_zero_command_wakes_a_sleeping_robot_and_moves_the_joint(world):
+    rid = world.add_robot(0, SPOT, 0.0)
+    _settled_asleep(world, rid)
+    a0 = world.sense(rid).joint_deg["hj1"]
+    world.set_joint_velocity(rid, "he1", 0.5)
+    world.step()
+    assert not world.is_asleep(rid)
+    run(world, 4)
+    per_cycle_deg = math.degrees(0.5 * world.settings.cycle_s)
+    # Bullet takes a woken body back one step late (it updates sleep states at the end of a step).
+    assert world.sense(rid).joint_deg["hj1"] - a0 == pytest.approx(4 * per_cycle_deg, rel=0.02)
+    world.set_joint_velocity(rid, "he1", 0.0)
+    _settled_asleep(world, rid)  # still again: asleep again
+
+
+def test_a_beam_or_a_moving_body_wakes_a_sleeping_robot(world):
+    rid = world.add_robot(0, SPOT, 0.0)
+    _settled_asleep(world, rid)
+    world.teleport(rid, (1.0, -1.0, BEAM_TORSO_HEIGHT_M), 0.0)
+    assert not world.is_asleep(rid)
+    _settled_asleep(world, rid)
+    pos0 = world.torso_pose(rid)[0]
+    world.set_ball((1.0, -0.4, 0.3), (0.0, -6.0, 0.0))  # thrown at its chest from in front
+    run(world, 10)
+    assert not world.is_asleep(rid)
+    assert np.linalg.norm(world.torso_pose(rid)[0] - pos0) > 1e-3, "the sleeping robot did not feel the ball"
+
+
+def test_auto_disable_off_never_sleeps() -> None:
+    with World(PhysicsSettings(auto_disable=False)) as world:
+        rid = world.add_robot(0, SPOT, 0.0)
+        run(world, 200)
+        assert not world.is_asleep(rid)
