@@ -131,6 +131,12 @@ def _to_body(m: Sequence[float], x: float, y: float, z: float) -> tuple[float, f
     return (m[0] * x + m[3] * y + m[6] * z, m[1] * x + m[4] * y + m[7] * z, m[2] * x + m[5] * y + m[8] * z)
 
 
+def _copy_sense(sense: RobotSense) -> RobotSense:
+    """A copy the caller may change without touching ``sense``."""
+    return RobotSense(gyro_dps=sense.gyro_dps.copy(), acc_mps2=sense.acc_mps2.copy(), joint_deg=dict(sense.joint_deg),
+                      frp={name: (c.copy(), f.copy()) for name, (c, f) in sense.frp.items()})
+
+
 def _foot_force(points: list, foot_pos_m: Sequence[float], foot_orn_xyzw: Sequence[float]
                 ) -> tuple[np.ndarray, np.ndarray]:
     """(c_m (3,), f_n (3,)) of one FRP body in its own frame from its contact points (pybullet tuples).
@@ -218,6 +224,8 @@ class _Robot:
         self.idle_cycles = 0
         self.asleep = False
         self.wake_requested = False
+        #: While asleep: the perceptor readings, which cannot change until it wakes.
+        self.sense_cache: RobotSense | None = None
         self.far_sign = np.where(built.far_stop_is_max, 1.0, -1.0)
         self.far_offset_rad = np.where(built.far_stop_is_max, built.stop_max_rad, -built.stop_min_rad)
 
@@ -467,7 +475,8 @@ class World:
         for robot in self._robots.values():
             pos, orn, lin, ang = self._torso(robot)
             if robot.asleep:
-                if robot.wake_requested or self._moving(robot, lin, ang):  # a command, or a touch woke it
+                # A command, or a touch (Bullet wakes a body that something moving hits; the torso shows it).
+                if robot.wake_requested or self._moving(robot, lin, ang, joints=False):
                     self._wake(robot)
                 else:
                     continue  # nothing moves: the ACC keeps its at-rest reading, no drag
@@ -503,8 +512,7 @@ class World:
         dt = s.cycle_s
         for robot in self._robots.values():
             if robot.asleep:
-                robot.q_cache = None  # an awake body may still push it within this step
-                continue
+                continue  # its joint cache stays: it does not move (a touch is caught by the torso check)
             b = robot.built
             q = self._joint_rad(robot)
             # np.clip's own overhead is several microseconds; this is the same min(max()).
@@ -567,13 +575,15 @@ class World:
             pb.stepSimulation(physicsClientId=c)
 
     # ------------------------------------------------------------ auto-disable
-    def _moving(self, robot: _Robot, lin: Sequence[float], ang: Sequence[float]) -> bool:
-        """Whether the torso or any joint moves faster than the auto-disable thresholds."""
+    def _moving(self, robot: _Robot, lin: Sequence[float], ang: Sequence[float], joints: bool = True) -> bool:
+        """Whether the torso (or, with ``joints``, any joint) moves faster than the auto-disable thresholds."""
         s = self.settings
         if max(abs(lin[0]), abs(lin[1]), abs(lin[2])) >= s.auto_disable_linear_mps:
             return True
         if max(abs(ang[0]), abs(ang[1]), abs(ang[2])) >= s.auto_disable_angular_rps:
             return True
+        if not joints:
+            return False
         self._joint_rad(robot)  # fills qd_cache
         return robot.qd_cache is None or float(np.abs(robot.qd_cache).max()) >= s.auto_disable_angular_rps
 
@@ -592,6 +602,7 @@ class World:
             pb.changeDynamics(b, TORSO_LINK, activationState=pb.ACTIVATION_STATE_ENABLE_SLEEPING, physicsClientId=c)
             pb.changeDynamics(b, TORSO_LINK, activationState=pb.ACTIVATION_STATE_SLEEP, physicsClientId=c)
             robot.asleep = True
+            robot.q_cache = robot.qd_cache = None  # Bullet still steps it once: read after that step
 
     def _wake(self, robot: _Robot) -> None:
         """Back into the simulation (a no-op for an awake robot)."""
@@ -603,6 +614,9 @@ class World:
             pb.changeDynamics(b, TORSO_LINK, activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=c)
             robot.asleep = False
             robot.motor_sent = None  # resend the motor targets
+            robot.sense_cache = None
+            robot.q_cache = robot.qd_cache = None
+            robot.torso_state = None
 
     def is_asleep(self, robot_id: int) -> bool:
         """Whether the robot sleeps now (``PhysicsSettings.auto_disable``; pybullet skips it)."""
@@ -676,6 +690,8 @@ class World:
     def sense(self, robot_id: int) -> RobotSense:
         """Perceptor readings of one robot after the last step (GYR, ACC, HJ, FRP)."""
         robot = self._robot(robot_id)
+        if robot.asleep and robot.sense_cache is not None:
+            return _copy_sense(robot.sense_cache)
         c = self._cid
         b = robot.built.body_id
         _, orn, _, (wx, wy, wz) = self._torso(robot)
@@ -693,7 +709,10 @@ class World:
             frames = pb.getLinkStates(b, [link for _, link in feet], computeForwardKinematics=1, physicsClientId=c)
             for (name, link), st in zip(feet, frames):
                 frp[name] = _foot_force(touching[link], st[0], st[1])
-        return RobotSense(gyro_dps=gyro_dps, acc_mps2=robot.acc_mps2.copy(), joint_deg=joint_deg, frp=frp)
+        sensed = RobotSense(gyro_dps=gyro_dps, acc_mps2=robot.acc_mps2.copy(), joint_deg=joint_deg, frp=frp)
+        if robot.asleep:
+            robot.sense_cache = _copy_sense(sensed)
+        return sensed
 
     # ------------------------------------------------------------------ poses
     def torso_pose(self, robot_id: int) -> tuple[np.ndarray, np.ndarray]:

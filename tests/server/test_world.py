@@ -563,6 +563,16 @@ def test_a_robot_at_rest_with_zero_commands_sleeps_and_reads_as_at_rest(world):
     weight_n = nao_model(0).total_mass_kg * 9.81
     for foot in ("rf", "lf"):  # the feet still carry the robot while it sleeps
         assert after.frp[foot][1][2] == pytest.approx(weight_n / 2, rel=0.01)
+    # The readings kept while it sleeps are what pybullet gives (white-box: drop the kept copy).
+    after.joint_deg["hj1"] = 99.0
+    after.frp["rf"][1][2] = 0.0
+    world._robots[rid].sense_cache = None
+    fresh = world.sense(rid)
+    assert fresh.joint_deg == world.sense(rid).joint_deg == before.joint_deg
+    for foot in ("rf", "lf"):
+        np.testing.assert_allclose(world.sense(rid).frp[foot][1], fresh.frp[foot][1])
+        np.testing.assert_allclose(fresh.frp[foot][1], before.frp[foot][1], atol=1e-9)
+    np.testing.assert_allclose(fresh.gyro_dps, before.gyro_dps, atol=0.01)  # under 0.01 deg/s: at rest
 
 
 def test_a_non_zero_command_wakes_a_sleeping_robot_and_moves_the_joint(world):
