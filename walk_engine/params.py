@@ -98,6 +98,8 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     _S("target_lead_s", "s", 0, 0.1, "trajectories are evaluated this far ahead of the clock "
        "(compensates the servo lag and the 2-cycle action delay)"),
     _S("servo_gain", "(rad/s)/deg", 0.05, 0.6, "joint servo P gain for WalkEngine.servo (UT: 0.15)"),
+    _S("servo_late_catchup", "1", 0, 1.5, "share of a detected late step's lost joint motion added to the next "
+       "command (walk_engine.servo.late_step_catchup; 0 = off)"),
     _S("servo_prediction", "1", 0, 1, "share of the still-pending previous command assumed done before "
        "the new one acts (0 = UT, 1 = full 2-cycle delay compensation)"),
     _S("arm_shoulder_pitch_deg", "deg", -120, 0, "arm pose: shoulder pitch (aj1; -90 = arms down)"),
@@ -165,6 +167,7 @@ class WalkParams:
     target_lead_s: float = 0.0
     servo_gain: float = 0.15
     servo_prediction: float = 0.0
+    servo_late_catchup: float = 0.0
     arm_shoulder_pitch_deg: float = -80.0
     arm_shoulder_roll_deg: float = 15.0
     arm_elbow_yaw_deg: float = 0.0

@@ -58,3 +58,47 @@ def servo_velocities(
         vmax = joint.max_speed_rps * speed_scale
         out[joint.effector] = min(vmax, max(-vmax, v))
     return out
+
+
+#: A step counts as run on the stale command only if the two commands would have moved the joints
+#: apart by more than this (deg, root of the summed squares): else the two cases cannot be told apart.
+LATE_STEP_MIN_GAP_DEG = 1.0
+#: ... and the measured motion must be this much closer to the stale command than to the due one
+#: (ratio of the distances). 0 false detections in 400 s of fault-free walking, all 80 of 80 late
+#: steps found (bench/realtime_walk.py's emulation, 2026-12-18).
+LATE_STEP_MATCH_RATIO = 0.35
+
+
+def late_step_catchup(
+    previous_deg: Mapping[str, float],
+    measured_deg: Mapping[str, float],
+    due_rps: Mapping[str, float],
+    stale_rps: Mapping[str, float],
+    robot_type: int = 0,
+    dt_s: float = 0.02,
+) -> dict[str, float] | None:
+    """The velocity (effector -> rad/s) that makes up one step run on old commands, or None.
+
+    In real time an answer that reaches the server after its step began acts a step late, and that
+    step runs on the previous (sticky) velocities. The joints then moved by ``stale_rps * dt`` instead
+    of ``due_rps * dt`` between ``previous_deg`` and ``measured_deg`` (perceptor name -> deg, two
+    consecutive perceptions). When the measured motion matches the stale command (see the two
+    constants above), the returned ``due - stale`` added to the next command for one cycle restores
+    the lost motion; else None.
+    """
+    joints = nao_model(robot_type).joints
+    miss_due = miss_stale = gap = 0.0
+    for j in joints:
+        if j.perceptor not in measured_deg or j.perceptor not in previous_deg:
+            return None
+        moved = measured_deg[j.perceptor] - previous_deg[j.perceptor]
+        due = math.degrees(due_rps.get(j.effector, 0.0)) * dt_s
+        stale = math.degrees(stale_rps.get(j.effector, 0.0)) * dt_s
+        miss_due += (moved - due) ** 2
+        miss_stale += (moved - stale) ** 2
+        gap += (due - stale) ** 2
+    if not (math.isfinite(miss_due) and math.isfinite(miss_stale)):
+        return None
+    if gap <= LATE_STEP_MIN_GAP_DEG**2 or miss_stale >= LATE_STEP_MATCH_RATIO**2 * miss_due:
+        return None
+    return {j.effector: due_rps.get(j.effector, 0.0) - stale_rps.get(j.effector, 0.0) for j in joints}

@@ -30,7 +30,7 @@ from nao.spatial import lean_matrix, rot_x, rot_z
 from walk_engine.gait import FootTarget, StepSize, cycle_phase, foot_targets, lipm_k, next_phase_start, stand_targets
 from walk_engine.kinematics import kinematics, leg_ik
 from walk_engine.params import WalkParams, load_params
-from walk_engine.servo import servo_velocities
+from walk_engine.servo import late_step_catchup, servo_velocities
 
 #: UT's averaging window of the CoM error, frames.
 COM_ERROR_FRAMES = 20
@@ -126,6 +126,9 @@ class WalkEngine:
         self._hip_half_mm = abs(float(self._model.joint("rlj1").anchor_m[0])) * 1e3
         self._limits = {j.perceptor: (j.min_deg, j.max_deg) for j in self._model.joints}
         self._axis1_z = {s: float(leg.axis1[2]) for s, leg in self._legs.items()}
+        self._max_speed_rps = {j.effector: j.max_speed_rps for j in self._model.joints}
+        #: How many steps on old commands :meth:`servo` found and made up (``servo_late_catchup``).
+        self.late_steps_caught = 0
         self._use_params(params if params is not None else load_params())
         self.reset()
 
@@ -171,6 +174,9 @@ class WalkEngine:
         self._com_err: deque[tuple[float, float]] = deque(maxlen=COM_ERROR_FRAMES)
         self._last_out: dict[str, float] | None = None
         self._last_sent: dict[str, float] = {}
+        #: The last three servo commands, oldest first, and the angles measured with the last one.
+        self._sent_history: deque[dict[str, float]] = deque(maxlen=3)
+        self._previous_deg: dict[str, float] | None = None
         self._support: SupportFoot = "both"
         self.time_s = 0.0
         #: Last sensed and desired CoM in the level walk frame, mm (for logging/tasks).
@@ -309,6 +315,18 @@ class WalkEngine:
         v = servo_velocities(targets_deg, measured_deg, self.robot_type, gain=p.servo_gain,
                              pending_rps=self._last_sent if p.servo_prediction > 0.0 else None,
                              prediction=p.servo_prediction)
+        # With servo_late_catchup: the step just measured should have run on the command sent two calls
+        # ago; if the joints moved as by the one before it (the answer came late), make up the difference.
+        sent = self._sent_history
+        if p.servo_late_catchup > 0.0 and self._previous_deg is not None and len(sent) == 3:
+            catchup = late_step_catchup(self._previous_deg, measured_deg, sent[1], sent[0], self.robot_type)
+            if catchup is not None:
+                self.late_steps_caught += 1
+                vmax = self._max_speed_rps
+                v = {e: min(vmax[e], max(-vmax[e], x + p.servo_late_catchup * catchup.get(e, 0.0)))
+                     for e, x in v.items()}
+        self._previous_deg = dict(measured_deg)
+        sent.append(v)
         self._last_sent = v
         return v
 

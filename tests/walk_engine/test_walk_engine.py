@@ -284,3 +284,50 @@ def test_line_hold_rate_term_damps_and_heading_rate_cancels_one_gait_cycle_of_sw
     assert math.isnan(rate.update(math.nan)) and math.isnan(rate.update(0.0))  # a gap restarts the window
     with pytest.raises(ValueError, match="window_cycles"):
         HeadingRate(0)
+
+
+def test_late_step_catchup_finds_a_step_on_old_commands_and_makes_it_up():
+    from walk_engine.servo import late_step_catchup
+
+    model = nao_model(0)
+    dt = 0.02
+    rng = np.random.default_rng(0)
+    due = {j.effector: float(v) for j, v in zip(model.joints, rng.uniform(-2.0, 2.0, len(model.joints)))}
+    stale = {j.effector: float(v) for j, v in zip(model.joints, rng.uniform(-2.0, 2.0, len(model.joints)))}
+    before = {j.perceptor: 0.0 for j in model.joints}
+
+    def moved_by(rps: dict[str, float], noise_deg: float = 0.0) -> dict[str, float]:
+        return {j.perceptor: math.degrees(rps[j.effector]) * dt + float(rng.normal(0.0, noise_deg)) for j in model.joints}
+
+    # The step ran on time: nothing to make up, even with some motor error.
+    assert late_step_catchup(before, moved_by(due, 0.02), due, stale) is None
+    # The step ran on the previous command: the difference comes back, per effector.
+    catchup = late_step_catchup(before, moved_by(stale, 0.02), due, stale)
+    assert catchup is not None
+    assert catchup == pytest.approx({e: due[e] - stale[e] for e in due})
+    # Two commands too alike to tell apart, or a bad reading: nothing.
+    assert late_step_catchup(before, moved_by(due), due, due) is None
+    bad = moved_by(stale) | {"hj1": math.nan}
+    assert late_step_catchup(before, bad, due, stale) is None
+
+
+def test_engine_servo_makes_up_a_late_step_only_when_asked():
+    joints = nao_model(0).joints
+    rest = {j.perceptor: 0.0 for j in joints}
+    targets = [rest | {"rlj3": a, "llj3": -a} for a in (10.0, -10.0, 10.0, -10.0)]
+
+    def fourth_command(catchup: float) -> tuple[dict[str, float], list[dict[str, float]], int]:
+        engine = WalkEngine(0, UT_DEFAULT.replace(servo_gain=0.2, servo_late_catchup=catchup))
+        sent = [engine.servo(t, rest) for t in targets[:3]]
+        # The step just measured should have run on sent[1]; it ran on sent[0] (sent[1] came late).
+        late = {j.perceptor: math.degrees(sent[0][j.effector]) * 0.02 for j in joints}
+        return engine.servo(targets[3], late), sent, engine.late_steps_caught
+
+    plain, sent, caught = fourth_command(0.0)
+    assert caught == 0
+    made_up, _, caught = fourth_command(1.0)
+    assert caught == 1
+    vmax = {j.effector: j.max_speed_rps for j in joints}
+    for e in ("rle3", "lle3"):  # the difference comes on top, within the joint's speed limit
+        assert made_up[e] == pytest.approx(max(-vmax[e], min(vmax[e], plain[e] + sent[1][e] - sent[0][e])))
+    assert made_up["rle3"] != pytest.approx(plain["rle3"])
