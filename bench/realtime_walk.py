@@ -97,6 +97,8 @@ class TrialResult:
     stale_steps: int | None = None
     #: CPU time the hogs got during the trial, s in all.
     hog_cpu_s: float = 0.0
+    #: Steps on old commands the agent's walk engine found and made up (WalkParams.servo_late_catchup).
+    late_steps_caught: int | None = None
 
 
 _STALE_LINE = re.compile(r": (\d+) of its robot's (\d+) physics steps ran on old commands")
@@ -212,6 +214,7 @@ def run_trial(trial: int, args: argparse.Namespace) -> TrialResult:
         largest_gap_cycles=max(watch.gaps, default=0), skipped_perceptions=s.skipped_perceptions,
         compute_ms_mean=s.compute_ms_mean, compute_ms_max=1000.0 * s.compute_s_max, gaps=dict(sorted(watch.gaps.items())),
         stale_steps=stale[0] if stale else None, server_steps=stale[1] if stale else None, hog_cpu_s=hog_cpu_s,
+        late_steps_caught=getattr(agent.engine, "late_steps_caught", None),
     )
 
 
@@ -306,7 +309,8 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"{r.distance_m:.1f} m; missed {r.missed_cycles} cycles ({missed_pct:.1f} %), largest gap "
               f"{r.largest_gap_cycles} cycles, skipped {r.skipped_perceptions}; compute {r.compute_ms_mean:.2f} ms "
               f"mean, {r.compute_ms_max:.1f} max; gaps {r.gaps}; steps on old commands "
-              f"{r.stale_steps if r.stale_steps is not None else '?'} of {r.server_steps or '?'}; "
+              f"{r.stale_steps if r.stale_steps is not None else '?'} of {r.server_steps or '?'} "
+              f"(made up by the agent: {r.late_steps_caught if r.late_steps_caught is not None else '?'}); "
               f"hogs got {r.hog_cpu_s:.0f} s CPU; "
               f"wall {time.monotonic() - wall:.0f} s", flush=True)
     falls = sum(r.fell for r in results)

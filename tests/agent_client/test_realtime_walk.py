@@ -2,7 +2,8 @@
 
 The walk does not survive real time on a busy machine yet: the tuned gaits step every 2-4
 cycles, and one cycle on stale velocities at some phases is enough to fall (docs/walk_engine.md,
-"Real time"). The two walk tests are xfail until the gait is tuned with timing faults.
+"Real time"). The engine now makes up a step run on old commands (servo_late_catchup), which halves
+those falls in the emulation but does not end them: the two walk tests stay xfail.
 """
 
 from __future__ import annotations
@@ -75,7 +76,8 @@ def test_answer_queue_acts_two_steps_on_and_a_late_answer_is_overwritten() -> No
 
 
 @pytest.mark.xfail(strict=True, reason="the tuned gait (2-4 cycles per step) falls when 5 % of its answers come "
-                                       "one step late (bench/realtime_walk.py --emulate); to re-tune with timing faults")
+                                       "one step late, the late-step catch-up on too (bench/realtime_walk.py "
+                                       "--emulate); to re-tune with timing faults")
 def test_emulated_late_answers_do_not_make_the_walk_fall() -> None:
     with bench.World() as world:
         world.add_robot(0, (0.0, 0.0, bench.BEAM_TORSO_HEIGHT_M), -90.0)
@@ -84,7 +86,8 @@ def test_emulated_late_answers_do_not_make_the_walk_fall() -> None:
     assert fell_at is None, f"fell {fell_at:.2f} s into the walk"
 
 
-@pytest.mark.xfail(strict=False, reason="real time next to CPU hogs: 2 of 21 60-s trials fell on 2026-12-18 "
+@pytest.mark.xfail(strict=False, reason="real time next to CPU hogs: 2 of 31 60-s trials with 2 hogs fell on "
+                                        "2026-12-18, each after a late answer; 3 hogs make them more often "
                                         "(bench/realtime_walk.py); the gait is not tuned for late answers yet")
 def test_real_time_walk_next_to_hogs_does_not_fall() -> None:
     args = argparse.Namespace(type=0, params=None, seed=0, hogs=2, seconds=20.0)
