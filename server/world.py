@@ -249,6 +249,9 @@ class World:
         self._closed = False
         #: The ball's (position, orientation, linear, angular velocity) since the last step or move; None = read.
         self._ball_cache: tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]] | None = None
+        #: Forceless constraints (id, robot body id) that carry robots woken since the last step through it
+        #: (World._wake).
+        self._wake_links: list[tuple[int, int]] = []
         s = self.settings
         self._cid = pb.connect(pb.DIRECT)
         c = self._cid
@@ -326,8 +329,15 @@ class World:
     def remove_robot(self, robot_id: int) -> None:
         """Delete a robot from the world."""
         robot = self._robot(robot_id)
+        self._drop_wake_links(robot.built.body_id)
         pb.removeBody(robot.built.body_id, physicsClientId=self._cid)
         del self._robots[robot_id]
+
+    def _drop_wake_links(self, body_id: int) -> None:
+        """Remove the wake constraints of a body about to be removed."""
+        for link, body in [w for w in self._wake_links if w[1] == body_id]:
+            pb.removeConstraint(link, physicsClientId=self._cid)
+            self._wake_links.remove((link, body))
 
     def robot_model(self, robot_id: int) -> NaoModel:
         """The Nao description the robot was built from."""
@@ -419,6 +429,7 @@ class World:
                 q[names[name]] = math.radians(_finite(deg, f"joint_deg[{name!r}]"))
         orn = _lean_quat_xyzw(yaw, pitch, roll)
         fresh = _Robot(build_robot(self._cid, model, pos, orn, self.settings, self._shapes), self.settings)
+        self._drop_wake_links(robot.built.body_id)
         pb.removeBody(robot.built.body_id, physicsClientId=self._cid)
         self._robots[robot_id] = fresh
         self._place(fresh, pos, orn, q)
@@ -483,17 +494,25 @@ class World:
             self._update_acc(robot, lin, orn)
             if drag:
                 self._apply_robot_drag(robot, pos, lin, ang)
-            if auto_disable:
-                self._count_idle(robot, lin, ang)
         if drag:
             self._apply_ball_drag()
         if self.settings.tracked_motors:
             self._step_tracked_motors()
         else:
             self._step_velocity_motors()
+        for link, _ in self._wake_links:
+            pb.removeConstraint(link, physicsClientId=self._cid)
+        self._wake_links.clear()
         for robot in self._robots.values():
             robot.torso_state = None
         self._ball_cache = None
+        if auto_disable:
+            # On the state the step left (as ODE judges it after its step), not on the next cycle's: a beam
+            # in between zeroes every velocity, and a robot held in the air by the trainer would seem idle.
+            for robot in self._robots.values():
+                if not robot.asleep:
+                    _, _, lin, ang = self._torso(robot)
+                    self._count_idle(robot, lin, ang)
         self.cycle += 1
         self.time_s = self.cycle * self.settings.cycle_s
 
@@ -591,8 +610,8 @@ class World:
         """ODE's auto-disable rule, per robot: idle (every command 0, nothing moving) for
         ``auto_disable_cycles`` cycles in a row -> asleep. The torso and the joint rates stand for ODE's
         per-body speeds (a body's speed is the torso's plus the joint rates times lever arms under 0.3 m)."""
-        robot.wake_requested = False
-        if robot.cmd_rps.any() or self._moving(robot, lin, ang):
+        if robot.wake_requested or robot.cmd_rps.any() or self._moving(robot, lin, ang):
+            robot.wake_requested = False
             robot.idle_cycles = 0
             return
         robot.idle_cycles += 1
@@ -602,7 +621,7 @@ class World:
             pb.changeDynamics(b, TORSO_LINK, activationState=pb.ACTIVATION_STATE_ENABLE_SLEEPING, physicsClientId=c)
             pb.changeDynamics(b, TORSO_LINK, activationState=pb.ACTIVATION_STATE_SLEEP, physicsClientId=c)
             robot.asleep = True
-            robot.q_cache = robot.qd_cache = None  # Bullet still steps it once: read after that step
+            robot.q_cache = robot.qd_cache = None  # Bullet may still step it once: read after that step
 
     def _wake(self, robot: _Robot) -> None:
         """Back into the simulation (a no-op for an awake robot)."""
@@ -612,6 +631,13 @@ class World:
             c, b = self._cid, robot.built.body_id
             pb.changeDynamics(b, TORSO_LINK, activationState=pb.ACTIVATION_STATE_WAKE_UP, physicsClientId=c)
             pb.changeDynamics(b, TORSO_LINK, activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=c)
+            # Bullet takes a woken multibody back only at the end of a step, so the next step would not move
+            # it. A constraint without force to the ball (never asleep) puts both in one island for that
+            # step, which Bullet then steps in full: the robot moves at once, as in ODE. Removed after it.
+            link = pb.createConstraint(b, TORSO_LINK, self._ball, -1, pb.JOINT_POINT2POINT, (0.0, 0.0, 0.0),
+                                       (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), physicsClientId=c)
+            pb.changeConstraint(link, maxForce=0.0, physicsClientId=c)
+            self._wake_links.append((link, b))
             robot.asleep = False
             robot.motor_sent = None  # resend the motor targets
             robot.sense_cache = None

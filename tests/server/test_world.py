@@ -540,11 +540,13 @@ def test_single_support_carries_the_weight_without_creeping(world):
 # -- auto-disable (SimSpark's world.setAutoDisableFlag(true)) --------------------------------------
 
 def _settled_asleep(world: World, rid: int, max_cycles: int = 200) -> int:
-    """Step until the robot sleeps; returns the cycles it took (fails if it never does)."""
+    """Step until the robot sleeps, and one step more (Bullet still steps a body the step after it is put
+    to sleep); returns the cycles it took (fails if it never does)."""
     for k in range(max_cycles):
         world.step()
         if world.is_asleep(rid):
-            return k + 1
+            world.step()
+            return k + 2
     raise AssertionError(f"robot {rid} still awake after {max_cycles} cycles of zero commands")
 
 
@@ -582,10 +584,11 @@ def test_a_non_zero_command_wakes_a_sleeping_robot_and_moves_the_joint(world):
     world.set_joint_velocity(rid, "he1", 0.5)
     world.step()
     assert not world.is_asleep(rid)
-    run(world, 4)
     per_cycle_deg = math.degrees(0.5 * world.settings.cycle_s)
-    # Bullet takes a woken body back one step late (it updates sleep states at the end of a step).
-    assert world.sense(rid).joint_deg["hj1"] - a0 == pytest.approx(4 * per_cycle_deg, rel=0.02)
+    # It moves in the very step after the command, as in ODE (no cycle lost to waking).
+    assert world.sense(rid).joint_deg["hj1"] - a0 == pytest.approx(per_cycle_deg, rel=0.02)
+    run(world, 4)
+    assert world.sense(rid).joint_deg["hj1"] - a0 == pytest.approx(5 * per_cycle_deg, rel=0.02)
     world.set_joint_velocity(rid, "he1", 0.0)
     _settled_asleep(world, rid)  # still again: asleep again
 
@@ -593,14 +596,26 @@ def test_a_non_zero_command_wakes_a_sleeping_robot_and_moves_the_joint(world):
 def test_a_beam_or_a_moving_body_wakes_a_sleeping_robot(world):
     rid = world.add_robot(0, SPOT, 0.0)
     _settled_asleep(world, rid)
-    world.teleport(rid, (1.0, -1.0, BEAM_TORSO_HEIGHT_M), 0.0)
+    world.teleport(rid, (1.0, -1.0, BEAM_TORSO_HEIGHT_M + 0.05), 0.0)  # a little above the ground
     assert not world.is_asleep(rid)
+    world.step()
+    assert world.torso_pose(rid)[0][2] < BEAM_TORSO_HEIGHT_M + 0.05 - 1e-3, "it did not fall in the first step"
     _settled_asleep(world, rid)
     pos0 = world.torso_pose(rid)[0]
     world.set_ball((1.0, -0.4, 0.3), (0.0, -6.0, 0.0))  # thrown at its chest from in front
     run(world, 10)
     assert not world.is_asleep(rid)
     assert np.linalg.norm(world.torso_pose(rid)[0] - pos0) > 1e-3, "the sleeping robot did not feel the ball"
+
+
+def test_a_robot_held_in_the_air_by_repeated_moves_does_not_sleep(world):
+    # FC Portugal's gym reset holds a robot floating by moving it every cycle; each move zeroes its
+    # velocities, but the step after it falls again, and the step's result is what counts (as in ODE).
+    rid = world.add_robot(0, AIR, 0.0)
+    for _ in range(40):
+        world.teleport(rid, AIR, 0.0)
+        world.step()
+        assert not world.is_asleep(rid)
 
 
 def test_auto_disable_off_never_sleeps() -> None:
