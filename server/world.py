@@ -641,8 +641,7 @@ class World:
             robot.asleep = False
             robot.motor_sent = None  # resend the motor targets
             robot.sense_cache = None
-            robot.q_cache = robot.qd_cache = None
-            robot.torso_state = None
+            robot.q_cache = robot.qd_cache = None  # a touch may have moved its joints while it slept
 
     def is_asleep(self, robot_id: int) -> bool:
         """Whether the robot sleeps now (``PhysicsSettings.auto_disable``; pybullet skips it)."""

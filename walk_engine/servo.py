@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-from nao.model import nao_model
+from nao.model import CYCLE_S, nao_model
 
 #: UT's P gain: rad/s of command per degree of error (k1 = 0.15).
 UT_GAIN = 0.15
@@ -75,7 +75,7 @@ def late_step_catchup(
     due_rps: Mapping[str, float],
     stale_rps: Mapping[str, float],
     robot_type: int = 0,
-    dt_s: float = 0.02,
+    dt_s: float = CYCLE_S,
 ) -> dict[str, float] | None:
     """The velocity (effector -> rad/s) that makes up one step run on old commands, or None.
 

@@ -19,6 +19,14 @@ import math
 import numpy as np
 
 
+def tilt_rates_rps(gyro_dps: np.ndarray) -> tuple[float, float]:
+    """(roll rate, pitch rate), rad/s, from the gyro (3,) deg/s: ``d roll/dt = +w_y``, ``d pitch/dt = -w_x``.
+
+    A non-finite reading stays non-finite; the caller decides what it means.
+    """
+    return math.radians(float(gyro_dps[1])), -math.radians(float(gyro_dps[0]))
+
+
 class TiltEstimator:
     """Complementary filter: ``angle = a (angle + rate dt) + (1 - a) angle_acc``.
 
@@ -55,7 +63,7 @@ class TiltEstimator:
     def update(self, gyro_dps: np.ndarray, acc_mps2: np.ndarray) -> tuple[float, float]:
         """Fold in one perception (gyro (3,) deg/s, acc (3,) m/s^2); returns (roll_rad, pitch_rad)."""
         ax, ay, az = (float(v) for v in acc_mps2)
-        wx, wy, _ = (math.radians(float(v)) for v in gyro_dps)
+        roll_rate, pitch_rate = tilt_rates_rps(gyro_dps)
         g = math.sqrt(ax * ax + ay * ay + az * az)
         acc_ok = math.isfinite(g) and 4.0 < g < 16.0
         if acc_ok:
@@ -66,8 +74,8 @@ class TiltEstimator:
                 self.pitch_rad, self.roll_rad = pitch_acc, roll_acc
                 self._started = True
             return self.roll_rad, self.pitch_rad
-        pitch_pred = self.pitch_rad - wx * self.dt_s if math.isfinite(wx) else self.pitch_rad
-        roll_pred = self.roll_rad + wy * self.dt_s if math.isfinite(wy) else self.roll_rad
+        pitch_pred = self.pitch_rad + pitch_rate * self.dt_s if math.isfinite(pitch_rate) else self.pitch_rad
+        roll_pred = self.roll_rad + roll_rate * self.dt_s if math.isfinite(roll_rate) else self.roll_rad
         if acc_ok:
             a = self.alpha
             self.pitch_rad = a * pitch_pred + (1.0 - a) * pitch_acc

@@ -31,6 +31,7 @@ from walk_engine.gait import FootTarget, StepSize, cycle_phase, foot_targets, li
 from walk_engine.kinematics import kinematics, leg_ik
 from walk_engine.params import WalkParams, load_params
 from walk_engine.servo import late_step_catchup, servo_velocities
+from walk_engine.tilt import tilt_rates_rps
 
 #: UT's averaging window of the CoM error, frames.
 COM_ERROR_FRAMES = 20
@@ -173,7 +174,6 @@ class WalkEngine:
         self._zero_since_s = 0.0
         self._com_err: deque[tuple[float, float]] = deque(maxlen=COM_ERROR_FRAMES)
         self._last_out: dict[str, float] | None = None
-        self._last_sent: dict[str, float] = {}
         #: The last three servo commands, oldest first, and the angles measured with the last one.
         self._sent_history: deque[dict[str, float]] = deque(maxlen=3)
         self._previous_deg: dict[str, float] | None = None
@@ -279,8 +279,10 @@ class WalkEngine:
         if p.balance_hip_roll_rate or p.balance_ankle_roll_rate or p.balance_ankle_pitch_rate:
             # Rate (D) terms from the gyro: they damp the sway a perturbation starts (one step on stale
             # velocities in real time grew into a roll oscillation and a fall 1-2 s later). Rates as
-            # walk_engine.tilt integrates them: d roll/dt = +w_y, d pitch/dt = -w_x.
-            roll_rate, pitch_rate = self._tilt_rates_rps(sensors.gyro_dps)
+            # walk_engine.tilt integrates them; a non-finite reading drops both.
+            roll_rate, pitch_rate = tilt_rates_rps(sensors.gyro_dps)
+            if not (math.isfinite(roll_rate) and math.isfinite(pitch_rate)):
+                roll_rate = pitch_rate = 0.0
             for s in ("l", "r"):
                 out[f"{s}lj2"] += math.degrees(p.balance_hip_roll_rate * roll_rate)
                 out[f"{s}lj6"] += math.degrees(p.balance_ankle_roll_rate * roll_rate)
@@ -295,14 +297,6 @@ class WalkEngine:
         self._last_out = out
         return dict(out)
 
-    @staticmethod
-    def _tilt_rates_rps(gyro_dps: np.ndarray) -> tuple[float, float]:
-        """(roll rate, pitch rate), rad/s, from the gyro (deg/s); a non-finite reading gives 0."""
-        wx, wy = float(gyro_dps[0]), float(gyro_dps[1])
-        if not (math.isfinite(wx) and math.isfinite(wy)):
-            return 0.0, 0.0
-        return math.radians(wy), -math.radians(wx)
-
     def servo(self, targets_deg: Mapping[str, float], measured_deg: Mapping[str, float]) -> dict[str, float]:
         """Velocity commands (effector name -> rad/s) for ``targets_deg`` with this set's servo settings.
 
@@ -313,7 +307,8 @@ class WalkEngine:
         """
         p = self.params
         v = servo_velocities(targets_deg, measured_deg, self.robot_type, gain=p.servo_gain,
-                             pending_rps=self._last_sent if p.servo_prediction > 0.0 else None,
+                             pending_rps=(self._sent_history[-1] if self._sent_history else {})
+                             if p.servo_prediction > 0.0 else None,
                              prediction=p.servo_prediction)
         # With servo_late_catchup: the step just measured should have run on the command sent two calls
         # ago; if the joints moved as by the one before it (the answer came late), make up the difference.
@@ -327,7 +322,6 @@ class WalkEngine:
                      for e, x in v.items()}
         self._previous_deg = dict(measured_deg)
         sent.append(v)
-        self._last_sent = v
         return v
 
     # -- pieces -----------------------------------------------------------------
