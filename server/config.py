@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from server.limits import HANDSHAKE_TIMEOUT_S, MAX_FRAME_BYTES, PARTIAL_FRAME_TIMEOUT_S
-from server.physics_settings import PhysicsSettings
+from server.physics_settings import PHYSICS_PRESETS, PhysicsSettings
 
 log = logging.getLogger(__name__)
 
@@ -98,7 +98,10 @@ class ServerSettings:
     game_log_per_episode: bool = False
     log_level: str = "INFO"
     profile: str = "default"
-    #: Overrides of PhysicsSettings fields as ``(field name, value text)`` pairs.
+    #: Named PhysicsSettings to start from (server.physics_settings.PHYSICS_PRESETS); the rcssserver3d
+    #: profile picks "simspark", SimSpark's contact slip.
+    physics_preset: str = "gaitforge"
+    #: Overrides of PhysicsSettings fields as ``(field name, value text)`` pairs, over the preset.
     physics: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self) -> None:
@@ -120,6 +123,8 @@ class ServerSettings:
             raise ConfigError(f"world must be one of {WORLD_MODES}, got {self.world_mode!r}")
         if self.profile not in PROFILES:
             raise ConfigError(f"profile must be one of {PROFILES}, got {self.profile!r}")
+        if self.physics_preset not in PHYSICS_PRESETS:
+            raise ConfigError(f"physics_preset must be one of {tuple(PHYSICS_PRESETS)}, got {self.physics_preset!r}")
         if self.max_frame_bytes < 64:
             raise ConfigError(f"max_frame_bytes must be >= 64, got {self.max_frame_bytes}")
         if self.max_send_buffer_bytes < 4096:
@@ -137,7 +142,9 @@ PROFILE_DEFAULTS: dict[str, dict[str, Any]] = {
     # training switches (See with mypos/myorien/ballpos); no gaitforge extension predicates.
     # rcssserver3d waits for a silent agent for ever (FC Portugal's gyms leave their evaluation agent
     # idle for minutes), so the drop-in never drops one either.
-    "rcssserver3d": {"sync": True, "real_time": False, "training_fields": True, "sync_timeout_s": 0.0},
+    # Stock agents' skills were tuned on rcssserver3d's contacts, so the drop-in uses SimSpark's slip.
+    "rcssserver3d": {"sync": True, "real_time": False, "training_fields": True, "sync_timeout_s": 0.0,
+                     "physics_preset": "simspark"},
 }
 
 #: Environment variable -> settings field. The port/host names are shared with agent clients.
@@ -166,6 +173,7 @@ ENV_VARS: dict[str, str] = {
     "GAITFORGE_SERVER_LOG_LEVEL": "log_level",
     # Comma-separated NAME=VALUE overrides of PhysicsSettings, e.g. "substeps=8,solver_iterations=80".
     "GAITFORGE_SERVER_PHYSICS": "physics",
+    "GAITFORGE_SERVER_PHYSICS_PRESET": "physics_preset",
 }
 
 _FIELD_TYPES: dict[str, Any] = {f.name: f.type for f in dataclasses.fields(ServerSettings)}
@@ -225,9 +233,9 @@ def _physics_pairs(value: Any) -> tuple[tuple[str, str], ...]:
 
 
 def physics_settings(settings: ServerSettings) -> PhysicsSettings:
-    """Build the PhysicsSettings that ``settings.physics`` asks for (defaults elsewhere)."""
+    """Build the PhysicsSettings that ``settings.physics_preset`` and the ``settings.physics`` overrides ask for."""
     types = {f.name: f.type for f in dataclasses.fields(PhysicsSettings)}
-    kwargs: dict[str, Any] = {}
+    kwargs: dict[str, Any] = dict(PHYSICS_PRESETS[settings.physics_preset])
     for key, text in settings.physics:
         kind = types[key]
         try:
@@ -292,6 +300,9 @@ def build_parser(prog: str = "gaitforge-server") -> argparse.ArgumentParser:
                    help="drop a not-handshaken agent or a monitor stuck mid-frame this long (default 10, 0 = never)")
     p.add_argument("--max-send-buffer-bytes", type=int, metavar="N",
                    help="unsent bytes allowed per client before it is dropped as not reading (default 4 MiB)")
+    p.add_argument("--physics-preset", choices=tuple(PHYSICS_PRESETS), metavar="NAME",
+                   help="physics to start from: gaitforge (default: Coulomb friction) or simspark (SimSpark's "
+                        "contact slip; the rcssserver3d profile's); see docs/physics.md")
     p.add_argument("--physics", action="append", metavar="NAME=VALUE",
                    help="override a PhysicsSettings field, e.g. --physics substeps=8 (repeatable)")
     p.add_argument("--substeps", type=int, metavar="N", help="shorthand for --physics substeps=N")

@@ -34,6 +34,14 @@ class PhysicsSettings:
     #: Constraint force mixing of joints, motors and friction rows (ODE's world CFM, SimSpark 1e-5).
     #: It regularises the redundant contact rows of two flat feet: with 0 the direct solver fails.
     global_cfm: float = 1e-5
+    #: SimSpark's force-dependent slip (ODE ``slip1``/``slip2``, 5e-3 in SimSpark's contact handler):
+    #: a contact's tangential velocity grows by this many m/s per N of its friction force, with no
+    #: stiction, so a loaded foot creeps and a foot pushed sideways slides slowly (0 = off: Coulomb
+    #: friction only). Bullet's direct (MLCP) solver honours one CFM for all its rows, so with
+    #: "dantzig" the slip becomes the solver's CFM (:attr:`solver_cfm`); the motors' share of that
+    #: softness is undone in World.step (each motor's target gets ``solver_cfm`` times its last torque
+    #: added), the contact normals keep it (see docs/physics.md). "pgs" cannot model it.
+    contact_slip_mps_per_n: float = 0.0
     #: Gravity magnitude, m/s^2 (acts along world -z).
     gravity_mps2: float = GRAVITY_MPS2
 
@@ -136,6 +144,19 @@ class PhysicsSettings:
         for name in ("contact_erp", "friction_erp", "joint_stop_erp", "motor_position_gain", "motor_saturation_share"):
             if not 0 <= getattr(self, name) <= 1:
                 raise ValueError(f"{name} must be within 0..1, got {getattr(self, name)!r}")
+        if self.contact_slip_mps_per_n > 0 and self.solver != "dantzig":
+            raise ValueError("contact_slip_mps_per_n needs solver=dantzig (pybullet gives the iterative "
+                             "solver no friction-only CFM)")
+
+    @property
+    def solver_cfm(self) -> float:
+        """The CFM the solver applies to every row: ``global_cfm``, or the contact slip when larger."""
+        return max(self.global_cfm, self.contact_slip_mps_per_n)
+
+    @property
+    def motor_cfm_compensation(self) -> bool:
+        """Whether World.step undoes the solver CFM on the motor rows (only when the slip raised it)."""
+        return self.contact_slip_mps_per_n > self.global_cfm
 
     @property
     def tracked_motors(self) -> bool:
@@ -146,3 +167,38 @@ class PhysicsSettings:
     def time_step_s(self) -> float:
         """pybullet's fixed time step, s."""
         return self.cycle_s / self.substeps
+
+
+def _damping_for_erp_nspm(erp: float, stiffness_npm: float = 2e5, dt_s: float = CYCLE_S) -> float:
+    """The contact damper that gives error reduction ``erp`` with spring ``stiffness_npm`` at step ``dt_s``.
+
+    Bullet turns a contact spring k and damper d into ERP = dt k / (dt k + d).
+    """
+    return dt_s * stiffness_npm * (1.0 / erp - 1.0)
+
+
+#: Named starting points for :class:`PhysicsSettings` (the server's ``--physics-preset``;
+#: ``--physics NAME=VALUE`` overrides apply on top). docs/physics.md measures both.
+PHYSICS_PRESETS: dict[str, dict[str, float | bool]] = {
+    # Coulomb friction (mu 1.5) with friction anchors, no slip: the contacts gaitforge's own walk,
+    # get-up and learning results were tuned and measured on.
+    "gaitforge": {},
+    # SimSpark's contacts as far as pybullet's direct solver allows: its force-dependent slip
+    # (5e-3 m/s per N), no friction anchors (ODE has none: the slip is what lets a loaded foot move),
+    # friction at Bullet's cap of 10 (SimSpark's mu is infinite). The slip's CFM softens the contact
+    # normals as well (the solver has one CFM); ERP 0.9 instead of SimSpark's 0.4 keeps them as stiff
+    # as that allows. FC Portugal's skills, tuned on rcssserver3d, are the yardstick (docs/physics.md).
+    "simspark": {
+        "contact_slip_mps_per_n": 5e-3,
+        "robot_lateral_friction": 10.0,
+        "friction_anchor": False,
+        "robot_contact_damping_nspm": _damping_for_erp_nspm(0.9),
+    },
+}
+
+
+def preset_settings(preset: str = "gaitforge", **overrides: object) -> PhysicsSettings:
+    """:class:`PhysicsSettings` of the named preset (:data:`PHYSICS_PRESETS`) with ``overrides`` applied."""
+    if preset not in PHYSICS_PRESETS:
+        raise ValueError(f"unknown physics preset {preset!r}; known: {', '.join(PHYSICS_PRESETS)}")
+    return PhysicsSettings(**{**PHYSICS_PRESETS[preset], **overrides})  # type: ignore[arg-type]

@@ -195,6 +195,8 @@ class _Robot:
         self.q_cache: np.ndarray | None = None
         #: Joint velocities read with q_cache, rad/s, (n,); None when q_cache was set otherwise.
         self.qd_cache: np.ndarray | None = None
+        #: Motor torques of the last step, N*m, (n,), read with q_cache (zero after a placement).
+        self.tau_nm = np.zeros(n)
         #: Torso (position m, orientation xyzw, linear m/s, angular rad/s velocity) as pybullet gave them
         #: since the last step or placement; None = must be read. Sense, drag, the accelerometer, the
         #: health check and the poses all read this one copy.
@@ -265,7 +267,7 @@ class World:
                 numSubSteps=0 if tracked else s.substeps,
                 numSolverIterations=s.solver_iterations,
                 constraintSolverType=_SOLVER_TYPES[s.solver],
-                globalCFM=s.global_cfm,
+                globalCFM=s.solver_cfm,
                 erp=s.joint_stop_erp,
                 contactERP=s.contact_erp,
                 frictionERP=s.friction_erp,
@@ -474,6 +476,7 @@ class World:
                                     targetVelocities=[[0.0]] * len(robot.joint_list), physicsClientId=c)
         robot.q_cache = np.array(q_rad, dtype=float)
         robot.qd_cache = np.zeros_like(robot.q_cache)
+        robot.tau_nm = np.zeros_like(robot.q_cache)
         robot.ref_rad = robot.q_cache.copy()
         robot.torso_state = None
 
@@ -529,6 +532,7 @@ class World:
         s = self.settings
         c = self._cid
         dt = s.cycle_s
+        compensate, cfm = s.motor_cfm_compensation, s.solver_cfm
         for robot in self._robots.values():
             if robot.asleep:
                 continue  # its joint cache stays: it does not move (a touch is caught by the torso check)
@@ -536,6 +540,11 @@ class World:
             q = self._joint_rad(robot)
             # np.clip's own overhead is several microseconds; this is the same min(max()).
             target_rps = np.minimum(np.maximum(robot.cmd_rps, (b.stop_min_rad - q) / dt), (b.stop_max_rad - q) / dt)
+            if compensate:
+                # The solver's CFM lets a motor row run slower than its target by cfm x its torque; ask for
+                # that much more, from the last step's torque: a loaded joint at rest holds exactly.
+                target_rps = target_rps + cfm * np.minimum(np.maximum(robot.tau_nm, -MAX_MOTOR_TORQUE_NM),
+                                                           MAX_MOTOR_TORQUE_NM)
             # How far past its far stop each joint is: q - max where the far stop is the max, min - q elsewhere.
             over_rad = robot.far_sign * q - robot.far_offset_rad
             past_far = over_rad > 0
@@ -710,6 +719,7 @@ class World:
             states = pb.getJointStates(robot.built.body_id, robot.joint_list, physicsClientId=self._cid)
             robot.q_cache = robot.built.joint_sign * np.fromiter((st[0] for st in states), float, len(states))
             robot.qd_cache = robot.built.joint_sign * np.fromiter((st[1] for st in states), float, len(states))
+            robot.tau_nm = robot.built.joint_sign * np.fromiter((st[3] for st in states), float, len(states))
         return robot.q_cache
 
     def sense(self, robot_id: int) -> RobotSense:

@@ -147,6 +147,19 @@ def test_rcssserver3d_flags_and_physics_shorthands():
     assert (ps.substeps, ps.solver_iterations) == (6, 70)
 
 
+def test_physics_preset_simspark_in_the_rcssserver3d_profile_and_overridable():
+    assert load_settings([], env={}).physics_preset == "gaitforge"
+    dropin = physics_settings(load_settings(["--profile", "rcssserver3d"], env={}))
+    assert dropin.contact_slip_mps_per_n == pytest.approx(5e-3) and not dropin.friction_anchor
+    coulomb = physics_settings(load_settings(["--profile", "rcssserver3d", "--physics-preset", "gaitforge"], env={}))
+    assert coulomb.contact_slip_mps_per_n == 0.0 and coulomb.friction_anchor
+    # --physics overrides go on top of the preset, from the environment too
+    s = load_settings(["--physics", "contact_slip_mps_per_n=1e-3"],
+                      env={"GAITFORGE_SERVER_PHYSICS_PRESET": "simspark"})
+    ps = physics_settings(s)
+    assert ps.contact_slip_mps_per_n == pytest.approx(1e-3) and ps.robot_lateral_friction == 10.0
+
+
 @pytest.mark.parametrize("argv, env, message", [
     ([], {"GAITFORGE_SERVER_SYNC": "maybe"}, "bad value 'maybe' for sync from environment variable"),
     ([], {"GAITFORGE_AGENT_PORT": "x"}, "bad value 'x' for agent_port"),
@@ -155,6 +168,8 @@ def test_rcssserver3d_flags_and_physics_shorthands():
     (["--physics", "substeps"], {}, "expected NAME=VALUE"),
     (["--sync-timeout", "-1"], {}, "sync_timeout_s must be a finite number >= 0"),
     ([], {"GAITFORGE_SERVER_PROFILE": "spl"}, "unknown profile 'spl'"),
+    ([], {"GAITFORGE_SERVER_PHYSICS_PRESET": "ode"}, "physics_preset must be one of"),
+    (["--physics", "solver=pgs", "--physics-preset", "simspark"], {}, "needs solver=dantzig"),
 ])
 def test_bad_settings_name_the_setting(argv, env, message):
     with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(".", r"\.")):

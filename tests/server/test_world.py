@@ -9,6 +9,7 @@ import pybullet as pb
 import pytest
 
 from nao.model import BEAM_TORSO_HEIGHT_M, ROBOT_TYPES, nao_model
+from server.physics_settings import preset_settings
 from server.world import PhysicsSettings, RobotSense, World
 
 CYCLES_PER_S = 50
@@ -623,3 +624,64 @@ def test_auto_disable_off_never_sleeps() -> None:
         rid = world.add_robot(0, SPOT, 0.0)
         run(world, 200)
         assert not world.is_asleep(rid)
+
+
+# -- SimSpark's contact slip (the "simspark" physics preset) ----------------------------------------
+
+
+def _pushed_foot_travel_m(settings: PhysicsSettings, force_n: float = 5.0, cycles: int = 100) -> float:
+    """Push a standing type 0 sideways at the torso for ``cycles``; how far its right foot moved, m."""
+    with World(settings) as w:
+        rid = w.add_robot(0, SPOT, 0.0)
+        run(w, 50)
+        foot0, _ = w.body_pose(rid, "rfoot")
+        body = w._robot(rid).built.body_id
+        for _ in range(cycles):
+            pos, _ = w.torso_pose(rid)
+            pb.applyExternalForce(body, -1, (force_n, 0.0, 0.0), tuple(pos), pb.WORLD_FRAME,
+                                  physicsClientId=w._cid)
+            w.step()
+        return float(np.linalg.norm(w.body_pose(rid, "rfoot")[0][:2] - foot0[:2]))
+
+
+def test_contact_slip_lets_a_pushed_robot_creep_where_coulomb_friction_holds_it():
+    # 5 N over 8 foot contacts is 0.6 N each: with SimSpark's 5e-3 m/s per N the feet slide about 3 mm/s.
+    slipping = _pushed_foot_travel_m(preset_settings("simspark", auto_disable=False))
+    held = _pushed_foot_travel_m(preset_settings("gaitforge", auto_disable=False))
+    assert 0.002 < slipping < 0.02
+    assert held < 0.0005
+
+
+@pytest.mark.parametrize("robot_type", [0, 4])
+def test_simspark_preset_at_rest_joints_hold_exactly_and_feet_split_the_weight(robot_type):
+    # The slip's CFM softens the motors too; World.step adds cfm x torque to each motor's target.
+    with World(preset_settings("simspark", auto_disable=False)) as w:
+        rid = w.add_robot(robot_type, SPOT, -90.0)
+        run(w, 50)
+        start = w.sense(rid).joint_deg
+        run(w, 250)
+        s = w.sense(rid)
+        assert max(abs(s.joint_deg[k] - start[k]) for k in start) < 0.005
+        assert s.frp["rf"][1][2] == pytest.approx(s.frp["lf"][1][2], rel=0.01)
+
+
+def test_without_the_motor_compensation_the_same_cfm_lets_loaded_joints_sag():
+    # The same solver CFM given as global_cfm (no slip, so nothing is compensated): a standing robot sags.
+    soft = preset_settings("simspark", auto_disable=False, contact_slip_mps_per_n=0.0, global_cfm=5e-3)
+    assert not soft.motor_cfm_compensation
+    with World(soft) as w:
+        rid = w.add_robot(0, SPOT, -90.0)
+        run(w, 50)
+        start = w.sense(rid).joint_deg
+        run(w, 250)
+        s = w.sense(rid)
+        assert max(abs(s.joint_deg[k] - start[k]) for k in start) > 0.1
+
+
+def test_contact_slip_settings_are_checked():
+    assert preset_settings("simspark").solver_cfm == pytest.approx(5e-3)
+    assert preset_settings("gaitforge").solver_cfm == pytest.approx(1e-5)
+    with pytest.raises(ValueError, match="needs solver=dantzig"):
+        PhysicsSettings(solver="pgs", contact_slip_mps_per_n=5e-3)
+    with pytest.raises(ValueError, match="unknown physics preset"):
+        preset_settings("ode")
