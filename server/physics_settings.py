@@ -201,4 +201,5 @@ def preset_settings(preset: str = "gaitforge", **overrides: object) -> PhysicsSe
     """:class:`PhysicsSettings` of the named preset (:data:`PHYSICS_PRESETS`) with ``overrides`` applied."""
     if preset not in PHYSICS_PRESETS:
         raise ValueError(f"unknown physics preset {preset!r}; known: {', '.join(PHYSICS_PRESETS)}")
+    # The preset and overrides map field names to values; mypy cannot check a ** of mixed types.
     return PhysicsSettings(**{**PHYSICS_PRESETS[preset], **overrides})  # type: ignore[arg-type]
