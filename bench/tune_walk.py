@@ -217,9 +217,15 @@ def summarize(results: list[TrialResult]) -> dict:
 SHORTFALL_COST = 3.0
 
 
+#: The walks that ``omni_seconds`` adds to the fitness: (vx, vy, turn) fractions, sideways and turning
+#: both ways and a mix, the commands walking to a target gives (agent_client.target_walk).
+OMNI_COMMANDS: tuple[tuple[float, float, float], ...] = (
+    (0.0, 0.5, 0.0), (0.0, -0.5, 0.0), (0.0, 0.0, 0.5), (0.0, 0.0, -0.5), (0.4, 0.3, 0.3))
+
+
 def fitness(params: WalkParams, robot_type: int, seconds: float, seeds: list[int],
             physics_variants: list[dict] | None = None, fall_penalty: float = 0.0, min_distance_m: float = 0.0,
-            **kw) -> float:
+            omni_seconds: float = 0.0, **kw) -> float:
     """To minimise: minus mean forward distance in ``seconds`` of walking, with fall and drift penalties.
 
     A fall costs 2 m + 0.5 m per second not walked, plus ``fall_penalty`` m (so that a late fall is not
@@ -229,6 +235,10 @@ def fitness(params: WalkParams, robot_type: int, seconds: float, seeds: list[int
     ``min_distance_m`` > 0 with timing faults (``late_p`` in ``kw``): each seed also walks without them,
     and every m by which those walks' mean (falls scored as above) falls short of ``min_distance_m`` costs
     ``SHORTFALL_COST``: robustness to late answers must not be bought with speed.
+
+    ``omni_seconds`` > 0: each seed also walks that long with every :data:`OMNI_COMMANDS` command, and
+    each of those walks that falls costs as a forward fall does (their distance does not count), so a
+    set tuned for speed straight ahead still side-steps and turns.
     """
     def score(r: TrialResult) -> float:
         s = r.distance_m - 0.5 * max(0.0, r.max_drift_m - 0.3)
@@ -236,12 +246,21 @@ def fitness(params: WalkParams, robot_type: int, seconds: float, seeds: list[int
             s -= 2.0 + 0.5 * (seconds - r.walked_s) + fall_penalty
         return s
 
+    def omni_cost(r: TrialResult) -> float:
+        return 2.0 + 0.5 * (omni_seconds - r.walked_s) + fall_penalty if r.fell else 0.0
+
     scores, clean = [], []
     for variant in physics_variants or [{}]:
         with World(PhysicsSettings(**variant)) as w:
             for s in seeds:
                 r = run_trial(params, robot_type, distance_m=1e9, max_time_s=seconds, seed=s, world=w, **kw)
                 scores.append(score(r))
+                if omni_seconds > 0:  # the pure commands, no line hold
+                    omni_kw = {**kw, "heading_gain": 0.0, "line_gain_rad_per_m": 0.0}
+                    omni_kw.pop("command", None)
+                    scores[-1] -= sum(omni_cost(run_trial(params, robot_type, distance_m=1e9, max_time_s=omni_seconds,
+                                                          seed=s, world=w, command=c, **omni_kw))
+                                      for c in OMNI_COMMANDS)
                 if min_distance_m > 0 and kw.get("late_p", 0.0) > 0:
                     fault_free = {**kw, "late_p": 0.0}
                     clean.append(score(run_trial(params, robot_type, distance_m=1e9, max_time_s=seconds, seed=s,
@@ -316,6 +335,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cma-min-distance", type=float, default=0.0,
                     help="with --late: the same seeds also walk without faults, and each m their mean falls short "
                          "of this costs 3 (keeps the speed while tuning for robustness)")
+    ap.add_argument("--cma-omni-seconds", type=float, default=0.0,
+                    help="also walk this long sideways, turning and mixed per seed (tune_walk.OMNI_COMMANDS); "
+                         "each of those walks that falls costs as a fall")
     ap.add_argument("--cma-physics", default="[{}]",
                     help='JSON list of PhysicsSettings overrides averaged per evaluation, e.g. '
                          '\'[{}, {"robot_lateral_friction": 1.0}]\'')
@@ -332,6 +354,7 @@ def main(argv: list[str] | None = None) -> int:
         params = run_cma(params.for_type(a.robot_type), names, a.cma, a.robot_type, a.cma_seconds, a.cma_sigma, a.seed, a.cma_out,
                          seeds_per_eval=a.cma_seeds, physics_variants=json.loads(a.cma_physics),
                          fall_penalty=a.cma_fall_penalty, min_distance_m=a.cma_min_distance,
+                         omni_seconds=a.cma_omni_seconds,
                          command=(vx, vy, turn), **kw)
     t0 = time.time()
     results = run_trials(params, a.trials, seed=a.seed, physics=json.loads(a.physics),
