@@ -86,8 +86,9 @@ def test_emulated_late_answers_do_not_make_the_walk_fall() -> None:
     assert fell_at is None, f"fell {fell_at:.2f} s into the walk"
 
 
-@pytest.mark.xfail(strict=False, reason="real time next to CPU hogs: 2 of 31 60-s trials with 2 hogs fell on "
-                                        "2026-12-18, each after a late answer; 3 hogs make them more often "
+@pytest.mark.xfail(strict=False, reason="real time next to CPU hogs: 4 of 51 60-s trials with 2 hogs fell on "
+                                        "2026-12-18 (2 of the last 20, --trials 20 --seed 50), each after a "
+                                        "late answer; 3 hogs make them more often "
                                         "(bench/realtime_walk.py); the gait is not tuned for late answers yet")
 def test_real_time_walk_next_to_hogs_does_not_fall() -> None:
     args = argparse.Namespace(type=0, params=None, seed=0, hogs=2, seconds=20.0)
