@@ -240,26 +240,23 @@ def fitness(params: WalkParams, robot_type: int, seconds: float, seeds: list[int
     each of those walks that falls costs as a forward fall does (their distance does not count), so a
     set tuned for speed straight ahead still side-steps and turns.
     """
+    def fall_cost(r: TrialResult, horizon_s: float) -> float:
+        return 2.0 + 0.5 * (horizon_s - r.walked_s) + fall_penalty if r.fell else 0.0
+
     def score(r: TrialResult) -> float:
-        s = r.distance_m - 0.5 * max(0.0, r.max_drift_m - 0.3)
-        if r.fell:
-            s -= 2.0 + 0.5 * (seconds - r.walked_s) + fall_penalty
-        return s
+        return r.distance_m - 0.5 * max(0.0, r.max_drift_m - 0.3) - fall_cost(r, seconds)
 
-    def omni_cost(r: TrialResult) -> float:
-        return 2.0 + 0.5 * (omni_seconds - r.walked_s) + fall_penalty if r.fell else 0.0
-
+    # The omni walks take the pure commands, no line hold.
+    omni_kw = {k: v for k, v in kw.items() if k != "command"} | {"heading_gain": 0.0, "line_gain_rad_per_m": 0.0}
     scores, clean = [], []
     for variant in physics_variants or [{}]:
         with World(PhysicsSettings(**variant)) as w:
             for s in seeds:
                 r = run_trial(params, robot_type, distance_m=1e9, max_time_s=seconds, seed=s, world=w, **kw)
                 scores.append(score(r))
-                if omni_seconds > 0:  # the pure commands, no line hold
-                    omni_kw = {**kw, "heading_gain": 0.0, "line_gain_rad_per_m": 0.0}
-                    omni_kw.pop("command", None)
-                    scores[-1] -= sum(omni_cost(run_trial(params, robot_type, distance_m=1e9, max_time_s=omni_seconds,
-                                                          seed=s, world=w, command=c, **omni_kw))
+                if omni_seconds > 0:
+                    scores[-1] -= sum(fall_cost(run_trial(params, robot_type, distance_m=1e9, max_time_s=omni_seconds,
+                                                          seed=s, world=w, command=c, **omni_kw), omni_seconds)
                                       for c in OMNI_COMMANDS)
                 if min_distance_m > 0 and kw.get("late_p", 0.0) > 0:
                     fault_free = {**kw, "late_p": 0.0}

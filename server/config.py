@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from server.limits import HANDSHAKE_TIMEOUT_S, MAX_FRAME_BYTES, PARTIAL_FRAME_TIMEOUT_S
-from server.physics_settings import PHYSICS_PRESETS, PhysicsSettings
+from server.physics_settings import PHYSICS_PRESETS, PhysicsSettings, preset_settings
 
 log = logging.getLogger(__name__)
 
@@ -235,7 +235,7 @@ def _physics_pairs(value: Any) -> tuple[tuple[str, str], ...]:
 def physics_settings(settings: ServerSettings) -> PhysicsSettings:
     """Build the PhysicsSettings that ``settings.physics_preset`` and the ``settings.physics`` overrides ask for."""
     types = {f.name: f.type for f in dataclasses.fields(PhysicsSettings)}
-    kwargs: dict[str, Any] = dict(PHYSICS_PRESETS[settings.physics_preset])
+    kwargs: dict[str, Any] = {}
     for key, text in settings.physics:
         kind = types[key]
         try:
@@ -253,7 +253,7 @@ def physics_settings(settings: ServerSettings) -> PhysicsSettings:
         except ValueError as exc:
             raise ConfigError(f"bad physics setting {key}={text!r}: {exc}") from None
     try:
-        return PhysicsSettings(**kwargs)
+        return preset_settings(settings.physics_preset, **kwargs)
     except ValueError as exc:
         raise ConfigError(f"bad physics settings: {exc}") from None
 

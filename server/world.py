@@ -719,7 +719,8 @@ class World:
             states = pb.getJointStates(robot.built.body_id, robot.joint_list, physicsClientId=self._cid)
             robot.q_cache = robot.built.joint_sign * np.fromiter((st[0] for st in states), float, len(states))
             robot.qd_cache = robot.built.joint_sign * np.fromiter((st[1] for st in states), float, len(states))
-            robot.tau_nm = robot.built.joint_sign * np.fromiter((st[3] for st in states), float, len(states))
+            if self.settings.motor_cfm_compensation:  # only the compensation reads them
+                robot.tau_nm = robot.built.joint_sign * np.fromiter((st[3] for st in states), float, len(states))
         return robot.q_cache
 
     def sense(self, robot_id: int) -> RobotSense:

@@ -652,30 +652,30 @@ def test_contact_slip_lets_a_pushed_robot_creep_where_coulomb_friction_holds_it(
     assert held < 0.0005
 
 
-@pytest.mark.parametrize("robot_type", [0, 4])
-def test_simspark_preset_at_rest_joints_hold_exactly_and_feet_split_the_weight(robot_type):
-    # The slip's CFM softens the motors too; World.step adds cfm x torque to each motor's target.
-    with World(preset_settings("simspark", auto_disable=False)) as w:
+def _standing_drift(settings: PhysicsSettings, robot_type: int = 0) -> tuple[float, RobotSense]:
+    """Stand 1 s, then 5 s more: the largest joint drift over those 5 s (deg) and the last readings."""
+    with World(settings) as w:
         rid = w.add_robot(robot_type, SPOT, -90.0)
         run(w, 50)
         start = w.sense(rid).joint_deg
         run(w, 250)
         s = w.sense(rid)
-        assert max(abs(s.joint_deg[k] - start[k]) for k in start) < 0.005
-        assert s.frp["rf"][1][2] == pytest.approx(s.frp["lf"][1][2], rel=0.01)
+        return max(abs(s.joint_deg[k] - start[k]) for k in start), s
+
+
+@pytest.mark.parametrize("robot_type", [0, 4])
+def test_simspark_preset_at_rest_joints_hold_exactly_and_feet_split_the_weight(robot_type):
+    # The slip's CFM softens the motors too; World.step adds cfm x torque to each motor's target.
+    drift_deg, s = _standing_drift(preset_settings("simspark", auto_disable=False), robot_type)
+    assert drift_deg < 0.005
+    assert s.frp["rf"][1][2] == pytest.approx(s.frp["lf"][1][2], rel=0.01)
 
 
 def test_without_the_motor_compensation_the_same_cfm_lets_loaded_joints_sag():
     # The same solver CFM given as global_cfm (no slip, so nothing is compensated): a standing robot sags.
     soft = preset_settings("simspark", auto_disable=False, contact_slip_mps_per_n=0.0, global_cfm=5e-3)
     assert not soft.motor_cfm_compensation
-    with World(soft) as w:
-        rid = w.add_robot(0, SPOT, -90.0)
-        run(w, 50)
-        start = w.sense(rid).joint_deg
-        run(w, 250)
-        s = w.sense(rid)
-        assert max(abs(s.joint_deg[k] - start[k]) for k in start) > 0.1
+    assert _standing_drift(soft)[0] > 0.1
 
 
 def test_contact_slip_settings_are_checked():
