@@ -8,8 +8,9 @@ heading hold. ``--baseline`` adds the same trials with the default parameter
 file the search started from (``RUN/default_params.toml``, kept by the trainer;
 the engine's current default for older runs), so the rows compare best vs default.
 
-For a **policy run** (the per-cycle task) the policy (the best episode's weights,
-``--policy last``: the last checkpoint's) drives one robot of the run's env until it
+For a **policy run** (the per-cycle task) the policy (the best episode's weights, ``RUN/best.pt``,
+which is all a committed winner folder ``results/<algorithm>`` holds; ``--policy last``: the last
+checkpoint's) drives one robot of the run's env until it
 covered ``--distance`` metres along its start heading (ground truth from the
 worker's ``GetState``), fell, or timed out; ``--baseline`` adds the same walk
 with zero offsets (the walk engine alone for ``base = "walk"``). Trial ``k`` resets
@@ -363,15 +364,13 @@ def evaluate_policy_run(run: RunFolder, *, distance_m: float, trials: int, seed:
     the walk engine for ``base = "walk"``). Returns the rows and one trace per row.
 
     The env is the run's own (settings included) with its time limit raised to ``timeout_s``;
-    distance and traces come from the worker's raw state (``GetState``, ground truth).
+    distance and traces come from the worker's raw state (``GetState``, ground truth). Needs
+    ``RUN/best.pt`` for "best" and the checkpoint for "last" (:func:`policy_to_evaluate`).
     """
-    import torch
-
     from experiments.config import apply_overrides, build_algo_config, validate
     from experiments.train import algorithm_class, build_env
 
-    if run.checkpoint_info() is None:
-        raise RunFolderError(f"{run.path}: no checkpoint to evaluate")
+    best_policy = policy_to_evaluate(run, which)  # refuses before any server starts
     doc = run.read_config_doc()
     for key in ("workers", "servers", "backend", "address"):  # evaluation runs its own local robot
         doc.get("env", {}).pop(key, None)
@@ -390,11 +389,10 @@ def evaluate_policy_run(run: RunFolder, *, distance_m: float, trials: int, seed:
     cls = algorithm_class(cfg.algorithm)
     env = build_env(cfg, robots=1)
     try:
-        best = torch.load(run.best_path, weights_only=True) if run.best_path.is_file() else {}
-        if which == "best" and best.get("policy") is not None:
+        if best_policy is not None:
             # A fresh algorithm for this one robot: the checkpoint's replay pools are per training robot.
             algo = cls(env, build_algo_config(cls.Config, cfg.algo, cfg.source, cfg.algorithm), cfg.train.seed)
-            algo.load_policy_state(best["policy"])
+            algo.load_policy_state(best_policy)
             label = f"{cfg.algorithm} (best episode)"
         else:
             try:
@@ -423,6 +421,33 @@ def evaluate_policy_run(run: RunFolder, *, distance_m: float, trials: int, seed:
     finally:
         env.close()
     return rows, traces
+
+
+def policy_to_evaluate(run: RunFolder, which: str) -> dict[str, Any] | None:
+    """The best episode's policy state from ``RUN/best.pt`` (``which="best"``), or None: load the last checkpoint.
+
+    ``best.pt`` alone is enough for ``"best"`` (a committed winner folder, ``results/<algorithm>``, has no
+    checkpoint); without a policy in it, ``"best"`` falls back to the last checkpoint as before. Raises
+    :class:`RunFolderError` when the asked-for policy is not in the folder.
+    """
+    import torch
+
+    if which not in ("best", "last"):
+        raise RunFolderError(f"policy {which!r}: expected 'best' or 'last'")
+    has_checkpoint = run.checkpoint_info() is not None
+    if which == "best":
+        best = torch.load(run.best_path, weights_only=True) if run.best_path.is_file() else {}
+        policy = best.get("policy") if isinstance(best, dict) else None
+        if policy is not None:
+            return dict(policy)
+        if not has_checkpoint:
+            raise RunFolderError(f"{run.path}: nothing to evaluate: no best episode's policy ({run.best_path.name}) "
+                                 f"and no checkpoint ({run.checkpoint_path.name} + {run.checkpoint_info_path.name})")
+        log.warning("%s: %s holds no policy; evaluating the last checkpoint", run.path, run.best_path.name)
+    elif not has_checkpoint:
+        raise RunFolderError(f"{run.path}: no last checkpoint ({run.checkpoint_path.name} + "
+                             f"{run.checkpoint_info_path.name}); --policy best evaluates {run.best_path.name}")
+    return None
 
 
 class ZeroPolicy:
@@ -498,7 +523,6 @@ def evaluate_run(run_path: str | Path, *, distance_m: float = 15.0, trials: int 
     doc = run.read_config_doc()
     label = str(doc.get("algorithm", "run"))
     robot_type = int(doc.get("env", {}).get("settings", {}).get("robot_type", 0))
-    run.eval_dir.mkdir(exist_ok=True)
     rows: list[Table2Row] = []
     files: list[Path] = []
     trace_sets: dict[str, list[TraceSample]] = {}
@@ -521,6 +545,7 @@ def evaluate_run(run_path: str | Path, *, distance_m: float = 15.0, trials: int 
         rows += policy_rows
         trace_sets.update({k: v for k, v in policy_traces.items() if v})
     if trace_sets:
+        run.eval_dir.mkdir(exist_ok=True)
         for name, samples in trace_sets.items():
             safe = re.sub(r"[^A-Za-z0-9]+", "_", name).strip("_")
             files.append(write_trace_csv(samples, run.eval_dir / f"trace_{safe}.csv"))

@@ -13,6 +13,12 @@
   ``--trials`` straight ``--distance`` m walks (``experiments.evaluate``, the Table 2 test;
   ``--baseline`` for the first, the default walk), all rows in one table:
   ``OUT/table2.json``; each winner's own rows and gait figures (8, 9, 12) in ``RUN/eval/``.
+* ``winners``: the same best seed of each algorithm, copied with the files its evaluation needs
+  (:data:`WINNER_FILES`: config, best policy or parameter set, the default walk, the metrics; no
+  checkpoint) into ``DEST/<algorithm>/`` (``--dest``, default ``results``) with ``winner.json``
+  (where it came from: run, seed, the score it won by, the code's git commit, UTC date). Then
+  ``python -m experiments.evaluate DEST/<algorithm> --distance 15 --trials 100 --baseline``
+  repeats its Table 2 row without training (docs/results.md, "The winners, committed").
 
 Each stage prints what it did; ``OUT/status.json`` keeps every run's state (step, budget, wall).
 A 21,000-step per-cycle run takes about 5 min on this 2-core machine, CMA-ES's default budget a few
@@ -25,6 +31,8 @@ import argparse
 import json
 import logging
 import math
+import shutil
+import subprocess
 import sys
 import time
 from collections.abc import Sequence
@@ -44,6 +52,16 @@ REPO = Path(__file__).resolve().parents[1]
 DRL_ALGORITHMS = ("parallel_ddpg", "ddpg", "ppo", "a3c")
 ALGORITHMS = (*DRL_ALGORITHMS, "cmaes")
 DEFAULT_SEEDS = (0, 1, 2)
+#: What a winner folder keeps of its run: enough to evaluate it (config, best policy or parameter set,
+#: the default walk the baseline uses) and to see how it learned (metrics, if small). Not the
+#: checkpoint (13 MB and more: the replay buffer and optimizer state, which evaluation does not need).
+WINNER_FILES = ("config.toml", "best.pt", "best.json", "best_params.toml", "default_params.toml", "metrics.csv")
+#: A metrics CSV larger than this stays behind (bytes); the reproduce runs write about 7 KB.
+MAX_METRICS_BYTES = 256 * 1024
+#: A winner folder's provenance file, and what it may hold besides :data:`WINNER_FILES`.
+WINNER_INFO = "winner.json"
+#: The ranking's final reward: the mean over the last this many env steps.
+FINAL_STEPS = 3000
 
 
 def run_dir(out: Path, algorithm: str, seed: int) -> Path:
@@ -111,7 +129,7 @@ def finished_runs(out: Path, algorithm: str) -> list[Path]:
     return sorted(runs, key=lambda p: int(p.name.removeprefix("seed")) if p.name[4:].isdigit() else 0)
 
 
-def figure5(out: Path, algorithms: Sequence[str], final_steps: int = 3000) -> str:
+def figure5(out: Path, algorithms: Sequence[str], final_steps: int = FINAL_STEPS) -> str:
     """The DRL runs over seeds (mean, band) and the ranking; returns the ranking's text."""
     runs = [p for a in algorithms if a in DRL_ALGORITHMS for p in finished_runs(out, a)]
     if not runs:
@@ -122,22 +140,23 @@ def figure5(out: Path, algorithms: Sequence[str], final_steps: int = 3000) -> st
     return format_ranking(summaries, final_steps)
 
 
-def best_seed_run(out: Path, algorithm: str, final_steps: int = 3000) -> Path | None:
-    """The seed whose run did best: DRL by final reward (as in the ranking), CMA-ES by best score."""
-    runs = finished_runs(out, algorithm)
-    if not runs:
-        return None
+def seed_score(path: Path, algorithm: str, final_steps: int = FINAL_STEPS) -> float:
+    """What a seed's run is ranked by: DRL its final reward (the mean of the 300-step bins of the
+    last ``final_steps``, as in the ranking), CMA-ES its best score; -inf when it has none."""
+    run = RunFolder(path)
     if algorithm not in DRL_ALGORITHMS:
-        return max(runs, key=lambda p: float((RunFolder(p).best_info() or {}).get("score", -math.inf)))
+        return float((run.best_info() or {}).get("score", -math.inf))
+    metrics = run.read_metrics()
+    steps, means = binned_means([m.get("step", math.nan) for m in metrics],
+                                [m.get("reward", math.nan) for m in metrics], 300)
+    score = final_reward(steps, means, final_steps)
+    return score if math.isfinite(score) else -math.inf
 
-    def final(path: Path) -> float:
-        metrics = RunFolder(path).read_metrics()
-        steps, means = binned_means([m.get("step", math.nan) for m in metrics],
-                                    [m.get("reward", math.nan) for m in metrics], 300)
-        score = final_reward(steps, means, final_steps)
-        return score if math.isfinite(score) else -math.inf
 
-    return max(runs, key=final)
+def best_seed_run(out: Path, algorithm: str, final_steps: int = FINAL_STEPS) -> Path | None:
+    """The seed whose run did best (:func:`seed_score`); None without a finished run."""
+    runs = finished_runs(out, algorithm)
+    return max(runs, key=lambda p: seed_score(p, algorithm, final_steps)) if runs else None
 
 
 def table2(out: Path, algorithms: Sequence[str], *, trials: int, distance_m: float, seed: int) -> list[Table2Row]:
@@ -162,15 +181,100 @@ def table2(out: Path, algorithms: Sequence[str], *, trials: int, distance_m: flo
     return rows
 
 
+def git_commit(repo: Path = REPO, before_utc: str | None = None) -> str | None:
+    """The checked-out commit of ``repo``, or with ``before_utc`` the last one committed before that
+    ISO time; None outside a git checkout (or without such a commit)."""
+    cmd = ["git", "-C", str(repo), "log", "-1", "--format=%H", *([f"--before={before_utc}"] if before_utc else [])]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=30, check=True)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return proc.stdout.strip() or None
+
+
+def copy_winner(run_path: Path, algorithm: str, dest: Path) -> dict[str, Any]:
+    """Copy ``run_path``'s :data:`WINNER_FILES` into ``dest`` and write ``dest/winner.json``; returns that info.
+
+    The folder is built next to ``dest`` and swapped in, so an earlier winner's files (and its
+    ``eval/``) never mix with this one's; a ``dest`` that holds anything else is refused.
+    """
+    run = RunFolder(run_path).require()
+    if not (run.best_path.is_file() or run.best_params_path.is_file()):
+        raise RunFolderError(f"{run.path}: no best result ({run.best_path.name} or {run.best_params_path.name})")
+    if dest.exists():
+        foreign = sorted(p.name for p in dest.iterdir() if p.name not in (*WINNER_FILES, WINNER_INFO, "eval"))
+        if foreign:
+            raise RunFolderError(f"{dest}: not a winner folder ({', '.join(foreign)}); refusing to replace it")
+    files: dict[str, int] = {}
+    tmp = dest.with_name(f".{dest.name}.tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    for name in WINNER_FILES:
+        src = run.path / name
+        if not src.is_file():
+            continue
+        if name == "metrics.csv" and src.stat().st_size > MAX_METRICS_BYTES:
+            log.warning("%s: %d bytes, over %d: left out", src, src.stat().st_size, MAX_METRICS_BYTES)
+            continue
+        shutil.copyfile(src, tmp / name)
+        files[name] = src.stat().st_size
+    doc = run.read_config_doc()
+    best = run.best_info() or {}
+    score = seed_score(run.path, algorithm)
+    trained_utc = (run.checkpoint_info() or {}).get("saved_utc")
+    info: dict[str, Any] = {
+        "algorithm": algorithm,
+        "source": str(run.path),
+        "seed": doc.get("train", {}).get("seed"),
+        "env": doc.get("env", {}).get("id"),
+        "selected_by": ("best score (the search's fitness)" if algorithm not in DRL_ALGORITHMS else
+                        f"final reward (mean of the 300-step bins of the last {FINAL_STEPS} steps)"),
+        "score": score if math.isfinite(score) else None,
+        "best_score": best.get("score"),
+        "best_step": best.get("step"),
+        "trained_step": (run.checkpoint_info() or {}).get("step"),
+        "trained_utc": trained_utc,
+        # The code that copied it (and that evaluates it, unless later commits change the walk), and
+        # the last commit before training ended (by date: the trainer's working tree may have differed).
+        "code_commit": git_commit(),
+        "code_commit_when_trained": git_commit(before_utc=trained_utc) if trained_utc else None,
+        "copied_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "files": files,
+        "evaluate": f"python -m experiments.evaluate {dest} --distance 15 --trials 100 --baseline",
+    }
+    atomic_write_text(tmp / WINNER_INFO, json.dumps(info, indent=2) + "\n")
+    if dest.exists():
+        shutil.rmtree(dest)
+    tmp.rename(dest)
+    return info
+
+
+def winners(out: Path, algorithms: Sequence[str], dest: Path) -> dict[str, dict[str, Any]]:
+    """Each algorithm's best seed under ``out`` copied to ``dest/<algorithm>`` (:func:`copy_winner`)."""
+    done: dict[str, dict[str, Any]] = {}
+    for algorithm in algorithms:
+        path = best_seed_run(out, algorithm)
+        if path is None:
+            log.warning("%s: no finished run under %s, left out", algorithm, out)
+            continue
+        done[algorithm] = copy_winner(path, algorithm, dest / algorithm)
+        log.info("%s: %s -> %s (%d bytes)", algorithm, path, dest / algorithm, sum(done[algorithm]["files"].values()))
+    if not done:
+        raise RunFolderError(f"{out}: no finished run of {', '.join(algorithms)}")
+    return done
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m experiments.reproduce", description=(__doc__ or "").split("\n\n")[0])
-    ap.add_argument("stage", choices=("train", "figure5", "table2"))
+    ap.add_argument("stage", choices=("train", "figure5", "table2", "winners"))
     ap.add_argument("--out", type=Path, default=Path("runs/reproduce"), help="where the runs go (default %(default)s)")
     ap.add_argument("--algorithms", nargs="+", choices=ALGORITHMS, default=list(ALGORITHMS))
     ap.add_argument("--seeds", nargs="+", type=int, default=list(DEFAULT_SEEDS))
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                     help="train: a config override for every run (repeatable), e.g. train.budget=3000")
     ap.add_argument("--configs", type=Path, default=REPO / "configs", help="the configs folder (default: the repo's)")
+    ap.add_argument("--dest", type=Path, default=Path("results"),
+                    help="winners: where each algorithm's winner folder goes (default %(default)s)")
     ap.add_argument("--trials", type=int, default=100, help="table2: walks per row (default %(default)s)")
     ap.add_argument("--distance", type=float, default=15.0, help="table2: metres per walk (default %(default)s)")
     ap.add_argument("--seed", type=int, default=0, help="table2: first trial's seed (default %(default)s)")
@@ -190,6 +294,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(json.dumps(status, indent=2))
         elif args.stage == "figure5":
             print(figure5(args.out, args.algorithms))
+        elif args.stage == "winners":
+            print(json.dumps(winners(args.out, args.algorithms, args.dest), indent=2))
         else:
             print(format_table2(table2(args.out, args.algorithms, trials=args.trials, distance_m=args.distance,
                                        seed=args.seed)))
