@@ -543,7 +543,8 @@ def evaluate_run(run_path: str | Path, *, distance_m: float = 15.0, trials: int 
             run, distance_m=distance_m, trials=trials, seed=seed, which=which, baseline=baseline,
             timeout_s=timeout_s if timeout_s is not None else 12.0 * distance_m)
         rows += policy_rows
-        trace_sets.update({k: v for k, v in policy_traces.items() if v})
+        if traces:  # the policy trials' first walks, recorded anyway
+            trace_sets.update({k: v for k, v in policy_traces.items() if v})
     if trace_sets:
         run.eval_dir.mkdir(exist_ok=True)
         for name, samples in trace_sets.items():
