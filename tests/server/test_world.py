@@ -646,10 +646,13 @@ def _pushed_foot_travel_m(settings: PhysicsSettings, force_n: float = 5.0, cycle
 
 def test_contact_slip_lets_a_pushed_robot_creep_where_coulomb_friction_holds_it():
     # 5 N over 8 foot contacts is 0.6 N each: with SimSpark's 5e-3 m/s per N the feet slide about 3 mm/s.
-    slipping = _pushed_foot_travel_m(preset_settings("simspark", auto_disable=False))
+    slipping = _pushed_foot_travel_m(preset_settings("simspark", auto_disable=False, contact_slip_mps_per_n=5e-3))
     held = _pushed_foot_travel_m(preset_settings("gaitforge", auto_disable=False))
     assert 0.002 < slipping < 0.02
     assert held < 0.0005
+    # Force-dependent slip: the creep scales with the coefficient (the preset's 7e-4 creeps a seventh as far).
+    preset = _pushed_foot_travel_m(preset_settings("simspark", auto_disable=False))
+    assert preset == pytest.approx(slipping * 7e-4 / 5e-3, rel=0.3)
 
 
 def _standing_drift(settings: PhysicsSettings, robot_type: int = 0) -> tuple[float, RobotSense]:
@@ -679,7 +682,7 @@ def test_without_the_motor_compensation_the_same_cfm_lets_loaded_joints_sag():
 
 
 def test_contact_slip_settings_are_checked():
-    assert preset_settings("simspark").solver_cfm == pytest.approx(5e-3)
+    assert preset_settings("simspark").solver_cfm == pytest.approx(7e-4)
     assert preset_settings("gaitforge").solver_cfm == pytest.approx(1e-5)
     with pytest.raises(ValueError, match="needs solver=dantzig"):
         PhysicsSettings(solver="pgs", contact_slip_mps_per_n=5e-3)
