@@ -681,6 +681,24 @@ def test_without_the_motor_compensation_the_same_cfm_lets_loaded_joints_sag():
     assert _standing_drift(soft)[0] > 0.1
 
 
+def _standing_torso_z_m(settings: PhysicsSettings) -> float:
+    with World(settings) as w:
+        rid = w.add_robot(0, SPOT, -90.0)
+        run(w, 100)
+        return float(w.torso_pose(rid)[0][2])
+
+
+def test_the_slips_cfm_softens_the_contact_normals_and_the_preset_keeps_that_small():
+    # Bullet's direct solver has one CFM: the slip's is the normals' too, so a standing robot sinks by
+    # about cfm x its weight per contact. SimSpark's 5e-3 sinks it 1.0 mm (0.7 mm at the old preset's ERP
+    # 0.9; FC Portugal's front get-up failed on it); the preset's 7e-4 0.13 mm, next to the stiff contacts.
+    stiff = _standing_torso_z_m(preset_settings("gaitforge", auto_disable=False))
+    preset = _standing_torso_z_m(preset_settings("simspark", auto_disable=False))
+    soft = _standing_torso_z_m(preset_settings("simspark", auto_disable=False, contact_slip_mps_per_n=5e-3))
+    assert abs(stiff - preset) < 0.0002
+    assert stiff - soft > 0.0005
+
+
 def test_contact_slip_settings_are_checked():
     assert preset_settings("simspark").solver_cfm == pytest.approx(7e-4)
     assert preset_settings("gaitforge").solver_cfm == pytest.approx(1e-5)
