@@ -183,19 +183,17 @@ PHYSICS_PRESETS: dict[str, dict[str, float | bool]] = {
     # Coulomb friction (mu 1.5) with friction anchors, no slip: the contacts gaitforge's own walk,
     # get-up and learning results were tuned and measured on.
     "gaitforge": {},
-    # SimSpark's contacts as far as pybullet's direct solver allows: a force-dependent slip, no friction
-    # anchors (ODE has none: the slip is what lets a loaded foot move), friction at Bullet's cap of 10
-    # (SimSpark's mu is infinite). The solver has one CFM, so the slip's CFM softens the contact normals
-    # too: SimSpark's own slip (5e-3 m/s per N) would make them 50x softer than its CFM 1e-4, too soft
-    # for FC Portugal's front get-up. 7e-4 keeps them 7x as soft, with a seventh of SimSpark's slip; with
-    # them, ERP 0.6 (the Nao's contact handler; SimSpark averages it with the field's 0.2 for ground
-    # contacts) recovers far more get-ups than 0.4. Measured with FC Portugal's skills, tuned on
-    # rcssserver3d (docs/physics.md, "SimSpark's contact slip").
+    # SimSpark's contacts as far as pybullet's direct solver allows: its force-dependent slip
+    # (5e-3 m/s per N), no friction anchors (ODE has none: the slip is what lets a loaded foot move),
+    # friction at Bullet's cap of 10 (SimSpark's mu is infinite). The slip's CFM softens the contact
+    # normals as well (the solver has one CFM); ERP 0.9 instead of SimSpark's 0.4 keeps them as stiff
+    # as that allows. FC Portugal's skills, tuned on rcssserver3d, are the yardstick (docs/physics.md):
+    # a smaller slip (stiffer normals) fixes its front get-up but makes its team fall in games.
     "simspark": {
-        "contact_slip_mps_per_n": 7e-4,
+        "contact_slip_mps_per_n": 5e-3,
         "robot_lateral_friction": 10.0,
         "friction_anchor": False,
-        "robot_contact_damping_nspm": _damping_for_erp_nspm(0.6),
+        "robot_contact_damping_nspm": _damping_for_erp_nspm(0.9),
     },
 }
 

@@ -150,7 +150,7 @@ def test_rcssserver3d_flags_and_physics_shorthands():
 def test_physics_preset_simspark_in_the_rcssserver3d_profile_and_overridable():
     assert load_settings([], env={}).physics_preset == "gaitforge"
     dropin = physics_settings(load_settings(["--profile", "rcssserver3d"], env={}))
-    assert dropin.contact_slip_mps_per_n == pytest.approx(7e-4) and not dropin.friction_anchor
+    assert dropin.contact_slip_mps_per_n == pytest.approx(5e-3) and not dropin.friction_anchor
     coulomb = physics_settings(load_settings(["--profile", "rcssserver3d", "--physics-preset", "gaitforge"], env={}))
     assert coulomb.contact_slip_mps_per_n == 0.0 and coulomb.friction_anchor
     # --physics overrides go on top of the preset, from the environment too

@@ -646,13 +646,10 @@ def _pushed_foot_travel_m(settings: PhysicsSettings, force_n: float = 5.0, cycle
 
 def test_contact_slip_lets_a_pushed_robot_creep_where_coulomb_friction_holds_it():
     # 5 N over 8 foot contacts is 0.6 N each: with SimSpark's 5e-3 m/s per N the feet slide about 3 mm/s.
-    slipping = _pushed_foot_travel_m(preset_settings("simspark", auto_disable=False, contact_slip_mps_per_n=5e-3))
+    slipping = _pushed_foot_travel_m(preset_settings("simspark", auto_disable=False))
     held = _pushed_foot_travel_m(preset_settings("gaitforge", auto_disable=False))
     assert 0.002 < slipping < 0.02
     assert held < 0.0005
-    # Force-dependent slip: the creep scales with the coefficient (the preset's 7e-4 creeps a seventh as far).
-    preset = _pushed_foot_travel_m(preset_settings("simspark", auto_disable=False))
-    assert preset == pytest.approx(slipping * 7e-4 / 5e-3, rel=0.3)
 
 
 def _standing_drift(settings: PhysicsSettings, robot_type: int = 0) -> tuple[float, RobotSense]:
@@ -688,19 +685,20 @@ def _standing_torso_z_m(settings: PhysicsSettings) -> float:
         return float(w.torso_pose(rid)[0][2])
 
 
-def test_the_slips_cfm_softens_the_contact_normals_and_the_preset_keeps_that_small():
-    # Bullet's direct solver has one CFM: the slip's is the normals' too, so a standing robot sinks by
-    # about cfm x its weight per contact. SimSpark's 5e-3 sinks it 1.0 mm (0.7 mm at the old preset's ERP
-    # 0.9; FC Portugal's front get-up failed on it); the preset's 7e-4 0.13 mm, next to the stiff contacts.
+def test_the_slips_cfm_softens_the_contact_normals_in_proportion():
+    # Bullet's direct solver has one CFM: the slip's is the normals' too, so a standing robot sinks by about
+    # cfm x its weight per contact: 0.65 mm with the preset's 5e-3 (what FC Portugal's front get-up trips
+    # on, docs/physics.md), 0.13 mm with 7e-4 at ERP 0.6, nothing with the stiff gaitforge contacts.
     stiff = _standing_torso_z_m(preset_settings("gaitforge", auto_disable=False))
     preset = _standing_torso_z_m(preset_settings("simspark", auto_disable=False))
-    soft = _standing_torso_z_m(preset_settings("simspark", auto_disable=False, contact_slip_mps_per_n=5e-3))
-    assert abs(stiff - preset) < 0.0002
-    assert stiff - soft > 0.0005
+    small = _standing_torso_z_m(preset_settings("simspark", auto_disable=False, contact_slip_mps_per_n=7e-4,
+                                                robot_contact_damping_nspm=2666.67))
+    assert 0.0004 < stiff - preset < 0.001
+    assert abs(stiff - small) < 0.0002
 
 
 def test_contact_slip_settings_are_checked():
-    assert preset_settings("simspark").solver_cfm == pytest.approx(7e-4)
+    assert preset_settings("simspark").solver_cfm == pytest.approx(5e-3)
     assert preset_settings("gaitforge").solver_cfm == pytest.approx(1e-5)
     with pytest.raises(ValueError, match="needs solver=dantzig"):
         PhysicsSettings(solver="pgs", contact_slip_mps_per_n=5e-3)
