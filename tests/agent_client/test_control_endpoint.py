@@ -121,9 +121,19 @@ def test_silent_worker_times_out_and_the_client_recovers() -> None:
                 if time.monotonic() > deadline:
                     raise
                 time.sleep(0.05)
-        thread = threading.Thread(target=ep.serve, args=(lambda: ep.requests_served >= 1,), daemon=True)
+        answered = threading.Event()
+        thread = threading.Thread(target=ep.serve, args=(answered.is_set,), daemon=True)
         thread.start()
-        assert client.call("Ping", timeout_s=5) == {"pong": True}
+        # A request sent while zmq still holds the connection to the closed socket can be lost with it
+        # (a CI run hit this once, on a loaded machine): recovering means that a later call gets through.
+        for attempt in range(3):
+            try:
+                assert client.call("Ping", timeout_s=3) == {"pong": True}
+                break
+            except WorkerTimeout:
+                if attempt == 2:
+                    raise
+        answered.set()
         thread.join(5)
         ep.close()
     finally:
