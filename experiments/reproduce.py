@@ -221,7 +221,8 @@ def copy_winner(run_path: Path, algorithm: str, dest: Path) -> dict[str, Any]:
     doc = run.read_config_doc()
     best = run.best_info() or {}
     score = seed_score(run.path, algorithm)
-    trained_utc = (run.checkpoint_info() or {}).get("saved_utc")
+    checkpoint = run.checkpoint_info() or {}
+    trained_utc = checkpoint.get("saved_utc")
     info: dict[str, Any] = {
         "algorithm": algorithm,
         "source": str(run.path),
@@ -232,7 +233,7 @@ def copy_winner(run_path: Path, algorithm: str, dest: Path) -> dict[str, Any]:
         "score": score if math.isfinite(score) else None,
         "best_score": best.get("score"),
         "best_step": best.get("step"),
-        "trained_step": (run.checkpoint_info() or {}).get("step"),
+        "trained_step": checkpoint.get("step"),
         "trained_utc": trained_utc,
         # The code that copied it (and that evaluates it, unless later commits change the walk), and
         # the last commit before training ended (by date: the trainer's working tree may have differed).

@@ -9,7 +9,7 @@ import pybullet as pb
 import pytest
 
 from nao.model import BEAM_TORSO_HEIGHT_M, ROBOT_TYPES, nao_model
-from server.physics_settings import preset_settings
+from server.physics_settings import _damping_for_erp_nspm, preset_settings
 from server.world import PhysicsSettings, RobotSense, World
 
 CYCLES_PER_S = 50
@@ -652,21 +652,22 @@ def test_contact_slip_lets_a_pushed_robot_creep_where_coulomb_friction_holds_it(
     assert held < 0.0005
 
 
-def _standing_drift(settings: PhysicsSettings, robot_type: int = 0) -> tuple[float, RobotSense]:
-    """Stand 1 s, then 5 s more: the largest joint drift over those 5 s (deg) and the last readings."""
+def _standing_drift(settings: PhysicsSettings, robot_type: int = 0) -> tuple[float, RobotSense, float]:
+    """Stand 1 s, then 5 s more: the largest joint drift over those 5 s (deg), the last readings and the
+    torso's height then (m)."""
     with World(settings) as w:
         rid = w.add_robot(robot_type, SPOT, -90.0)
         run(w, 50)
         start = w.sense(rid).joint_deg
         run(w, 250)
         s = w.sense(rid)
-        return max(abs(s.joint_deg[k] - start[k]) for k in start), s
+        return max(abs(s.joint_deg[k] - start[k]) for k in start), s, float(w.torso_pose(rid)[0][2])
 
 
 @pytest.mark.parametrize("robot_type", [0, 4])
 def test_simspark_preset_at_rest_joints_hold_exactly_and_feet_split_the_weight(robot_type):
     # The slip's CFM softens the motors too; World.step adds cfm x torque to each motor's target.
-    drift_deg, s = _standing_drift(preset_settings("simspark", auto_disable=False), robot_type)
+    drift_deg, s, _ = _standing_drift(preset_settings("simspark", auto_disable=False), robot_type)
     assert drift_deg < 0.005
     assert s.frp["rf"][1][2] == pytest.approx(s.frp["lf"][1][2], rel=0.01)
 
@@ -678,21 +679,14 @@ def test_without_the_motor_compensation_the_same_cfm_lets_loaded_joints_sag():
     assert _standing_drift(soft)[0] > 0.1
 
 
-def _standing_torso_z_m(settings: PhysicsSettings) -> float:
-    with World(settings) as w:
-        rid = w.add_robot(0, SPOT, -90.0)
-        run(w, 100)
-        return float(w.torso_pose(rid)[0][2])
-
-
 def test_the_slips_cfm_softens_the_contact_normals_in_proportion():
     # Bullet's direct solver has one CFM: the slip's is the normals' too, so a standing robot sinks by about
     # cfm x its weight per contact: 0.65 mm with the preset's 5e-3 (what FC Portugal's front get-up trips
     # on, docs/physics.md), 0.13 mm with 7e-4 at ERP 0.6, nothing with the stiff gaitforge contacts.
-    stiff = _standing_torso_z_m(preset_settings("gaitforge", auto_disable=False))
-    preset = _standing_torso_z_m(preset_settings("simspark", auto_disable=False))
-    small = _standing_torso_z_m(preset_settings("simspark", auto_disable=False, contact_slip_mps_per_n=7e-4,
-                                                robot_contact_damping_nspm=2666.67))
+    stiff = _standing_drift(preset_settings("gaitforge", auto_disable=False))[2]
+    preset = _standing_drift(preset_settings("simspark", auto_disable=False))[2]
+    small = _standing_drift(preset_settings("simspark", auto_disable=False, contact_slip_mps_per_n=7e-4,
+                                            robot_contact_damping_nspm=_damping_for_erp_nspm(0.6)))[2]
     assert 0.0004 < stiff - preset < 0.001
     assert abs(stiff - small) < 0.0002
 
