@@ -15,6 +15,7 @@ harmless in real-time mode. The walk command is a :class:`walk_engine.WalkComman
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import time
@@ -26,6 +27,7 @@ import numpy as np
 
 from agent_client.connection import ServerConnection
 from agent_client.effectors import SYN, beam_message, init_message, joint_velocity_message, scene_message
+from agent_client.gc_pacing import CollectBetweenCycles
 from agent_client.getup import GetUp
 from agent_client.heading_hold import HeadingHold
 from agent_client.localization import VisionLocalizationSource
@@ -98,6 +100,10 @@ class AgentConfig:
     #: worker's episodes start at once); ``python -m agent_client`` stands 1 s: walking from the first cycle
     #: after a beam, while the robot still drops onto its feet, fell in 3 of 8 type-0 walks, none after 1 s.
     stand_after_beam_s: float = 0.0
+    #: :meth:`NaoAgent.run` collects Python's cyclic garbage right after each answer instead of wherever
+    #: allocation crosses a threshold (agent_client/gc_pacing.py): a collection inside a cycle can make
+    #: the answer miss a real-time server's step.
+    gc_between_cycles: bool = True
 
 
 @dataclass
@@ -424,12 +430,16 @@ class NaoAgent:
         :class:`~agent_client.connection.ServerDisconnected` when the server goes away.
         """
         cycles = 0
-        while max_cycles is None or cycles < max_cycles:
-            perception = self.receive()
-            if on_cycle is not None and not on_cycle(self, perception):
-                break
-            self.act(perception)
-            cycles += 1
+        with contextlib.ExitStack() as stack:
+            pacing = stack.enter_context(CollectBetweenCycles()) if self.config.gc_between_cycles else None
+            while max_cycles is None or cycles < max_cycles:
+                perception = self.receive()
+                if on_cycle is not None and not on_cycle(self, perception):
+                    break
+                self.act(perception)
+                cycles += 1
+                if pacing is not None:
+                    pacing.collect()  # the answer is out: collect in the slack before the next perception
         return cycles
 
     def close(self) -> None:
