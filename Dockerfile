@@ -20,6 +20,11 @@ COPY simwire simwire
 COPY viewer viewer
 COPY configs configs
 COPY scripts scripts
+COPY third_party third_party
+# gaitforge's build of pybullet (its PyPI source with one patch, compiled: about 10 min;
+# scripts/install_pybullet.sh), then the project, whose pybullet==3.2.7 that build satisfies.
+RUN apt-get update && apt-get install -y --no-install-recommends g++ patch && rm -rf /var/lib/apt/lists/* \
+    && bash scripts/install_pybullet.sh python
 RUN pip install -e '.[viewer]'
 # 3100 agents, 3200 monitor/trainer (server); 5600 control (agent worker); 8080 browser viewer
 EXPOSE 3100 3200 5600 8080

@@ -7,10 +7,13 @@ STAMP := $(VENV)/.installed
 .PHONY: test test-fast lint typecheck install clean bench server demo
 
 # Create the virtual environment when missing and (re)install the project when
-# pyproject.toml changed since the last install.
-$(STAMP): pyproject.toml
+# pyproject.toml or the pybullet build changed since the last install. pybullet is gaitforge's
+# build of 3.2.7 (scripts/install_pybullet.sh: its friction cap raised for the simspark preset;
+# compiled once, about 10 min, then cached), which satisfies pyproject's pybullet==3.2.7.
+$(STAMP): pyproject.toml scripts/install_pybullet.sh third_party/pybullet-3.2.7-friction-cap.patch
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
+	bash scripts/install_pybullet.sh $(PY)
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 

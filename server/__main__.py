@@ -32,6 +32,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from server.app import BindError, SimServer
     from server.game_log import GameLogError
+    from server.world import PhysicsBuildError
 
     server = SimServer(settings)
 
@@ -48,6 +49,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_CANNOT_BIND
     except GameLogError as exc:
         logging.getLogger("server").error("%s (--game-log)", exc)
+        return EXIT_BAD_SETTINGS
+    except PhysicsBuildError as exc:
+        logging.getLogger("server").error("%s", exc)
         return EXIT_BAD_SETTINGS
     print(server.listening_line(), flush=True)
     server.serve_forever()

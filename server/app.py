@@ -95,10 +95,14 @@ class BindError(OSError):
 
 
 def default_world_factory(settings: ServerSettings) -> WorldFactory:
-    """``seed -> World`` with the physics settings of ``settings`` (imports pybullet lazily)."""
-    from server.world import World
+    """``seed -> World`` with the physics settings of ``settings`` (imports pybullet lazily).
+
+    Raises :class:`server.world.PhysicsBuildError` at once when the installed pybullet cannot run them.
+    """
+    from server.world import World, check_physics_build
 
     physics = physics_settings(settings)
+    check_physics_build(physics)
     return lambda seed: World(physics, seed=seed)
 
 
@@ -154,15 +158,15 @@ class SimServer:
     def bind(self) -> None:
         """Create the listening sockets, the shared world and the game log.
 
-        Raises BindError with a clear message, or GameLogError when ``--game-log`` cannot be written
-        (both after closing everything).
+        Raises BindError with a clear message, GameLogError when ``--game-log`` cannot be written
+        (both after closing everything), or PhysicsBuildError (before binding anything).
         """
         s = self.settings
+        if self._world_factory is None:
+            self._world_factory = default_world_factory(s)
         for tag, port, what in ((_AGENT_LISTENER, s.agent_port, "agent"), (_MONITOR_LISTENER, s.monitor_port, "monitor")):
             self._listeners[tag] = self._listen(s.host, port, what)
             self._sel.register(self._listeners[tag], selectors.EVENT_READ, tag)
-        if self._world_factory is None:
-            self._world_factory = default_world_factory(s)
         if s.world_mode == "shared":
             self._shared_world = self._new_world()
         if s.game_log:

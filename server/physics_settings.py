@@ -46,7 +46,9 @@ class PhysicsSettings:
     gravity_mps2: float = GRAVITY_MPS2
 
     #: Coulomb friction coefficient of every robot body; pybullet multiplies the two surfaces'
-    #: coefficients, and the ground's is 1, so this is the foot-ground mu (SimSpark: infinite).
+    #: coefficients, and the ground's is 1, so this is the foot-ground mu (SimSpark: infinite). Stock
+    #: Bullet caps the product at 10; gaitforge's build of pybullet (scripts/install_pybullet.sh) at
+    #: 1e4, and World refuses a product above 10 without it.
     robot_lateral_friction: float = 1.5
     #: Torsional friction coefficient of robot bodies, m (resists a foot spinning about the normal).
     robot_spinning_friction: float = 0.0
@@ -159,6 +161,11 @@ class PhysicsSettings:
         return self.contact_slip_mps_per_n > self.global_cfm
 
     @property
+    def combined_friction(self) -> float:
+        """The foot-ground friction coefficient pybullet uses: the product of the two bodies' (uncapped)."""
+        return self.robot_lateral_friction * self.ground_lateral_friction
+
+    @property
     def tracked_motors(self) -> bool:
         """Whether motors track an integrated reference angle (drift correction) instead of pure velocity."""
         return self.motor_position_gain > 0
@@ -185,13 +192,13 @@ PHYSICS_PRESETS: dict[str, dict[str, float | bool]] = {
     "gaitforge": {},
     # SimSpark's contacts as far as pybullet's direct solver allows: its force-dependent slip
     # (5e-3 m/s per N), no friction anchors (ODE has none: the slip is what lets a loaded foot move),
-    # friction at Bullet's cap of 10 (SimSpark's mu is infinite). The slip's CFM softens the contact
+    # friction mu 1000 (SimSpark's is infinite; stock Bullet's cap of 10 failed half of FC Portugal's
+    # front get-ups, so this needs gaitforge's build of pybullet). The slip's CFM softens the contact
     # normals as well (the solver has one CFM); ERP 0.9 instead of SimSpark's 0.4 keeps them as stiff
-    # as that allows. FC Portugal's skills, tuned on rcssserver3d, are the yardstick (docs/physics.md):
-    # a smaller slip (stiffer normals) fixes its front get-up but makes its team fall in games.
+    # as that allows. FC Portugal's skills, tuned on rcssserver3d, are the yardstick (docs/physics.md).
     "simspark": {
         "contact_slip_mps_per_n": 5e-3,
-        "robot_lateral_friction": 10.0,
+        "robot_lateral_friction": 1000.0,
         "friction_anchor": False,
         "robot_contact_damping_nspm": _damping_for_erp_nspm(0.9),
     },

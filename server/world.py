@@ -89,6 +89,33 @@ def _quiet_stdout() -> Iterator[None]:
         os.close(saved)
 
 
+#: The combined friction coefficient stock Bullet allows (btManifoldResult::calculateCombinedFriction).
+STOCK_FRICTION_CAP = 10.0
+
+
+def friction_cap() -> float:
+    """The largest combined friction coefficient the installed pybullet honours: 1e4 for gaitforge's
+    build (scripts/install_pybullet.sh), 10 for a stock one."""
+    return float(getattr(pb, "GAITFORGE_FRICTION_CAP", STOCK_FRICTION_CAP))
+
+
+class PhysicsBuildError(RuntimeError):
+    """The settings need a pybullet build other than the one installed."""
+
+
+def check_physics_build(settings: PhysicsSettings) -> None:
+    """Raise :class:`PhysicsBuildError`, saying what to do, for a friction the installed pybullet would
+    silently cut."""
+    cap = friction_cap()
+    if settings.combined_friction > cap:
+        build = "gaitforge's build" if cap > STOCK_FRICTION_CAP else "stock pybullet"
+        raise PhysicsBuildError(
+            f"robot_lateral_friction x ground_lateral_friction = {settings.combined_friction:g}, but {build} caps "
+            f"friction at {cap:g}. The simspark physics preset (the rcssserver3d drop-in) needs gaitforge's build "
+            "of pybullet: run scripts/install_pybullet.sh (make install does), or lower robot_lateral_friction "
+            "(docs/physics.md)")
+
+
 def _vec3(value: Iterable[float], what: str) -> tuple[float, float, float]:
     """Validate a finite 3-vector (bad input gets a clear error)."""
     try:
@@ -255,6 +282,7 @@ class World:
         #: (World._wake).
         self._wake_links: list[tuple[int, int]] = []
         s = self.settings
+        check_physics_build(s)
         self._cid = pb.connect(pb.DIRECT)
         c = self._cid
         pb.setGravity(0.0, 0.0, -s.gravity_mps2, physicsClientId=c)

@@ -157,7 +157,7 @@ def test_physics_preset_simspark_in_the_rcssserver3d_profile_and_overridable():
     s = load_settings(["--physics", "contact_slip_mps_per_n=1e-3"],
                       env={"GAITFORGE_SERVER_PHYSICS_PRESET": "simspark"})
     ps = physics_settings(s)
-    assert ps.contact_slip_mps_per_n == pytest.approx(1e-3) and ps.robot_lateral_friction == 10.0
+    assert ps.contact_slip_mps_per_n == pytest.approx(1e-3) and ps.robot_lateral_friction == 1000.0
 
 
 @pytest.mark.parametrize("argv, env, message", [

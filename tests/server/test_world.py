@@ -698,3 +698,58 @@ def test_contact_slip_settings_are_checked():
         PhysicsSettings(solver="pgs", contact_slip_mps_per_n=5e-3)
     with pytest.raises(ValueError, match="unknown physics preset"):
         preset_settings("ode")
+
+
+# -- gaitforge's pybullet build: friction above Bullet's cap of 10 (scripts/install_pybullet.sh) -------
+
+
+def _plate_slide_m(mu: float, push_n: float) -> float:
+    """A 1 kg plate (0.4 x 0.4 x 0.01 m, too flat to tip) on the ground pushed sideways for 1 s; how far it slid."""
+    c = pb.connect(pb.DIRECT)
+    try:
+        pb.setGravity(0.0, 0.0, -9.81, physicsClientId=c)
+        pb.setPhysicsEngineParameter(fixedTimeStep=0.02, constraintSolverType=pb.CONSTRAINT_SOLVER_LCP_DANTZIG,
+                                     globalCFM=1e-5, physicsClientId=c)
+        ground = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=(5.0, 5.0, 0.5), physicsClientId=c)
+        pb.createMultiBody(0.0, ground, basePosition=(0.0, 0.0, -0.5), physicsClientId=c)
+        plate = pb.createMultiBody(1.0, pb.createCollisionShape(pb.GEOM_BOX, halfExtents=(0.2, 0.2, 0.005),
+                                                                physicsClientId=c),
+                                   basePosition=(0.0, 0.0, 0.005), physicsClientId=c)
+        pb.changeDynamics(plate, -1, lateralFriction=mu, physicsClientId=c)
+        for _ in range(20):
+            pb.stepSimulation(physicsClientId=c)
+        x0 = pb.getBasePositionAndOrientation(plate, physicsClientId=c)[0][0]
+        for _ in range(50):
+            pos = pb.getBasePositionAndOrientation(plate, physicsClientId=c)[0]
+            pb.applyExternalForce(plate, -1, (push_n, 0.0, 0.0), pos, pb.WORLD_FRAME, physicsClientId=c)
+            pb.stepSimulation(physicsClientId=c)
+        return abs(pb.getBasePositionAndOrientation(plate, physicsClientId=c)[0][0] - x0)
+    finally:
+        pb.disconnect(c)
+
+
+def test_the_installed_pybullet_is_gaitforges_build_whose_friction_may_exceed_10():
+    # 150 N against 9.81 N of weight: mu 10 (stock Bullet's cap) lets it slide, mu 100 holds it.
+    assert getattr(pb, "GAITFORGE_FRICTION_CAP", 0) == 10000, "run scripts/install_pybullet.sh (make install does)"
+    # (Held: under 5 mm of creep, the solver's CFM; slid: metres.)
+    assert _plate_slide_m(100.0, 150.0) < 0.005
+    assert _plate_slide_m(10.0, 150.0) > 1.0
+    assert _plate_slide_m(5.0, 30.0) > 1.0 and _plate_slide_m(5.0, 20.0) < 0.005  # Coulomb below the cap as before
+
+
+def test_settings_whose_friction_the_installed_pybullet_would_cut_are_refused(monkeypatch):
+    from server import world as world_module
+
+    monkeypatch.delattr(pb, "GAITFORGE_FRICTION_CAP", raising=False)  # as with stock pybullet
+    assert world_module.friction_cap() == 10.0
+    with pytest.raises(world_module.PhysicsBuildError, match="install_pybullet.sh"):
+        World(preset_settings("simspark"))
+    World(preset_settings("gaitforge")).close()  # mu 1.5: any pybullet runs it
+    # The drop-in server says so before binding anything (python -m server then exits 2 with the message).
+    from server.app import SimServer
+    from server.config import load_settings
+
+    server = SimServer(load_settings(["--profile", "rcssserver3d", "--agent-port", "0", "--monitor-port", "0"], env={}))
+    with pytest.raises(world_module.PhysicsBuildError):
+        server.bind()
+    assert not server._listeners
