@@ -430,8 +430,8 @@ class NaoAgent:
         :class:`~agent_client.connection.ServerDisconnected` when the server goes away.
         """
         cycles = 0
-        with contextlib.ExitStack() as stack:
-            pacing = stack.enter_context(CollectBetweenCycles()) if self.config.gc_between_cycles else None
+        pacing_context = CollectBetweenCycles() if self.config.gc_between_cycles else contextlib.nullcontext()
+        with pacing_context as pacing:
             while max_cycles is None or cycles < max_cycles:
                 perception = self.receive()
                 if on_cycle is not None and not on_cycle(self, perception):

@@ -681,8 +681,8 @@ def test_without_the_motor_compensation_the_same_cfm_lets_loaded_joints_sag():
 
 def test_the_slips_cfm_softens_the_contact_normals_in_proportion():
     # Bullet's direct solver has one CFM: the slip's is the normals' too, so a standing robot sinks by about
-    # cfm x its weight per contact: 0.65 mm with the preset's 5e-3 (what FC Portugal's front get-up trips
-    # on, docs/physics.md), 0.13 mm with 7e-4 at ERP 0.6, nothing with the stiff gaitforge contacts.
+    # cfm x its weight per contact: 0.65 mm with the preset's 5e-3, 0.13 mm with 7e-4 at ERP 0.6, nothing
+    # with the stiff gaitforge contacts. (Not what FC Portugal's get-up trips on: docs/physics.md.)
     stiff = _standing_drift(preset_settings("gaitforge", auto_disable=False))[2]
     preset = _standing_drift(preset_settings("simspark", auto_disable=False))[2]
     small = _standing_drift(preset_settings("simspark", auto_disable=False, contact_slip_mps_per_n=7e-4,
