@@ -192,12 +192,12 @@ class _Terminated(BaseException):
 
 def agent_config(args: argparse.Namespace) -> AgentConfig:
     """The walking agent's configuration from parsed CLI arguments: get-up on, heading hold on unless
-    ``--no-heading-hold`` (with ``--target`` the target walker steers, so no hold), and 1 s of standing
-    after the beam before the command walks."""
+    ``--no-heading-hold`` (with ``--target`` the target walker steers, so no hold, and the walk uses
+    the parameter set's "target" mode), and 1 s of standing after the beam before the command walks."""
     return AgentConfig(
         host=args.host, port=args.port, team=args.team, unum=args.unum or 0, robot_type=args.robot_type,
         use_nao_rsg=args.nao_rsg, params_path=args.params, command=args.command, beam=args.beam,
-        recv_timeout_s=args.recv_timeout, servo_gain=args.servo_gain, servo_predict=args.servo_predict,
+        walk_mode="target" if args.target is not None else None, recv_timeout_s=args.recv_timeout, servo_gain=args.servo_gain, servo_predict=args.servo_predict,
         get_up=not args.no_get_up, heading_hold=not args.no_heading_hold and args.target is None,
         stand_after_beam_s=CLI_STAND_AFTER_BEAM_S,
     )

@@ -74,6 +74,9 @@ class AgentConfig:
     #: Type 0 only: send ``(scene rsg/agent/nao/nao.rsg)`` instead of ``nao_hetero.rsg 0``.
     use_nao_rsg: bool = False
     params_path: str | None = None
+    #: The walk mode whose per-type values the walk uses (walk_engine.WALK_MODES): "target" while
+    #: walking to a field pose (``--target``, target_test). None: the plain set.
+    walk_mode: str | None = None
     command: tuple[float, float, float] = (0.0, 0.0, 0.0)  # vx, vy, turn in [-1, 1]
     #: (x m, y m, rot deg) in the team frame; None: :func:`default_beam` of the confirmed unum.
     beam: tuple[float, float, float] | None = None
@@ -127,12 +130,12 @@ class AgentStats:
         return 1000.0 * self.compute_s_total / self.cycles if self.cycles else math.nan
 
 
-def _load_walk_engine(robot_type: int, params_path: str | None) -> tuple[Any, Any]:
+def _load_walk_engine(robot_type: int, params_path: str | None, mode: str | None = None) -> tuple[Any, Any]:
     """Import the walk engine lazily so the parser and CLI work (and fail clearly) without it."""
     from walk_engine import WalkCommand, WalkEngine, load_params
 
     params = load_params(params_path) if params_path else load_params()
-    return WalkEngine(robot_type=robot_type, params=params), WalkCommand
+    return WalkEngine(robot_type=robot_type, params=params, mode=mode), WalkCommand
 
 
 class NaoAgent:
@@ -155,7 +158,7 @@ class NaoAgent:
         self.config = config
         self.model = nao_model(config.robot_type)
         if engine is None:
-            engine, default_command = _load_walk_engine(config.robot_type, config.params_path)
+            engine, default_command = _load_walk_engine(config.robot_type, config.params_path, config.walk_mode)
             make_command = make_command or default_command
         # The engine's own servo method (WalkEngine.servo applies the parameter set's servo_gain /
         # servo_prediction, as bench/tune_walk.py does when it tunes them) drives the joints unless a

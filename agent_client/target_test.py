@@ -95,6 +95,9 @@ class TargetTestConfig:
     robot_type: int = 0
     cases: tuple[TargetCase, ...] = DEFAULT_CASES
     params_path: str | None = None
+    #: The parameter set's walk mode (walk_engine.WALK_MODES): "target", as ``python -m agent_client
+    #: --target`` walks; None (``--walk-mode plain``) measures the plain set.
+    walk_mode: str | None = "target"
     host: str | None = None
     port: int = 3100
     seed: int = 0
@@ -115,7 +118,8 @@ class TargetTestConfig:
 def run_case(cfg: TargetTestConfig, host: str, port: int, case: TargetCase) -> TargetResult:
     """Beam, settle, walk to the target on the agent's own estimate; measure with ground truth."""
     agent = NaoAgent(AgentConfig(host=host, port=port, team=cfg.team, unum=0, robot_type=cfg.robot_type,
-                                 params_path=cfg.params_path, beam=case.start, recv_timeout_s=60.0))
+                                 params_path=cfg.params_path, walk_mode=cfg.walk_mode, beam=case.start,
+                                 recv_timeout_s=60.0))
     agent.connect()
     try:
         perception = agent.handshake()
@@ -258,6 +262,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--target", type=lambda s: _pose(s, (2, 3), "--target X,Y[,THETA]"), default=None,
                     metavar="X,Y[,THETA]", help="with --start: walk to this pose instead of the default cases")
     ap.add_argument("--params", metavar="FILE", default=None, help="walk parameter file (default: engine default)")
+    ap.add_argument("--walk-mode", choices=("target", "plain"), default="target",
+                    help="the set's values for walking to a target ([walk.target.typeN], as python -m agent_client "
+                         "--target walks; default) or its plain ones")
     ap.add_argument("--host", default=None, help="a running server with --ground-truth instead of starting one")
     ap.add_argument("--port", type=int, default=3100, help="agent port of --host (default %(default)s)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the server started here (default %(default)s)")
@@ -288,7 +295,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="%(asctime)s target_test %(levelname)s %(message)s", stream=sys.stderr)
     cfg = TargetTestConfig(
-        robot_type=args.robot_type, cases=cases, params_path=args.params, host=args.host, port=args.port,
+        robot_type=args.robot_type, cases=cases, params_path=args.params,
+        walk_mode=None if args.walk_mode == "plain" else args.walk_mode, host=args.host, port=args.port,
         seed=args.seed, beam_noise=args.beam_noise, timeout_s=args.timeout_s, settle_s=args.settle_s,
         hold_s=args.hold_s, tolerance_m=args.tolerance_m, tolerance_deg=args.tolerance_deg,
     )

@@ -37,16 +37,17 @@ import json
 import math
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from nao.model import BEAM_TORSO_HEIGHT_M
-from nao.spatial import heading_rad, tilt_deg
+from nao.spatial import heading_rad, normalize_deg, tilt_deg
 from server.world import PhysicsSettings, World
 from walk_engine import SensorInput, TiltEstimator, WalkCommand, WalkEngine, WalkParams, load_params, servo_velocities
-from walk_engine.params import param_bounds, save_params
+from walk_engine.params import WALK_MODES, param_bounds, save_params
 from walk_engine.steering import LINE_HOLD, line_hold_turn
 
 #: The torso counts as fallen below this height, m, or when its up axis tilts more than this, deg.
@@ -86,6 +87,14 @@ class AnswerQueue:
         return newest[2]
 
 
+def sensor_input(sense, tilt: TiltEstimator) -> SensorInput:
+    """The walk engine's input from one ``World.sense`` reading, the agent's tilt estimate updated."""
+    roll, pitch = tilt.update(sense.gyro_dps, sense.acc_mps2)
+    lf, rf = sense.frp.get("lf"), sense.frp.get("rf")
+    return SensorInput(sense.joint_deg, sense.gyro_dps, sense.acc_mps2, roll, pitch,
+                       float(lf[1][2]) if lf else 0.0, float(rf[1][2]) if rf else 0.0)
+
+
 @dataclass
 class TrialResult:
     """One straight-walk trial. ``time_s`` is NaN when the distance was not reached."""
@@ -96,6 +105,10 @@ class TrialResult:
     fell: bool
     distance_m: float
     walked_s: float
+    #: Walking part only, from where the walk started: sideways displacement (+y, m) and the heading
+    #: turned (deg, counter-clockwise positive, unwrapped).
+    lateral_m: float = 0.0
+    turned_deg: float = 0.0
 
 
 def run_trial(params: WalkParams, robot_type: int = 0, distance_m: float = 15.0, max_time_s: float = 60.0,
@@ -130,6 +143,7 @@ def run_trial(params: WalkParams, robot_type: int = 0, distance_m: float = 15.0,
         turn_offsets = rng.normal(0.0, turn_noise, max_cycles // TURN_NOISE_PERIOD_CYCLES + 1) if turn_noise > 0 \
             else np.zeros(max_cycles // TURN_NOISE_PERIOD_CYCLES + 1)
         start_xy = None
+        turned_rad, last_yaw = 0.0, None
         last_sent: dict[str, float] = {}
         max_drift = 0.0
         fell = False
@@ -146,16 +160,15 @@ def run_trial(params: WalkParams, robot_type: int = 0, distance_m: float = 15.0,
             if pos[2] < FALL_HEIGHT_M or tilt_deg(quat) > FALL_TILT_DEG:
                 fell = True
                 break
-            roll, pitch = tilt.update(sense.gyro_dps, sense.acc_mps2)
-            lf = sense.frp.get("lf")
-            rf = sense.frp.get("rf")
-            sensors = SensorInput(sense.joint_deg, sense.gyro_dps, sense.acc_mps2, roll, pitch,
-                                  float(lf[1][2]) if lf else 0.0, float(rf[1][2]) if rf else 0.0)
+            sensors = sensor_input(sense, tilt)
             if k < settle_cycles:
                 cmd = WalkCommand(0.0, 0.0, 0.0)
             else:
                 if start_xy is None:
                     start_xy = pos[:2].copy()
+                if last_yaw is not None:
+                    turned_rad += math.remainder(yaw - last_yaw, math.tau)
+                last_yaw = yaw
                 walked += 1
                 turn0 = command[2] + float(turn_offsets[walked // TURN_NOISE_PERIOD_CYCLES])
                 turn = line_hold_turn(float(pos[1] - start_xy[1]), yaw, 0.0, heading_gain=heading_gain,
@@ -177,12 +190,88 @@ def run_trial(params: WalkParams, robot_type: int = 0, distance_m: float = 15.0,
             last_sent = cmd_v
         pos, _ = w.torso_pose(rid)
         dist = float(pos[0] - start_xy[0]) if start_xy is not None else 0.0
+        lateral = float(pos[1] - start_xy[1]) if start_xy is not None else 0.0
         walked_s = walked * 0.02
         speed = distance_m / reach_s if math.isfinite(reach_s) else (dist / walked_s if walked_s else 0.0)
-        return TrialResult(reach_s, speed, max_drift, fell, dist, walked_s)
+        return TrialResult(reach_s, speed, max_drift, fell, dist, walked_s, lateral, math.degrees(turned_rad))
     finally:
         if own_world:
             w.close()
+
+
+@dataclass
+class TargetTrialResult:
+    """One walk to a pose on :class:`agent_client.target_walk.TargetWalkController`, on ground truth."""
+
+    fell: bool
+    arrived: bool
+    time_s: float  # simulated s of walking until the controller held "at target" (or the end)
+    position_error_m: float
+    heading_error_deg: float
+
+
+def random_target_case(rng: np.random.Generator) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """A start pose (x m, y m, heading deg) and a target pose, drawn like the walks to a target the
+    agent makes: a short omnidirectional offset (0.3-1.5 m any way round, final heading within 90 deg),
+    a turn on the spot (45-135 deg either way) or a far pose (2-4 m, any final heading), one in three
+    each. Held-out from agent_client.target_test's ten cases, which measure the result."""
+    start_heading = float(rng.uniform(-180.0, 180.0))
+    kind = int(rng.integers(3))
+    if kind == 1:
+        turn = float(rng.uniform(45.0, 135.0)) * (1.0 if rng.random() < 0.5 else -1.0)
+        return (0.0, 0.0, start_heading), (0.0, 0.0, normalize_deg(start_heading + turn))
+    dist = float(rng.uniform(0.3, 1.5)) if kind == 0 else float(rng.uniform(2.0, 4.0))
+    direction = float(rng.uniform(-math.pi, math.pi))
+    final = start_heading + float(rng.uniform(-90.0, 90.0)) if kind == 0 else float(rng.uniform(-180.0, 180.0))
+    return (0.0, 0.0, start_heading), (dist * math.cos(direction), dist * math.sin(direction), normalize_deg(final))
+
+
+def run_target_trial(params: WalkParams, robot_type: int, start: tuple[float, float, float],
+                     target: tuple[float, float, float], world: World, seed: int = 0, max_time_s: float = 20.0,
+                     settle_s: float = 1.0, hold_s: float = 1.0, yaw_noise_deg: float = 2.0) -> TargetTrialResult:
+    """Beam at ``start`` (heading +- ``yaw_noise_deg``), stand ``settle_s``, walk to ``target`` with the
+    agent's go-to-pose controller steering on ground truth, until it has held "at target" ``hold_s``,
+    a fall, or ``max_time_s`` of walking. Same action delay and tilt estimate as :func:`run_trial`."""
+    from agent_client.position import TorsoPose
+    from agent_client.target_walk import TargetPose, TargetWalkController
+
+    rng = np.random.default_rng(seed)
+    if not world.robot_ids:
+        world.add_robot(robot_type, (0.0, 0.0, BEAM_TORSO_HEIGHT_M), -90.0)
+    rid = world.robot_ids[0]
+    heading0 = start[2] + yaw_noise_deg * float(rng.uniform(-1.0, 1.0))
+    world.reset_robot(rid, (start[0], start[1], BEAM_TORSO_HEIGHT_M), heading0 - 90.0)
+    engine = WalkEngine(robot_type, params)
+    tilt = TiltEstimator()
+    answers = AnswerQueue()
+    controller = TargetWalkController(TargetPose(*target))
+    settle_cycles = int(round((settle_s + float(rng.uniform(0.0, 0.3))) / 0.02))
+    walked = held = 0
+    fell = False
+    pos, quat = world.torso_pose(rid)
+    for k in range(settle_cycles + int(round(max_time_s / 0.02))):
+        for eff, v in (answers.arrived(k) or {}).items():
+            world.set_joint_velocity(rid, eff, v)
+        world.step()
+        sense = world.sense(rid)
+        pos, quat = world.torso_pose(rid)
+        if pos[2] < FALL_HEIGHT_M or tilt_deg(quat) > FALL_TILT_DEG:
+            fell = True
+            break
+        sensors = sensor_input(sense, tilt)
+        if k < settle_cycles:
+            cmd = WalkCommand(0.0, 0.0, 0.0)
+        else:
+            walked += 1
+            c = controller.update(TorsoPose(np.asarray(pos, dtype=float), tilt_deg(quat), math.degrees(heading_rad(quat))))
+            cmd = WalkCommand(c.vx, c.vy, c.turn)
+            held = held + 1 if controller.arrived else 0
+            if held * 0.02 >= hold_s:
+                break
+        answers.send(k, engine.servo(engine.step(cmd, sensors), sense.joint_deg))
+    pose = TorsoPose(np.asarray(pos, dtype=float), tilt_deg(quat), math.degrees(heading_rad(quat)))
+    dist, heading_err = controller.errors(pose)
+    return TargetTrialResult(fell, held * 0.02 >= hold_s, walked * 0.02, dist, abs(heading_err or 0.0))
 
 
 def run_trials(params: WalkParams, trials: int, seed: int = 0, physics: dict | None = None,
@@ -225,7 +314,9 @@ OMNI_COMMANDS: tuple[tuple[float, float, float], ...] = (
 
 def fitness(params: WalkParams, robot_type: int, seconds: float, seeds: list[int],
             physics_variants: list[dict] | None = None, fall_penalty: float = 0.0, min_distance_m: float = 0.0,
-            omni_seconds: float = 0.0, **kw) -> float:
+            omni_seconds: float = 0.0,
+            omni_commands: Sequence[tuple[float, float, float]] = OMNI_COMMANDS, omni_drift_cost: float = 0.0,
+            target_walks: int = 0, target_seconds: float = 20.0, **kw) -> float:
     """To minimise: minus mean forward distance in ``seconds`` of walking, with fall and drift penalties.
 
     A fall costs 2 m + 0.5 m per second not walked, plus ``fall_penalty`` m (so that a late fall is not
@@ -236,9 +327,16 @@ def fitness(params: WalkParams, robot_type: int, seconds: float, seeds: list[int
     and every m by which those walks' mean (falls scored as above) falls short of ``min_distance_m`` costs
     ``SHORTFALL_COST``: robustness to late answers must not be bought with speed.
 
-    ``omni_seconds`` > 0: each seed also walks that long with every :data:`OMNI_COMMANDS` command, and
+    ``omni_seconds`` > 0: each seed also walks that long with every ``omni_commands`` command, and
     each of those walks that falls costs as a forward fall does (their distance does not count), so a
-    set tuned for speed straight ahead still side-steps and turns.
+    set tuned for speed straight ahead still side-steps and turns. ``omni_drift_cost`` > 0: each m an
+    omni walk that does not fall ends off its course (:func:`off_course_m`) costs that much, so that
+    turning on the spot stays on the spot and a side-step goes sideways.
+
+    ``target_walks`` > 0: each seed also walks to that many poses (:func:`random_target_case`, drawn
+    from the seed: every candidate walks the same ones) with the agent's go-to-pose controller on
+    ground truth, for at most ``target_seconds``; a fall costs as above, an arrival nothing but 0.02
+    per second taken, a miss 1 plus 2 per m and 1 per rad left (:func:`target_cost`).
     """
     def fall_cost(r: TrialResult, horizon_s: float) -> float:
         return 2.0 + 0.5 * (horizon_s - r.walked_s) + fall_penalty if r.fell else 0.0
@@ -254,16 +352,46 @@ def fitness(params: WalkParams, robot_type: int, seconds: float, seeds: list[int
             for s in seeds:
                 r = run_trial(params, robot_type, distance_m=1e9, max_time_s=seconds, seed=s, world=w, **kw)
                 scores.append(score(r))
-                if omni_seconds > 0:
-                    scores[-1] -= sum(fall_cost(run_trial(params, robot_type, distance_m=1e9, max_time_s=omni_seconds,
-                                                          seed=s, world=w, command=c, **omni_kw), omni_seconds)
-                                      for c in OMNI_COMMANDS)
+                for c in omni_commands if omni_seconds > 0 else ():
+                    o = run_trial(params, robot_type, distance_m=1e9, max_time_s=omni_seconds, seed=s, world=w,
+                                  command=c, **omni_kw)
+                    scores[-1] -= fall_cost(o, omni_seconds) + (0.0 if o.fell else omni_drift_cost * off_course_m(o, c))
+                case_rng = np.random.default_rng([s, 7])
+                for i in range(target_walks):
+                    start, target = random_target_case(case_rng)
+                    t = run_target_trial(params, robot_type, start, target, w, seed=1000 * s + i, max_time_s=target_seconds,
+                                         settle_s=kw.get("settle_s", 1.0), yaw_noise_deg=kw.get("yaw_noise_deg", 2.0))
+                    scores[-1] -= target_cost(t, target_seconds, fall_penalty)
                 if min_distance_m > 0 and kw.get("late_p", 0.0) > 0:
                     fault_free = {**kw, "late_p": 0.0}
                     clean.append(score(run_trial(params, robot_type, distance_m=1e9, max_time_s=seconds, seed=s,
                                                  world=w, **fault_free)))
     shortfall = max(0.0, min_distance_m - float(np.mean(clean))) if clean else 0.0
     return -float(np.mean(scores)) + SHORTFALL_COST * shortfall
+
+
+def target_cost(r: TargetTrialResult, horizon_s: float, fall_penalty: float = 0.0) -> float:
+    """Fitness cost of one walk to a pose: a fall 2 + 0.5 per s not walked + ``fall_penalty``; else
+    0.02 per s taken, plus, when it did not arrive, 1 + 2 per m and 1 per rad still to go."""
+    if r.fell:
+        return 2.0 + 0.5 * (horizon_s - r.time_s) + fall_penalty
+    cost = 0.02 * r.time_s
+    if not r.arrived:
+        cost += 1.0 + 2.0 * r.position_error_m + math.radians(r.heading_error_deg)
+    return cost
+
+
+def off_course_m(r: TrialResult, command: tuple[float, float, float]) -> float:
+    """How far a walk on a fixed ``command`` ended off its course, m: for a turn on the spot its whole
+    displacement, for a straight translation (no turn) its displacement across the commanded direction
+    (the walk starts facing +x), for a curved one 0 (no course to compare with)."""
+    vx, vy, turn = command
+    if vx == 0.0 and vy == 0.0:
+        return math.hypot(r.distance_m, r.lateral_m)
+    if turn != 0.0:
+        return 0.0
+    norm = math.hypot(vx, vy)
+    return abs(-r.distance_m * vy / norm + r.lateral_m * vx / norm)
 
 
 def run_cma(base: WalkParams, names: list[str], evals: int, robot_type: int, seconds: float, sigma: float,
@@ -296,10 +424,27 @@ def run_cma(base: WalkParams, names: list[str], evals: int, robot_type: int, sec
     return best[1]
 
 
+def parse_commands(text: str | None) -> tuple[tuple[float, float, float], ...]:
+    """``"vx,vy,turn;vx,vy,turn"`` as command triples; None gives :data:`OMNI_COMMANDS`."""
+    if text is None:
+        return OMNI_COMMANDS
+    commands = []
+    for part in (p for p in text.split(";") if p.strip()):
+        values = [float(v) for v in part.split(",")]
+        if len(values) != 3 or not all(math.isfinite(v) and -1.0 <= v <= 1.0 for v in values):
+            raise ValueError(f"a command is three fractions in [-1, 1], got {part!r}")
+        commands.append((values[0], values[1], values[2]))
+    if not commands:
+        raise ValueError("--cma-omni-commands: no command given")
+    return tuple(commands)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--params", type=Path, default=None, help="parameter file (.toml or UT .txt); default set if omitted")
     ap.add_argument("--type", type=int, default=0, dest="robot_type")
+    ap.add_argument("--walk-mode", choices=WALK_MODES, default=None,
+                    help="tune / measure the set's values for this walk mode ([walk.MODE.typeN] over [walk.typeN])")
     ap.add_argument("--distance", type=float, default=15.0, help="m to walk along +x")
     ap.add_argument("--max-time", type=float, default=60.0, help="s of walking before giving up")
     ap.add_argument("--trials", type=int, default=3)
@@ -335,23 +480,34 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cma-omni-seconds", type=float, default=0.0,
                     help="also walk this long sideways, turning and mixed per seed (tune_walk.OMNI_COMMANDS); "
                          "each of those walks that falls costs as a fall")
+    ap.add_argument("--cma-omni-drift-cost", type=float, default=0.0,
+                    help="fitness cost per m an omni walk ends off its course (turns on the spot that wander, "
+                         "side-steps that go diagonally); default 0")
+    ap.add_argument("--cma-target-walks", type=int, default=0,
+                    help="also walk to this many random poses per seed with the agent's go-to-pose controller "
+                         "(on ground truth); misses, falls and time cost (tune_walk.target_cost)")
+    ap.add_argument("--cma-target-seconds", type=float, default=20.0, help="s per walk of --cma-target-walks")
+    ap.add_argument("--cma-omni-commands", default=None, metavar="VX,VY,TURN;...",
+                    help="the commands of --cma-omni-seconds, ';'-separated (default: tune_walk.OMNI_COMMANDS)")
     ap.add_argument("--cma-physics", default="[{}]",
                     help='JSON list of PhysicsSettings overrides averaged per evaluation, e.g. '
                          '\'[{}, {"robot_lateral_friction": 1.0}]\'')
     ap.add_argument("--physics", default="{}", help="JSON PhysicsSettings overrides for the measured trials")
     a = ap.parse_args(argv)
-    params = load_params(a.params)
+    # the resolved set (type, then mode): a per-type override would otherwise shadow tuned values
+    params = load_params(a.params).for_type(a.robot_type, a.walk_mode)
     vx, vy, turn = (float(v) for v in a.command.split(","))
     kw = {"settle_s": a.settle, "heading_gain": a.heading_gain, "servo_gain": a.servo_gain, "predict": a.predict,
           "yaw_noise_deg": a.yaw_noise, "line_gain_rad_per_m": a.line_gain, "turn_noise": a.turn_noise,
           "late_p": a.late}
     if a.cma:
         names = [n.strip() for n in a.cma_names.split(",") if n.strip()]
-        # tune the resolved set: a per-type override would otherwise shadow the tuned values
-        params = run_cma(params.for_type(a.robot_type), names, a.cma, a.robot_type, a.cma_seconds, a.cma_sigma, a.seed, a.cma_out,
+        params = run_cma(params, names, a.cma, a.robot_type, a.cma_seconds, a.cma_sigma, a.seed, a.cma_out,
                          seeds_per_eval=a.cma_seeds, physics_variants=json.loads(a.cma_physics),
                          fall_penalty=a.cma_fall_penalty, min_distance_m=a.cma_min_distance,
-                         omni_seconds=a.cma_omni_seconds,
+                         omni_seconds=a.cma_omni_seconds, omni_commands=parse_commands(a.cma_omni_commands),
+                         omni_drift_cost=a.cma_omni_drift_cost, target_walks=a.cma_target_walks,
+                         target_seconds=a.cma_target_seconds,
                          command=(vx, vy, turn), **kw)
     t0 = time.time()
     results = run_trials(params, a.trials, seed=a.seed, physics=json.loads(a.physics),
@@ -359,7 +515,8 @@ def main(argv: list[str] | None = None) -> int:
                          max_time_s=a.max_time, command=(vx, vy, turn), **kw)
     for i, r in enumerate(results):
         print(f"trial {i}: time {r.time_s:.2f} s, speed {r.speed_mps:.3f} m/s, drift {r.max_drift_m:.3f} m, "
-              f"fell {r.fell}, distance {r.distance_m:.2f} m in {r.walked_s:.1f} s")
+              f"fell {r.fell}, distance {r.distance_m:.2f} m in {r.walked_s:.1f} s, sideways {r.lateral_m:+.2f} m, "
+              f"turned {r.turned_deg:+.1f} deg")
     summary = summarize(results)
     print(json.dumps(summary, indent=1))
     print(f"wall {time.time() - t0:.1f} s", file=sys.stderr)

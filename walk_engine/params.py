@@ -10,7 +10,10 @@ File formats:
 * TOML (gaitforge): a ``[walk]`` table with one key per parameter, written by
   :func:`save_params` with the unit, bounds and meaning as comments, plus the
   optional top-level keys ``name`` and ``description``. Keys left out keep
-  their defaults; unknown keys are an error.
+  their defaults; unknown keys are an error. ``[walk.typeN]`` tables replace
+  values for robot type N; ``[walk.<mode>.typeN]`` tables (a mode of
+  :data:`WALK_MODES`) replace them again while the walk runs in that mode, the
+  way UT Austin Villa keeps a separate set for going to a position.
 * UT's ``key<TAB>value`` files (``defaultParams_t0.txt``): ``//``, ``#`` and
   ``/* */`` comments, later files override earlier ones; ``utwalk_X``,
   ``pos_utwalk_X`` or ``app_utwalk_X`` keys fill parameter ``X`` depending on
@@ -111,6 +114,24 @@ del _S
 
 _SPEC_BY_NAME = {s.name: s for s in PARAM_SPECS}
 
+#: Walk modes that may carry their own per-type values (``WalkParams.mode_overrides``):
+#: "target" is walking to a field pose (agent_client.target_walk: sideways, backwards, turning
+#: and their mixes, where a set tuned for straight ahead may fall). No mode: the plain set.
+WALK_MODES: tuple[str, ...] = ("target",)
+
+
+def _clean_changes(changes: Mapping[str, Any], where: str) -> dict[str, float]:
+    """``changes`` checked (known names, finite numbers) as a {name: float} dict."""
+    if not isinstance(changes, Mapping):
+        raise ValueError(f"{where} must be a table of walk parameters, got {changes!r}")
+    bad = sorted(set(changes) - set(_SPEC_BY_NAME))
+    if bad:
+        raise ValueError(f"{where}: unknown walk parameters {bad}")
+    for k, v in changes.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ValueError(f"{where}[{k!r}] must be a finite number, got {v!r}")
+    return {k: float(v) for k, v in changes.items()}
+
 
 @dataclass(frozen=True)
 class WalkParams:
@@ -180,6 +201,9 @@ class WalkParams:
     #: Per-robot-type overrides, robot type -> {parameter: value}; applied by :meth:`for_type`
     #: (WalkEngine does so for its type). TOML: ``[walk.type3]`` tables.
     type_overrides: Mapping[int, Mapping[str, float]] = field(default_factory=dict)
+    #: Per-mode, per-type overrides, mode (:data:`WALK_MODES`) -> robot type -> {parameter: value},
+    #: applied over ``type_overrides`` by ``for_type(t, mode)``. TOML: ``[walk.target.type1]`` tables.
+    mode_overrides: Mapping[str, Mapping[int, Mapping[str, float]]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for spec in PARAM_SPECS:
@@ -193,24 +217,25 @@ class WalkParams:
             raise ValueError(f"phase_length must be > 0 s, got {self.phase_length}")
         if self.walk_height <= 0.0:
             raise ValueError(f"walk_height must be > 0 mm, got {self.walk_height}")
-        clean: dict[int, dict[str, float]] = {}
-        for t, changes in dict(self.type_overrides).items():
-            if t not in range(5):
-                raise ValueError(f"type_overrides: unknown robot type {t!r}")
-            bad = sorted(set(changes) - set(_SPEC_BY_NAME))
-            if bad:
-                raise ValueError(f"type_overrides[{t}]: unknown walk parameters {bad}")
-            for k, v in changes.items():
-                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                    raise ValueError(f"type_overrides[{t}][{k!r}] must be a finite number, got {v!r}")
-            clean[int(t)] = {k: float(v) for k, v in changes.items()}
-        object.__setattr__(self, "type_overrides", clean)
+        object.__setattr__(self, "type_overrides", _clean_per_type(self.type_overrides, "type_overrides"))
+        modes: dict[str, dict[int, dict[str, float]]] = {}
+        for mode, per_type in dict(self.mode_overrides).items():
+            if mode not in WALK_MODES:
+                raise ValueError(f"mode_overrides: unknown walk mode {mode!r} (known: {WALK_MODES})")
+            modes[mode] = _clean_per_type(per_type, f"mode_overrides[{mode!r}]")
+        object.__setattr__(self, "mode_overrides", modes)
 
-    def for_type(self, robot_type: int) -> WalkParams:
-        """The set with ``robot_type``'s overrides applied (and no overrides left)."""
-        changes = self.type_overrides.get(robot_type, {})
+    def for_type(self, robot_type: int, mode: str | None = None) -> WalkParams:
+        """The set with ``robot_type``'s overrides applied, then ``mode``'s for that type (none left)."""
+        if mode is not None and mode not in WALK_MODES:
+            raise ValueError(f"unknown walk mode {mode!r} (known: {WALK_MODES})")
+        changes = dict(self.type_overrides.get(robot_type, {}))
         name = f"{self.name} [type {robot_type}]" if changes else self.name
-        return self.replace(name=name, type_overrides={}, **changes)
+        mode_changes = self.mode_overrides.get(mode, {}).get(robot_type, {}) if mode else {}
+        if mode_changes:
+            changes.update(mode_changes)
+            name = f"{self.name} [type {robot_type}, {mode}]"
+        return self.replace(name=name, type_overrides={}, mode_overrides={}, **changes)
 
     def replace(self, **changes: Any) -> WalkParams:
         """A copy with some parameters changed (names checked by ``dataclasses.replace``)."""
@@ -228,6 +253,16 @@ class WalkParams:
             s = _SPEC_BY_NAME[n]
             changes[n] = float(min(s.hi, max(s.lo, v))) if clip else float(v)
         return self.replace(**changes)
+
+
+def _clean_per_type(per_type: Mapping[int, Mapping[str, Any]], where: str) -> dict[int, dict[str, float]]:
+    """A robot type -> changes mapping checked: types 0-4, known names, finite numbers."""
+    clean: dict[int, dict[str, float]] = {}
+    for t, changes in dict(per_type).items():
+        if isinstance(t, bool) or t not in range(5):
+            raise ValueError(f"{where}: unknown robot type {t!r}")
+        clean[int(t)] = _clean_changes(changes, f"{where}[{t}]")
+    return clean
 
 
 def param_bounds(names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
@@ -260,6 +295,10 @@ def params_to_toml(params: WalkParams, description: str = "") -> str:
     for t, changes in sorted(params.type_overrides.items()):
         lines += ["", f"# robot type {t}: these replace the values above", f"[walk.type{t}]"]
         lines += [f"{k} = {repr(float(v))}" for k, v in changes.items()]
+    for mode, per_type in sorted(params.mode_overrides.items()):
+        for t, changes in sorted(per_type.items()):
+            lines += ["", f"# robot type {t} walking in mode {mode!r}: these replace the values above", f"[walk.{mode}.type{t}]"]
+            lines += [f"{k} = {repr(float(v))}" for k, v in changes.items()]
     return "\n".join(lines) + "\n"
 
 
@@ -284,20 +323,35 @@ def params_from_toml(text: str, source: str = "<string>") -> WalkParams:
     if not isinstance(walk, dict):
         raise ValueError(f"{source}: [walk] must be a table")
     walk = dict(walk)
-    overrides = {}
-    for key in [k for k in walk if re.fullmatch(r"type[0-9]+", k)]:
-        table = walk.pop(key)
+    overrides = _pop_type_tables(walk, "walk", source)
+    modes = {}
+    for mode in [k for k in walk if k in WALK_MODES]:
+        table = walk.pop(mode)
         if not isinstance(table, dict):
-            raise ValueError(f"{source}: [walk.{key}] must be a table")
-        overrides[int(key[4:])] = table
+            raise ValueError(f"{source}: [walk.{mode}] must be a table")
+        table = dict(table)
+        modes[mode] = _pop_type_tables(table, f"walk.{mode}", source)
+        if table:
+            raise ValueError(f"{source}: [walk.{mode}] holds only [walk.{mode}.typeN] tables, got {sorted(table)}")
     allowed = set(_SPEC_BY_NAME) | {"swing_profile"}
     unknown = sorted(set(walk) - allowed)
     if unknown:
         raise ValueError(f"{source}: unknown walk parameters {unknown}")
     try:
-        return WalkParams(name=str(doc.get("name", "")), type_overrides=overrides, **walk)
+        return WalkParams(name=str(doc.get("name", "")), type_overrides=overrides, mode_overrides=modes, **walk)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{source}: {exc}") from exc
+
+
+def _pop_type_tables(table: dict[str, Any], prefix: str, source: str) -> dict[int, Any]:
+    """Remove the ``typeN`` sub-tables from ``table``; returns {N: sub-table}."""
+    out = {}
+    for key in [k for k in table if re.fullmatch(r"type[0-9]+", k)]:
+        sub = table.pop(key)
+        if not isinstance(sub, dict):
+            raise ValueError(f"{source}: [{prefix}.{key}] must be a table")
+        out[int(key[4:])] = sub
+    return out
 
 
 def save_params(params: WalkParams, path: str | Path, description: str = "") -> None:

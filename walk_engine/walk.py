@@ -118,8 +118,10 @@ class WalkEngine:
     commands with :func:`walk_engine.servo.servo_velocities`.
     """
 
-    def __init__(self, robot_type: int = 0, params: WalkParams | None = None) -> None:
+    def __init__(self, robot_type: int = 0, params: WalkParams | None = None, mode: str | None = None) -> None:
         self.robot_type = robot_type
+        #: The walk mode whose per-type values the sets use (walk_engine.params.WALK_MODES; None: plain).
+        self.mode = mode
         self._kin = kinematics(robot_type)
         self._model = self._kin.model
         self._legs = {"left": leg_ik(robot_type, "left"), "right": leg_ik(robot_type, "right")}
@@ -134,8 +136,8 @@ class WalkEngine:
         self.reset()
 
     def _use_params(self, params: WalkParams) -> None:
-        #: The set in use, with this type's overrides applied (WalkParams.for_type).
-        self.params = params.for_type(self.robot_type)
+        #: The set in use, with this type's (and mode's) overrides applied (WalkParams.for_type).
+        self.params = params.for_type(self.robot_type, self.mode)
         self._next_params: WalkParams | None = None
         self._half_sep_mm = self._hip_half_mm + 0.5 * self.params.foot_spread_mm
         #: Largest turn step (groin amplitude, rad) the hip yaw-pitch can follow (see trackable_groin_rad).
@@ -143,7 +145,7 @@ class WalkEngine:
             self.params, self._model.joint("llj1").max_speed_rps))
 
     def change_params(self, params: WalkParams) -> None:
-        """Walk with ``params`` (this type's overrides applied) from the next walk-step boundary on.
+        """Walk with ``params`` (this type's and mode's overrides applied) from the next walk-step boundary on.
 
         Standing, the set is used at once. Walking, the step in progress ends with the set it
         started with and the new one takes over at the phase switch (feet, phase clock, step
@@ -151,7 +153,7 @@ class WalkEngine:
         that switch replaces the waiting set. :meth:`reset` uses a waiting set at once.
         """
         if self._walking:
-            self._next_params = params.for_type(self.robot_type)
+            self._next_params = params.for_type(self.robot_type, self.mode)
         else:
             self._use_params(params)
 

@@ -193,6 +193,18 @@ def test_agent_target_option_parses_and_rejects():
 
 
 @pytest.mark.fast
+def test_walking_to_a_target_uses_the_sets_target_mode():
+    from agent_client.__main__ import agent_config
+    from agent_client.agent import AgentConfig, NaoAgent
+
+    parse = build_parser().parse_args
+    assert agent_config(parse(join_signed_values(["--target", "-2,1"]))).walk_mode == "target"
+    assert agent_config(parse(["--command", "1,0,0"])).walk_mode is None
+    assert TargetTestConfig().walk_mode == "target"
+    assert NaoAgent(AgentConfig(robot_type=1, walk_mode="target")).engine.mode == "target"
+
+
+@pytest.mark.fast
 def test_default_cases_cover_each_direction_on_the_field():
     names = {c.name for c in DEFAULT_CASES}
     assert len(DEFAULT_CASES) == 10
@@ -213,3 +225,22 @@ def test_localhost_sideways_backwards_and_mixed_targets():
         assert r.arrived, r
         assert r.position_error_m <= 0.2 and abs(r.heading_error_deg) <= 10.0, r
         assert r.estimate_error_m is not None and r.estimate_error_m < 0.15
+
+
+def test_in_process_target_walk_for_tuning_arrives_and_scores():
+    """bench/tune_walk.py's target walks (the go-to-pose controller on ground truth, for CMA-ES)."""
+    from bench.tune_walk import TargetTrialResult, random_target_case, run_target_trial, target_cost
+    from server.world import World
+    from walk_engine import load_params
+
+    a, b = np.random.default_rng(5), np.random.default_rng(5)
+    assert random_target_case(a) == random_target_case(b)
+    with World() as w:
+        r = run_target_trial(load_params().for_type(0, "target"), 0, (0.0, 0.0, 90.0), (0.6, 0.3, 45.0), w,
+                             seed=1, max_time_s=15.0)
+    assert not r.fell and r.arrived, r
+    assert r.position_error_m < 0.15 and r.heading_error_deg < 6.0
+    assert target_cost(r, 15.0) == pytest.approx(0.02 * r.time_s)
+    missed = TargetTrialResult(False, False, 15.0, 0.5, math.degrees(1.0))
+    assert target_cost(missed, 15.0) == pytest.approx(0.3 + 1.0 + 1.0 + 1.0)
+    assert target_cost(TargetTrialResult(True, False, 5.0, 1.0, 0.0), 15.0, fall_penalty=3.0) == pytest.approx(10.0)

@@ -145,3 +145,63 @@ def test_type_overrides_round_trip_and_apply(tmp_path):
         WalkParams(type_overrides={7: {}})
     with pytest.raises(ValueError, match="must be a table"):
         params_from_toml("[walk]\ntype3 = 1.0\n")
+
+
+def test_mode_overrides_apply_over_the_type_and_round_trip(tmp_path):
+    """[walk.target.typeN] replaces [walk.typeN]'s values only when the walk runs in that mode."""
+    from walk_engine import WalkEngine
+
+    p = WalkParams(name="m", type_overrides={1: {"phase_length": 0.2, "step_height": 30.0}},
+                   mode_overrides={"target": {1: {"phase_length": 0.06}}})
+    path = tmp_path / "m.toml"
+    save_params(p, path)
+    assert "[walk.target.type1]" in path.read_text()
+    q = load_params(path)
+    assert q == p
+    plain, target = q.for_type(1), q.for_type(1, "target")
+    assert (plain.phase_length, plain.step_height) == (0.2, 30.0)
+    assert (target.phase_length, target.step_height) == (0.06, 30.0)  # the type's other values stay
+    assert target.mode_overrides == {} and target.type_overrides == {}
+    assert q.for_type(0, "target").phase_length == p.phase_length  # no type-0 entry: the plain set
+    assert WalkEngine(1, q, mode="target").params.phase_length == 0.06
+    assert WalkEngine(1, q).params.phase_length == 0.2
+    with pytest.raises(ValueError, match="unknown walk mode"):
+        WalkParams(mode_overrides={"sprint": {0: {}}})
+    with pytest.raises(ValueError, match="unknown walk mode"):
+        q.for_type(0, "sprint")
+    with pytest.raises(ValueError, match="unknown walk parameters"):
+        WalkParams(mode_overrides={"target": {1: {"nope": 1.0}}})
+    with pytest.raises(ValueError, match="only"):
+        params_from_toml("[walk.target]\nphase_length = 0.1\n")
+
+
+def test_a_mode_change_of_set_keeps_the_mode():
+    """change_params resolves the new set for the engine's mode too (at the next step boundary)."""
+    from walk_engine import WalkEngine
+
+    p = WalkParams(mode_overrides={"target": {0: {"step_height": 25.0}}})
+    engine = WalkEngine(0, WalkParams(), mode="target")
+    engine.change_params(p)  # standing: used at once
+    assert engine.params.step_height == 25.0
+
+
+def test_tune_walk_reads_its_omni_commands():
+    from bench import tune_walk
+
+    assert tune_walk.parse_commands(None) == tune_walk.OMNI_COMMANDS
+    assert tune_walk.parse_commands("0,0.8,0; -0.6,0,0") == ((0.0, 0.8, 0.0), (-0.6, 0.0, 0.0))
+    for bad in ("1,2", "0,0,2", "0,nan,0", ";"):
+        with pytest.raises(ValueError):
+            tune_walk.parse_commands(bad)
+
+
+def test_tune_walk_off_course_measures_across_the_command():
+    from bench.tune_walk import TrialResult, off_course_m
+
+    def walk(dx, dy):
+        return TrialResult(float("nan"), 0.0, 0.0, False, dx, 5.0, dy, 0.0)
+
+    assert off_course_m(walk(0.3, -0.4), (0.0, 0.0, 0.5)) == pytest.approx(0.5)  # a turn on the spot wandered
+    assert off_course_m(walk(0.2, 1.0), (0.0, 0.8, 0.0)) == pytest.approx(0.2)  # sideways, 0.2 m forward
+    assert off_course_m(walk(-1.0, 0.1), (-0.6, 0.0, 0.0)) == pytest.approx(0.1)
+    assert off_course_m(walk(1.0, 1.0), (0.4, 0.3, 0.3)) == 0.0  # curved: no course
