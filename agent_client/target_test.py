@@ -40,10 +40,16 @@ from agent_client.localization import VisionLocalizationSource
 from agent_client.position import GroundTruthSource, TorsoPose
 from agent_client.target_walk import TargetPose, TargetWalkController, TargetWalker
 from agent_client.walk_test import before_next_robot, measurement_server, run_measurement
+from nao.field import HALF_LENGTH_M, HALF_WIDTH_M
 from nao.model import CYCLE_S
 from nao.spatial import normalize_deg
 
 log = logging.getLogger("agent_client.target_test")
+
+
+#: Where a beam can put the robot (team frame, m): the server clamps x to the own half and y to the field.
+BEAM_X_RANGE_M = (-HALF_LENGTH_M, 0.0)
+BEAM_Y_RANGE_M = (-HALF_WIDTH_M, HALF_WIDTH_M)
 
 
 @dataclass(frozen=True)
@@ -54,19 +60,28 @@ class TargetCase:
     start: tuple[float, float, float]
     target: TargetPose
 
+    def __post_init__(self) -> None:
+        # A start the beam cannot reach would be clamped by the server while the estimate is seeded
+        # with the asked-for pose: the case would walk from somewhere else, on a wrong estimate.
+        x, y, _ = self.start
+        if not (BEAM_X_RANGE_M[0] <= x <= BEAM_X_RANGE_M[1] and BEAM_Y_RANGE_M[0] <= y <= BEAM_Y_RANGE_M[1]):
+            raise ValueError(f"case {self.name!r}: start {self.start} is outside the beam's range "
+                             f"(x in {list(BEAM_X_RANGE_M)}, y in {list(BEAM_Y_RANGE_M)} m, the own half)")
 
-#: Ten cases spread over the field: each direction alone, turns on the spot, and mixes.
+
+#: Ten cases spread over the own half (a beam's x is clamped to [-15, 0], as in SimSpark; the target
+#: may lie beyond): each direction alone, turns on the spot, and mixes.
 DEFAULT_CASES: tuple[TargetCase, ...] = (
     TargetCase("forward", (-12.0, -6.0, 0.0), TargetPose(-9.0, -6.0, 0.0)),
     TargetCase("sideways-left", (-6.0, 2.0, 0.0), TargetPose(-6.0, 3.0, 0.0)),
     TargetCase("backwards", (0.0, -3.0, 0.0), TargetPose(-1.5, -3.0, 0.0)),
-    TargetCase("turn-left", (5.0, 5.0, 0.0), TargetPose(5.0, 5.0, 90.0)),
-    TargetCase("sideways-right", (9.0, -7.0, 90.0), TargetPose(9.8, -7.0, 90.0)),
+    TargetCase("turn-left", (-5.0, 5.0, 0.0), TargetPose(-5.0, 5.0, 90.0)),
+    TargetCase("sideways-right", (-9.0, -7.0, 90.0), TargetPose(-8.2, -7.0, 90.0)),
     TargetCase("turn-right", (-3.0, -7.0, 30.0), TargetPose(-3.0, -7.0, -60.0)),
     TargetCase("forward-left-turn", (-12.0, 6.0, 0.0), TargetPose(-10.5, 7.0, 45.0)),
-    TargetCase("back-left", (2.0, 0.5, 0.0), TargetPose(1.2, 1.2, 0.0)),
+    TargetCase("back-left", (-2.0, 0.5, 0.0), TargetPose(-2.8, 1.2, 0.0)),
     TargetCase("far-turn-end", (-8.0, 0.0, 0.0), TargetPose(-3.0, 3.0, -90.0)),
-    TargetCase("far-behind", (11.0, 2.0, 180.0), TargetPose(7.0, -1.0, 90.0)),
+    TargetCase("far-behind", (-1.0, 2.0, 180.0), TargetPose(-5.0, -1.0, 90.0)),
 )
 
 
@@ -287,7 +302,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.error("--start and --target go together")
     if args.target is not None:
         t = args.target
-        cases: tuple[TargetCase, ...] = (TargetCase("custom", args.start, TargetPose(*t)),)
+        try:
+            cases: tuple[TargetCase, ...] = (TargetCase("custom", args.start, TargetPose(*t)),)
+        except ValueError as exc:
+            ap.error(str(exc))
     elif args.case:
         cases = tuple(c for c in DEFAULT_CASES if c.name in args.case)
     else:

@@ -28,6 +28,12 @@ Examples::
         --cma-physics '[{}, {"robot_lateral_friction": 1.0}]' --cma-out /tmp/tuned.toml
     nice -n 10 .venv/bin/python bench/tune_walk.py --type 3 --cma 150 --cma-seconds 18 --cma-seeds 4 \\
         --yaw-noise 10 --line-gain 0.5 --turn-noise 0.03 --cma-fall-penalty 10 --cma-out /tmp/t3.toml
+
+Walking to a target (the ``[walk.target.typeN]`` values, ``--walk-mode target``): ``--target-walks N``
+measures N walks to random poses with the agent's go-to-pose controller (agent_client.target_walk) on
+ground truth; ``--cma-target-walks`` puts such walks in the CMA fitness::
+
+    .venv/bin/python bench/tune_walk.py --type 1 --walk-mode target --target-walks 20 --yaw-noise 10 --seed 5000
 """
 
 from __future__ import annotations
@@ -424,6 +430,28 @@ def run_cma(base: WalkParams, names: list[str], evals: int, robot_type: int, sec
     return best[1]
 
 
+def measure_target_walks(params: WalkParams, robot_type: int, walks: int, seed: int, physics: dict,
+                         max_time_s: float, yaw_noise_deg: float, settle_s: float, json_path: Path | None) -> int:
+    """``--target-walks``: walk to ``walks`` random poses (from ``seed``), print each and the counts."""
+    rng = np.random.default_rng([seed, 7])
+    results = []
+    with World(PhysicsSettings(**physics)) as w:
+        for i in range(walks):
+            start, target = random_target_case(rng)
+            r = run_target_trial(params, robot_type, start, target, w, seed=seed + i, max_time_s=max_time_s,
+                                 settle_s=settle_s, yaw_noise_deg=yaw_noise_deg)
+            results.append({"start": start, "target": target, **asdict(r)})
+            print(f"walk {i}: heading {start[2]:+.0f} -> pose ({target[0]:+.2f}, {target[1]:+.2f}, {target[2]:+.0f}): "
+                  f"{'FELL' if r.fell else 'arrived' if r.arrived else 'missed'} after {r.time_s:.1f} s, "
+                  f"{r.position_error_m:.3f} m and {r.heading_error_deg:.1f} deg off", flush=True)
+    summary = {"walks": walks, "arrived": sum(r["arrived"] for r in results), "falls": sum(r["fell"] for r in results),
+               "mean_time_s": float(np.mean([r["time_s"] for r in results if r["arrived"]] or [math.nan]))}
+    print(json.dumps(summary, indent=1))
+    if json_path:
+        json_path.write_text(json.dumps({"walks": results, "summary": summary}, indent=1))
+    return 0
+
+
 def parse_commands(text: str | None) -> tuple[tuple[float, float, float], ...]:
     """``"vx,vy,turn;vx,vy,turn"`` as command triples; None gives :data:`OMNI_COMMANDS`."""
     if text is None:
@@ -463,6 +491,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="override: rad/s per degree of error (default: the set's servo_gain/servo_prediction "
                          "through WalkEngine.servo)")
     ap.add_argument("--predict", action="store_true", help="with --servo-gain: predict the pending command's motion")
+    ap.add_argument("--target-walks", type=int, default=0, metavar="N",
+                    help="measure N walks to random poses (go-to-pose controller on ground truth, "
+                         "--cma-target-seconds each) instead of straight trials; with --walk-mode target as the "
+                         "agent walks them")
     ap.add_argument("--json", type=Path, default=None, help="write trials and summary here")
     ap.add_argument("--cma", type=int, default=0, help="run CMA-ES for this many evaluations first")
     ap.add_argument("--cma-names", default="phase_length,step_height,max_step_size_x,fwd_offset,fwd_offset_factor,"
@@ -510,6 +542,9 @@ def main(argv: list[str] | None = None) -> int:
                          target_seconds=a.cma_target_seconds,
                          command=(vx, vy, turn), **kw)
     t0 = time.time()
+    if a.target_walks:
+        return measure_target_walks(params, a.robot_type, a.target_walks, a.seed, json.loads(a.physics),
+                                    a.cma_target_seconds, a.yaw_noise, a.settle, a.json)
     results = run_trials(params, a.trials, seed=a.seed, physics=json.loads(a.physics),
                          robot_type=a.robot_type, distance_m=a.distance,
                          max_time_s=a.max_time, command=(vx, vy, turn), **kw)

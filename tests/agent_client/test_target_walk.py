@@ -10,7 +10,7 @@ import pytest
 
 from agent_client.__main__ import build_parser, join_signed_values
 from agent_client.position import TorsoPose
-from agent_client.target_test import DEFAULT_CASES, TargetTestConfig, format_table, run_target_test, summarize
+from agent_client.target_test import DEFAULT_CASES, TargetCase, TargetTestConfig, format_table, run_target_test, summarize
 from agent_client.target_walk import (
     Phase,
     TargetPose,
@@ -210,8 +210,10 @@ def test_default_cases_cover_each_direction_on_the_field():
     assert len(DEFAULT_CASES) == 10
     assert {"forward", "sideways-left", "sideways-right", "backwards", "turn-left", "turn-right"} <= names
     for case in DEFAULT_CASES:
-        for x, y in (case.start[:2], (case.target.x_m, case.target.y_m)):
-            assert abs(x) < 14.0 and abs(y) < 9.0
+        assert -14.0 < case.start[0] <= 0.0 and abs(case.start[1]) < 9.0  # a beam reaches the own half only
+        assert abs(case.target.x_m) < 14.0 and abs(case.target.y_m) < 9.0
+    with pytest.raises(ValueError, match="beam's range"):
+        TargetCase("other-half", (5.0, 5.0, 0.0), TargetPose(5.0, 5.0, 90.0))
 
 
 def test_localhost_sideways_backwards_and_mixed_targets():
