@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed
 # pyproject.toml or the pybullet build changed since the last install. pybullet is gaitforge's
 # build of 3.2.7 (scripts/install_pybullet.sh: its friction cap raised for the simspark preset;
 # compiled once, about 10 min, then cached), which satisfies pyproject's pybullet==3.2.7.
-$(STAMP): pyproject.toml scripts/install_pybullet.sh third_party/pybullet-3.2.7-friction-cap.patch
+$(STAMP): pyproject.toml scripts/install_pybullet.sh third_party/pybullet-3.2.7-gaitforge.patch
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	bash scripts/install_pybullet.sh $(PY)

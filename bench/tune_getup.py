@@ -34,7 +34,7 @@ import cma
 import numpy as np
 from getup import run_trial  # bench/ is on sys.path when this file runs as a script
 
-from agent_client.getup import GET_UP_TABLES, Motion, Posture, default_motions, parse_motion
+from agent_client.getup import GET_UP_TABLES, GET_UP_TABLES_BY_TYPE, Motion, Posture, default_motions, parse_motion
 from server.world import World
 
 #: The tuned angles of each phase (right side; the left mirrored).
@@ -73,14 +73,15 @@ def rows_of(x: np.ndarray, base: np.ndarray) -> np.ndarray:
     return rows
 
 
-def score(rows: np.ndarray, face: str, seeds: list[int], world: World) -> float:
-    """Mean trial score (see the module docstring) of one candidate over ``seeds``."""
+def score(rows: np.ndarray, face: str, seeds: list[int], world: World, robot_type: int = 0) -> float:
+    """Mean trial score (see the module docstring) of one candidate over ``seeds``, for ``robot_type``
+    (``world``'s robot must be of that type)."""
     posture = Posture.FACE_DOWN if face == "down" else Posture.FACE_UP
-    motions: dict[Posture, Motion] = default_motions(0)
-    motions[posture] = parse_motion("candidate", table_text(rows))
+    motions: dict[Posture, Motion] = default_motions(robot_type)
+    motions[posture] = parse_motion("candidate", table_text(rows), robot_type)
     total = 0.0
     for seed in seeds:
-        tr = run_trial(world, 0, face, np.random.default_rng(seed), LIMIT_S, WALK_ON_M, WALK_ON_S, motions,
+        tr = run_trial(world, robot_type, face, np.random.default_rng(seed), LIMIT_S, WALK_ON_M, WALK_ON_S, motions,
                        first_try_only=True)
         if tr.ok:
             total += 2.0 + 0.25 * (LIMIT_S - tr.stood_s) / LIMIT_S
@@ -91,10 +92,11 @@ def score(rows: np.ndarray, face: str, seeds: list[int], world: World) -> float:
     return total / len(seeds)
 
 
-def base_rows_of_table(face: str) -> np.ndarray:
-    """The shipped table's rows before its stand row, in :data:`COLUMNS` order."""
-    lines = [ln.split("#", 1)[0].split() for ln in GET_UP_TABLES[Posture.FACE_DOWN if face == "down"
-                                                                  else Posture.FACE_UP].strip().splitlines()]
+def base_rows_of_table(face: str, robot_type: int = 0) -> np.ndarray:
+    """The table ``robot_type`` plays now, rows before its stand row, in :data:`COLUMNS` order."""
+    posture = Posture.FACE_DOWN if face == "down" else Posture.FACE_UP
+    table = GET_UP_TABLES_BY_TYPE.get(robot_type, {}).get(posture, GET_UP_TABLES[posture])
+    lines = [ln.split("#", 1)[0].split() for ln in table.strip().splitlines()]
     header, rows = lines[0][1:], [[float(v) for v in ln] for ln in lines[1:] if ln]
     return np.array([[r[0]] + [r[1 + header.index(c)] if c in header else 0.0 for c in COLUMNS]
                      for r in rows[:-1]])
@@ -103,8 +105,10 @@ def base_rows_of_table(face: str) -> np.ndarray:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--face", choices=("down", "up"), required=True)
+    ap.add_argument("--type", dest="robot_type", type=int, choices=range(5), default=0,
+                    help="robot type to tune for (default 0)")
     ap.add_argument("--base-table", action="store_true",
-                    help="start from the shipped table (default: face down starts from FRONT_DESIGN)")
+                    help="start from the table the type plays now (default: face down starts from FRONT_DESIGN)")
     ap.add_argument("--base-json", type=Path, help="start from the 'mean' rows of an earlier --out file")
     ap.add_argument("--minutes", type=float, default=20.0)
     ap.add_argument("--popsize", type=int, default=16)
@@ -118,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.base_json is not None:
         base = np.array(json.loads(args.base_json.read_text())["mean"], dtype=float)
     elif args.base_table:
-        base = base_rows_of_table(args.face)
+        base = base_rows_of_table(args.face, args.robot_type)
     else:
         base = np.array(FRONT_DESIGN, dtype=float)
     es = cma.CMAEvolutionStrategy(np.zeros(base.size), args.sigma,
@@ -131,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
             gen += 1
             xs = es.ask()
             seeds = [1000 * gen + i for i in range(args.starts)]  # fresh starts every generation
-            fits = [score(rows_of(x, base), args.face, seeds, world) for x in xs]
+            fits = [score(rows_of(x, base), args.face, seeds, world, args.robot_type) for x in xs]
             es.tell(xs, [-f for f in fits])
             i = int(np.argmax(fits))
             if fits[i] > best_f:

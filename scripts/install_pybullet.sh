@@ -3,12 +3,16 @@
 #
 #   scripts/install_pybullet.sh [PYTHON]        (default: .venv/bin/python)
 #
-# It is pybullet 3.2.7 from its PyPI source release with one patch,
-# third_party/pybullet-3.2.7-friction-cap.patch: Bullet caps the combined friction coefficient
-# of two bodies at 10, while ODE (SimSpark's engine) lets it be infinite, and FC Portugal's
-# get-up needs more than 10 (docs/physics.md, the `simspark` preset). The build caps it at 1e4
-# instead and says so as pybullet.GAITFORGE_FRICTION_CAP; it is stock Bullet in every other
-# respect, so coefficients of 10 or less (the default `gaitforge` preset's) behave bit for bit.
+# It is pybullet 3.2.7 from its PyPI source release with one patch, third_party/pybullet-3.2.7-gaitforge.patch,
+# which makes two of Bullet's contact rules ODE's (SimSpark's engine) when asked (docs/physics.md, the
+# `simspark` preset):
+#   * friction: Bullet caps the combined friction coefficient of two bodies at 10, while ODE lets it
+#     be infinite, and FC Portugal's get-up needs more than 10. The build caps it at 1e4 and says so
+#     as pybullet.GAITFORGE_FRICTION_CAP;
+#   * the surface layer: pybullet.gaitforgeSetOdeSurfaceLayer(1) makes a multibody contact shallower
+#     than the contact slop hold its depth, as in ODE, instead of sinking to the slop (off by default).
+# It is stock Bullet in every other respect, so coefficients of 10 or less with the switch off (the
+# default `gaitforge` preset) behave bit for bit.
 #
 # The wheel is built once (about 10 min on 2 cores) and kept in $GAITFORGE_WHEEL_CACHE (default
 # ~/.cache/gaitforge/wheels, shared by every clone), in a folder named by the patch's checksum so
@@ -19,8 +23,8 @@ cd "$(dirname "$0")/.."
 
 PY="${1:-.venv/bin/python}"
 VERSION=3.2.7
-LOCAL=gaitforge.1
-PATCH="third_party/pybullet-$VERSION-friction-cap.patch"
+LOCAL=gaitforge.2
+PATCH="third_party/pybullet-$VERSION-gaitforge.patch"
 CACHE="${GAITFORGE_WHEEL_CACHE:-${XDG_CACHE_HOME:-$HOME/.cache}/gaitforge/wheels}/$(sha256sum "$PATCH" | cut -c1-12)"
 
 has_build() {
@@ -28,7 +32,7 @@ has_build() {
 import contextlib, io, sys
 with contextlib.redirect_stdout(io.StringIO()):
     import pybullet
-sys.exit(0 if getattr(pybullet, "GAITFORGE_FRICTION_CAP", 0) else 1)
+sys.exit(0 if getattr(pybullet, "GAITFORGE_FRICTION_CAP", 0) and hasattr(pybullet, "gaitforgeSetOdeSurfaceLayer") else 1)
 EOF
 }
 
@@ -51,4 +55,4 @@ if [ -z "$wheel" ]; then
     wheel=$(ls "$CACHE"/pybullet-"$VERSION+$LOCAL"-*.whl | head -n 1)
 fi
 "$PY" -m pip install --quiet --no-deps --force-reinstall "$wheel"
-has_build || { echo "install_pybullet.sh: $wheel installed, but pybullet lacks GAITFORGE_FRICTION_CAP" >&2; exit 1; }
+has_build || { echo "install_pybullet.sh: $wheel installed, but pybullet lacks GAITFORGE_FRICTION_CAP or gaitforgeSetOdeSurfaceLayer" >&2; exit 1; }

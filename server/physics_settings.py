@@ -67,6 +67,10 @@ class PhysicsSettings:
     friction_erp: float = 0.2
     #: Penetration allowed before contact forces push back, m (SimSpark surface layer 0.001).
     contact_slop_m: float = 0.001
+    #: ODE's surface-layer semantics for that penetration (gaitforge's build of pybullet): a contact
+    #: shallower than ``contact_slop_m`` holds its depth. Bullet's own rule lets a touching body sink
+    #: to the slop's depth in one step, a free give of up to 1 mm on every impact that ODE has not.
+    ode_surface_layer: bool = False
     #: Distance at which Bullet drops a cached contact point, m (its default 0.02 keeps stale points
     #: of a rocking foot). Process-global in Bullet: every World sets it.
     contact_breaking_threshold_m: float = 0.002
@@ -195,8 +199,11 @@ PHYSICS_PRESETS: dict[str, dict[str, float | bool]] = {
     # friction mu 1000 (SimSpark's is infinite; stock Bullet's cap of 10 failed half of FC Portugal's
     # front get-ups, so this needs gaitforge's build of pybullet). The slip's CFM softens the contact
     # normals as well (the solver has one CFM); ERP 0.9 instead of SimSpark's 0.4 keeps them as stiff
-    # as that allows. FC Portugal's skills, tuned on rcssserver3d, are the yardstick (docs/physics.md).
+    # as that allows. ODE's surface layer: a contact inside the 1 mm slop holds its depth instead of
+    # sinking through it (gaitforge's build again). FC Portugal's skills, tuned on rcssserver3d, are
+    # the yardstick (docs/physics.md).
     "simspark": {
+        "ode_surface_layer": True,
         "contact_slip_mps_per_n": 5e-3,
         "robot_lateral_friction": 1000.0,
         "friction_anchor": False,

@@ -99,6 +99,26 @@ def friction_cap() -> float:
     return float(getattr(pb, "GAITFORGE_FRICTION_CAP", STOCK_FRICTION_CAP))
 
 
+def has_ode_surface_layer() -> bool:
+    """Whether the installed pybullet offers ODE's surface-layer contacts (gaitforge's build, patch 2)."""
+    return hasattr(pb, "gaitforgeSetOdeSurfaceLayer")
+
+
+#: The surface-layer switch as last set in this process (Bullet's is process-wide; None: never set).
+_surface_layer_set: bool | None = None
+
+
+def _use_surface_layer(on: bool) -> None:
+    """Set Bullet's process-wide surface-layer switch for the next step, if it differs (several
+    Worlds in one process may want different ones)."""
+    global _surface_layer_set
+    if on is _surface_layer_set or (not on and _surface_layer_set is None):
+        return
+    if has_ode_surface_layer():
+        pb.gaitforgeSetOdeSurfaceLayer(int(on))
+    _surface_layer_set = on
+
+
 class PhysicsBuildError(RuntimeError):
     """The settings need a pybullet build other than the one installed."""
 
@@ -106,6 +126,10 @@ class PhysicsBuildError(RuntimeError):
 def check_physics_build(settings: PhysicsSettings) -> None:
     """Raise :class:`PhysicsBuildError`, saying what to do, for a friction the installed pybullet would
     silently cut."""
+    if settings.ode_surface_layer and not has_ode_surface_layer():
+        raise PhysicsBuildError(
+            "ode_surface_layer needs gaitforge's build of pybullet (its surface-layer patch): run "
+            "scripts/install_pybullet.sh (make install does) (docs/physics.md)")
     cap = friction_cap()
     if settings.combined_friction > cap:
         build = "gaitforge's build" if cap > STOCK_FRICTION_CAP else "stock pybullet"
@@ -527,6 +551,7 @@ class World:
                 self._apply_robot_drag(robot, pos, lin, ang)
         if drag:
             self._apply_ball_drag()
+        _use_surface_layer(self.settings.ode_surface_layer)
         if self.settings.tracked_motors:
             self._step_tracked_motors()
         else:

@@ -753,3 +753,48 @@ def test_settings_whose_friction_the_installed_pybullet_would_cut_are_refused(mo
     with pytest.raises(world_module.PhysicsBuildError):
         server.bind()
     assert not server._listeners
+
+
+def _plate_depth_mm(surface_layer: bool, drop_mm: float) -> float:
+    """A 1 kg plate dropped from ``drop_mm`` above the ground (1 mm slop); how deep it rests, mm."""
+    from server import world as world_module
+
+    c = pb.connect(pb.DIRECT)
+    try:
+        world_module._use_surface_layer(surface_layer)
+        pb.setGravity(0.0, 0.0, -9.81, physicsClientId=c)
+        pb.setPhysicsEngineParameter(fixedTimeStep=0.02, constraintSolverType=pb.CONSTRAINT_SOLVER_LCP_DANTZIG,
+                                     globalCFM=1e-7, contactSlop=0.001, physicsClientId=c)
+        ground = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=(5.0, 5.0, 0.5), physicsClientId=c)
+        pb.createMultiBody(0.0, ground, basePosition=(0.0, 0.0, -0.5), physicsClientId=c)
+        plate = pb.createMultiBody(1.0, pb.createCollisionShape(pb.GEOM_BOX, halfExtents=(0.2, 0.2, 0.005),
+                                                                physicsClientId=c),
+                                   basePosition=(0.0, 0.0, 0.005 + drop_mm / 1000.0), physicsClientId=c)
+        for _ in range(50):
+            pb.stepSimulation(physicsClientId=c)
+        return 1000.0 * (0.005 - pb.getBasePositionAndOrientation(plate, physicsClientId=c)[0][2])
+    finally:
+        world_module._use_surface_layer(False)
+        pb.disconnect(c)
+
+
+def test_the_surface_layer_holds_a_contact_at_its_depth_as_ode_does():
+    """Bullet lets a touching body sink to the slop's depth; ODE's surface layer holds it where it
+    touched (and corrects only what lies deeper). gaitforge's build switches between the two."""
+    from server import world as world_module
+
+    assert world_module.has_ode_surface_layer(), "run scripts/install_pybullet.sh (make install does)"
+    bullet, ode = _plate_depth_mm(False, 0.0), _plate_depth_mm(True, 0.0)
+    assert 0.8 < bullet < 1.1  # sank to the slop
+    assert ode < 0.1  # held where it touched
+    # A drop goes deeper than the layer in its landing step in both (ODE makes contacts only once they
+    # penetrate), and both correct it back to the layer.
+    assert _plate_depth_mm(True, 5.0) == pytest.approx(_plate_depth_mm(False, 5.0), abs=0.01)
+
+
+def test_ode_surface_layer_needs_gaitforges_build(monkeypatch):
+    from server import world as world_module
+
+    monkeypatch.delattr(pb, "gaitforgeSetOdeSurfaceLayer", raising=False)
+    with pytest.raises(world_module.PhysicsBuildError, match="surface-layer"):
+        World(PhysicsSettings(ode_surface_layer=True))
