@@ -439,21 +439,104 @@ t_s     lj1    lj2    lj3    lj4    lj5    lj6    aj1    aj2    aj3    aj4
 }
 
 
-#: Per-type replacements of :data:`GET_UP_TABLES`. Types 1-3 keep the face-up table from before its
-#: CMA re-tune: that re-tune was scored on type 0 only, and on types 1 and 3 it stood far less often
-#: (bench/getup.py --types 1 3, seeds 3 and 5, walked on: type 1 17 -> 2 of 20, type 3 18 -> 12;
-#: type 2 19 -> 17; type 4, which has type 0's legs, 16 -> 20).
-FACE_UP_BEFORE_CMA = """
-t_s     lj1    lj2    lj3    lj4    lj5    lj6    aj1    aj2    aj3    aj4
-0.02  -38.6   -6.3  106.7   23.1   12.5   -8.2   57.0   53.3 -120.6   89.1   # legs up, arms back
-0.24  -62.2   11.9   24.5   14.5   53.2  -10.2   -7.4  -61.0  106.2   48.0   # swing forward: sit up
-0.33  -47.5  -45.1  143.5  -47.9  -54.7   34.4   75.3   49.9  -98.0  -17.2
-0.09  -79.5  -58.3   26.5  -57.9  -62.7   22.1   45.9 -132.0  123.5   29.0
-0.04  -20.9  -56.5  123.1 -177.0   34.5   72.9  -33.1  -16.6 -102.6   82.9   # feet under the hips
-0.13    3.5  -51.4  138.9 -126.0   31.2   10.4   44.0   12.5   20.8  -16.0   # squat
-0.50    0.0    0.0   25.1  -61.8   38.5   -8.8  -78.9  -15.0    0.9   10.0   # the walk's stand pose
+#: Per-type replacements of :data:`GET_UP_TABLES`, each tuned on its own type: the type-0 tables, tuned on
+#: type 0, stood types 1-3 up far less often (bench/getup.py seeds 0-9, walked on of 100: face down 73 / 63 /
+#: 70, face up 76 / 86 / 88 for types 1 / 2 / 3). The face-up searches started from type 0's face-up table as
+#: it was before its own CMA re-tune, which had served types 1-3 better. Type 4 (type 0's legs) keeps type
+#: 0's face-up table.
+#: Type 1, face up: bench/tune_getup.py --type 1 --face up --base-table --popsize 12 --starts 24
+#: --sigma 0.25 --seed 7, CMA's mean after 20 generations (docs/walk_engine.md, "Get-up").
+TYPE1_FACE_UP = """
+t_s lj1 lj2 lj3 lj4 lj5 lj6 aj1 aj2 aj3 aj4
+0.05 -36.5 -27.1 108.6 32.7 16.5 -27.8 72.4 38.5 -117.9 81.9
+0.20 -79.4 16.1 28.1 9.2 57.9 -9.4 -15.9 -66.6 91.2 66.7
+0.40 -45.7 -49.4 123.7 -46.9 -61.4 32.8 71.5 67.7 -106.4 -18.8
+0.06 -90.9 -68.0 15.1 -66.1 -70.2 24.7 60.7 -122.0 109.6 28.8
+0.10 -22.0 -49.1 121.6 -179.4 34.1 74.9 -32.1 -3.2 -95.3 93.4
+0.09 11.4 -37.1 133.4 -137.0 45.0 -0.2 35.9 24.0 8.1 -6.6
+0.50 0.0 0.0 23.2 -61.8 38.5 0.0 -80.0 -15.0 0.0 15.0
 """
-GET_UP_TABLES_BY_TYPE: dict[int, dict[Posture, str]] = {t: {Posture.FACE_UP: FACE_UP_BEFORE_CMA} for t in (1, 2, 3)}
+
+#: Type 1, face down: bench/tune_getup.py --type 1 --face down --base-table --popsize 12 --starts 24
+#: --sigma 0.25 --seed 7, the best candidate after 10 generations (docs/walk_engine.md, "Get-up").
+TYPE1_FACE_DOWN = """
+t_s lj1 lj2 lj3 lj4 lj5 lj6 aj1 aj2 aj3 aj4
+0.38 -38.9 6.4 -44.8 -37.2 -97.1 33.5 -33.7 -65.1 2.7 -39.4
+0.07 7.5 33.9 16.1 -10.0 19.3 -8.4 55.7 -0.4 -81.4 -33.2
+0.76 -124.0 -36.4 116.6 -120.4 38.5 75.7 43.5 -63.1 31.6 32.4
+0.11 -68.8 -13.1 113.2 -137.0 49.3 48.9 31.2 -20.6 -1.5 3.9
+0.02 42.6 -14.7 41.3 -80.5 22.0 -29.0 -131.3 -91.0 -3.2 -16.1
+0.50 0.0 0.0 23.2 -61.8 38.5 0.0 -80.0 -15.0 0.0 15.0
+"""
+
+#: Type 2, face down: bench/tune_getup.py --type 2 --face down --base-table --popsize 12 --starts 24
+#: --sigma 0.25 --seed 7, the best candidate after 18 generations (docs/walk_engine.md, "Get-up").
+TYPE2_FACE_DOWN = """
+t_s lj1 lj2 lj3 lj4 lj5 lj6 aj1 aj2 aj3 aj4
+0.42 -42.5 2.3 -44.8 -29.1 -89.5 18.0 -22.9 -60.5 4.4 -46.4
+0.09 12.7 41.8 33.2 3.9 19.6 -24.7 46.5 9.3 -99.1 -62.8
+0.80 -117.4 -30.0 114.1 -116.6 40.5 71.0 45.6 -54.6 18.0 48.4
+0.02 -57.4 -16.3 115.0 -144.5 61.4 56.4 20.8 -8.3 -11.3 -10.4
+0.05 37.9 -16.0 32.9 -87.6 14.7 -25.9 -140.6 -82.6 12.6 -9.6
+0.50 0.0 0.0 23.2 -61.8 38.5 0.0 -80.0 -15.0 0.0 15.0
+"""
+
+#: Type 2, face up: bench/tune_getup.py --type 2 --face up --base-table --popsize 12 --starts 24
+#: --sigma 0.25 --seed 7, CMA's mean after 16 generations (docs/walk_engine.md, "Get-up").
+TYPE2_FACE_UP = """
+t_s lj1 lj2 lj3 lj4 lj5 lj6 aj1 aj2 aj3 aj4
+0.02 -44.9 -8.7 99.0 23.9 4.6 -3.0 51.7 44.2 -120.3 75.5
+0.24 -69.5 18.4 36.5 7.7 49.5 -0.6 -17.1 -66.0 104.7 57.0
+0.33 -42.6 -42.0 148.6 -42.0 -70.8 40.4 68.8 46.1 -104.1 -23.0
+0.08 -79.0 -68.8 28.7 -75.1 -54.8 21.5 60.6 -125.8 125.4 20.8
+0.07 -17.9 -63.0 132.8 -177.4 38.7 77.4 -45.2 -25.1 -100.6 91.8
+0.06 13.0 -47.9 146.6 -130.5 41.5 3.5 38.4 24.6 7.9 -21.8
+0.50 0.0 0.0 23.2 -61.8 38.5 0.0 -80.0 -15.0 0.0 15.0
+"""
+
+#: Type 3, face down: bench/tune_getup.py --type 3 --face down --base-table --popsize 12 --starts 24
+#: --sigma 0.25 --seed 7, the best candidate after 14 generations (docs/walk_engine.md, "Get-up").
+TYPE3_FACE_DOWN = """
+t_s lj1 lj2 lj3 lj4 lj5 lj6 aj1 aj2 aj3 aj4
+0.38 -47.5 7.1 -45.2 -40.9 -87.8 23.5 -33.8 -69.8 10.5 -31.1
+0.08 -3.9 41.0 5.9 -7.3 10.5 -2.9 45.2 4.8 -92.5 -34.3
+0.74 -106.7 -31.7 105.2 -115.2 37.0 74.1 53.0 -69.4 33.1 49.3
+0.10 -67.4 1.9 104.8 -146.3 47.0 52.7 31.2 6.4 3.7 -4.7
+0.02 31.6 -19.8 36.0 -81.1 21.2 -29.3 -129.9 -98.5 -4.6 2.2
+0.50 0.0 0.0 23.2 -61.8 38.5 0.0 -80.0 -15.0 0.0 15.0
+"""
+
+#: Type 3, face up: bench/tune_getup.py --type 3 --face up --base-table --popsize 12 --starts 24
+#: --sigma 0.25 --seed 7, the best candidate after 10 generations (docs/walk_engine.md, "Get-up").
+TYPE3_FACE_UP = """
+t_s lj1 lj2 lj3 lj4 lj5 lj6 aj1 aj2 aj3 aj4
+0.02 -33.8 1.4 98.8 13.8 -6.1 -15.8 48.6 58.2 -111.9 92.8
+0.26 -57.1 16.8 24.4 12.9 38.1 -15.5 -10.4 -66.3 106.1 45.4
+0.30 -48.9 -35.0 152.1 -46.3 -47.5 37.1 62.8 49.1 -106.9 -26.1
+0.04 -78.6 -82.4 31.0 -64.6 -64.7 31.2 48.4 -131.1 116.9 12.9
+0.12 4.5 -59.9 139.7 -180.1 38.5 82.1 -21.6 -21.3 -113.9 85.1
+0.05 7.3 -38.4 125.4 -123.6 37.4 7.6 35.3 29.8 18.4 -27.5
+0.50 0.0 0.0 23.2 -61.8 38.5 0.0 -80.0 -15.0 0.0 15.0
+"""
+
+#: Type 4, face down: bench/tune_getup.py --type 4 --face down --base-table --popsize 12 --starts 24
+#: --sigma 0.25 --seed 7, the best candidate after 10 generations (docs/walk_engine.md, "Get-up").
+TYPE4_FACE_DOWN = """
+t_s lj1 lj2 lj3 lj4 lj5 lj6 aj1 aj2 aj3 aj4
+0.37 -44.7 24.2 -40.7 -41.9 -96.1 27.6 -34.7 -54.7 7.4 -43.9
+0.05 9.9 52.9 16.4 6.3 26.3 -21.0 52.5 17.4 -84.4 -34.8
+0.69 -119.5 -47.7 114.3 -111.3 26.2 78.0 53.7 -77.8 31.6 30.8
+0.08 -65.8 4.8 106.4 -137.5 51.0 57.0 34.2 -2.9 -4.5 -3.0
+0.02 37.8 -14.3 39.0 -86.5 12.3 -45.0 -120.5 -72.4 9.0 -1.8
+0.50 0.0 0.0 23.2 -61.8 38.5 0.0 -80.0 -15.0 0.0 15.0
+"""
+
+GET_UP_TABLES_BY_TYPE: dict[int, dict[Posture, str]] = {
+    1: {Posture.FACE_DOWN: TYPE1_FACE_DOWN, Posture.FACE_UP: TYPE1_FACE_UP},
+    2: {Posture.FACE_DOWN: TYPE2_FACE_DOWN, Posture.FACE_UP: TYPE2_FACE_UP},
+    3: {Posture.FACE_DOWN: TYPE3_FACE_DOWN, Posture.FACE_UP: TYPE3_FACE_UP},
+    4: {Posture.FACE_DOWN: TYPE4_FACE_DOWN},
+}
 
 
 def default_motions(robot_type: int = 0) -> dict[Posture, Motion]:

@@ -188,3 +188,21 @@ def test_lying_robot_stands_up_and_walks_on(gt_server, pitch):
         assert gt.torso_pos_m[0] - start_x >= 0.5
     finally:
         agent.close()
+
+
+def test_every_type_stands_up_from_both_faces_and_walks_on():
+    """bench/getup.py's trials in-process, 10 per type and face (seeded, so the same every run): the
+    per-type tables (GET_UP_TABLES_BY_TYPE) stand every type up within 4 s and walk it on, at least 8
+    times in 10 (92-100 % over 100 starts per type and face: docs/walk_engine.md "Get-up")."""
+    from bench.getup import run_trial
+    from server.world import World
+
+    failures = []
+    for robot_type in range(5):
+        with World() as world:
+            for face in ("down", "up"):
+                rng = np.random.default_rng([robot_type, 11])
+                ok = sum(run_trial(world, robot_type, face, rng, 4.0, 1.0, 5.0).ok for _ in range(10))
+                if ok < 8:
+                    failures.append((robot_type, face, ok))
+    assert not failures, f"(type, face, stood and walked on of 10): {failures}"
