@@ -101,6 +101,19 @@ def sensor_input(sense, tilt: TiltEstimator) -> SensorInput:
                        float(lf[1][2]) if lf else 0.0, float(rf[1][2]) if rf else 0.0)
 
 
+def step_and_sense(world: World, rid: int, answers: AnswerQueue, k: int, tilt: TiltEstimator):
+    """Step ``k``: apply the answers that arrived, step the world, read the robot. Returns (sense, torso
+    position (3,), quaternion (4,), walk-engine input), the input None when the robot has fallen."""
+    for eff, v in (answers.arrived(k) or {}).items():
+        world.set_joint_velocity(rid, eff, v)
+    world.step()
+    sense = world.sense(rid)
+    pos, quat = world.torso_pose(rid)
+    if pos[2] < FALL_HEIGHT_M or tilt_deg(quat) > FALL_TILT_DEG:
+        return sense, pos, quat, None
+    return sense, pos, quat, sensor_input(sense, tilt)
+
+
 @dataclass
 class TrialResult:
     """One straight-walk trial. ``time_s`` is NaN when the distance was not reached."""
@@ -156,17 +169,11 @@ def run_trial(params: WalkParams, robot_type: int = 0, distance_m: float = 15.0,
         reach_s = math.nan
         walked = 0
         for k in range(max_cycles):
-            applied = answers.arrived(k)
-            for eff, v in (applied or {}).items():
-                w.set_joint_velocity(rid, eff, v)
-            w.step()
-            sense = w.sense(rid)
-            pos, quat = w.torso_pose(rid)
+            sense, pos, quat, sensors = step_and_sense(w, rid, answers, k, tilt)
             yaw = heading_rad(quat)
-            if pos[2] < FALL_HEIGHT_M or tilt_deg(quat) > FALL_TILT_DEG:
+            if sensors is None:
                 fell = True
                 break
-            sensors = sensor_input(sense, tilt)
             if k < settle_cycles:
                 cmd = WalkCommand(0.0, 0.0, 0.0)
             else:
@@ -256,15 +263,10 @@ def run_target_trial(params: WalkParams, robot_type: int, start: tuple[float, fl
     fell = False
     pos, quat = world.torso_pose(rid)
     for k in range(settle_cycles + int(round(max_time_s / 0.02))):
-        for eff, v in (answers.arrived(k) or {}).items():
-            world.set_joint_velocity(rid, eff, v)
-        world.step()
-        sense = world.sense(rid)
-        pos, quat = world.torso_pose(rid)
-        if pos[2] < FALL_HEIGHT_M or tilt_deg(quat) > FALL_TILT_DEG:
+        sense, pos, quat, sensors = step_and_sense(world, rid, answers, k, tilt)
+        if sensors is None:
             fell = True
             break
-        sensors = sensor_input(sense, tilt)
         if k < settle_cycles:
             cmd = WalkCommand(0.0, 0.0, 0.0)
         else:
