@@ -197,7 +197,8 @@ def agent_config(args: argparse.Namespace) -> AgentConfig:
     return AgentConfig(
         host=args.host, port=args.port, team=args.team, unum=args.unum or 0, robot_type=args.robot_type,
         use_nao_rsg=args.nao_rsg, params_path=args.params, command=args.command, beam=args.beam,
-        walk_mode="target" if args.target is not None else None, recv_timeout_s=args.recv_timeout, servo_gain=args.servo_gain, servo_predict=args.servo_predict,
+        walk_mode="target" if args.target is not None else None, recv_timeout_s=args.recv_timeout,
+        servo_gain=args.servo_gain, servo_predict=args.servo_predict,
         get_up=not args.no_get_up, heading_hold=not args.no_heading_hold and args.target is None,
         stand_after_beam_s=CLI_STAND_AFTER_BEAM_S,
     )
