@@ -73,10 +73,15 @@ def rows_of(x: np.ndarray, base: np.ndarray) -> np.ndarray:
     return rows
 
 
+def posture_of(face: str) -> Posture:
+    """The lying posture a ``--face`` names ("down" or "up")."""
+    return Posture.FACE_DOWN if face == "down" else Posture.FACE_UP
+
+
 def score(rows: np.ndarray, face: str, seeds: list[int], world: World, robot_type: int = 0) -> float:
     """Mean trial score (see the module docstring) of one candidate over ``seeds``, for ``robot_type``
     (``world``'s robot must be of that type)."""
-    posture = Posture.FACE_DOWN if face == "down" else Posture.FACE_UP
+    posture = posture_of(face)
     motions: dict[Posture, Motion] = default_motions(robot_type)
     motions[posture] = parse_motion("candidate", table_text(rows), robot_type)
     total = 0.0
@@ -94,7 +99,7 @@ def score(rows: np.ndarray, face: str, seeds: list[int], world: World, robot_typ
 
 def base_rows_of_table(face: str, robot_type: int = 0) -> np.ndarray:
     """The table ``robot_type`` plays now, rows before its stand row, in :data:`COLUMNS` order."""
-    posture = Posture.FACE_DOWN if face == "down" else Posture.FACE_UP
+    posture = posture_of(face)
     table = GET_UP_TABLES_BY_TYPE.get(robot_type, {}).get(posture, GET_UP_TABLES[posture])
     lines = [ln.split("#", 1)[0].split() for ln in table.strip().splitlines()]
     header, rows = lines[0][1:], [[float(v) for v in ln] for ln in lines[1:] if ln]

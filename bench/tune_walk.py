@@ -248,6 +248,9 @@ def run_target_trial(params: WalkParams, robot_type: int, start: tuple[float, fl
     from agent_client.position import TorsoPose
     from agent_client.target_walk import TargetPose, TargetWalkController
 
+    def pose_of(pos: np.ndarray, quat: np.ndarray) -> TorsoPose:  # ground truth, as the controller takes it
+        return TorsoPose(np.asarray(pos, dtype=float), tilt_deg(quat), math.degrees(heading_rad(quat)))
+
     rng = np.random.default_rng(seed)
     if not world.robot_ids:
         world.add_robot(robot_type, (0.0, 0.0, BEAM_TORSO_HEIGHT_M), -90.0)
@@ -271,14 +274,13 @@ def run_target_trial(params: WalkParams, robot_type: int, start: tuple[float, fl
             cmd = WalkCommand(0.0, 0.0, 0.0)
         else:
             walked += 1
-            c = controller.update(TorsoPose(np.asarray(pos, dtype=float), tilt_deg(quat), math.degrees(heading_rad(quat))))
+            c = controller.update(pose_of(pos, quat))
             cmd = WalkCommand(c.vx, c.vy, c.turn)
             held = held + 1 if controller.arrived else 0
             if held * 0.02 >= hold_s:
                 break
         answers.send(k, engine.servo(engine.step(cmd, sensors), sense.joint_deg))
-    pose = TorsoPose(np.asarray(pos, dtype=float), tilt_deg(quat), math.degrees(heading_rad(quat)))
-    dist, heading_err = controller.errors(pose)
+    dist, heading_err = controller.errors(pose_of(pos, quat))
     return TargetTrialResult(fell, held * 0.02 >= hold_s, walked * 0.02, dist, abs(heading_err or 0.0))
 
 

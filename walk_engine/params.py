@@ -120,6 +120,11 @@ _SPEC_BY_NAME = {s.name: s for s in PARAM_SPECS}
 WALK_MODES: tuple[str, ...] = ("target",)
 
 
+def _is_finite_number(v: Any) -> bool:
+    """A real int or float (not a bool) that is finite: what a walk parameter may hold."""
+    return not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
+
+
 def _clean_changes(changes: Mapping[str, Any], where: str) -> dict[str, float]:
     """``changes`` checked (known names, finite numbers) as a {name: float} dict."""
     if not isinstance(changes, Mapping):
@@ -128,7 +133,7 @@ def _clean_changes(changes: Mapping[str, Any], where: str) -> dict[str, float]:
     if bad:
         raise ValueError(f"{where}: unknown walk parameters {bad}")
     for k, v in changes.items():
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        if not _is_finite_number(v):
             raise ValueError(f"{where}[{k!r}] must be a finite number, got {v!r}")
     return {k: float(v) for k, v in changes.items()}
 
@@ -208,7 +213,7 @@ class WalkParams:
     def __post_init__(self) -> None:
         for spec in PARAM_SPECS:
             v = getattr(self, spec.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            if not _is_finite_number(v):
                 raise ValueError(f"walk parameter {spec.name!r} must be a finite number, got {v!r}")
             object.__setattr__(self, spec.name, float(v))
         if self.swing_profile not in SWING_PROFILES:
